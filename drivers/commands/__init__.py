@@ -1,0 +1,3 @@
+"""Command-line subcommands of drivers (same module protocol as perception.commands)."""
+
+COMMANDS = ("sim",)

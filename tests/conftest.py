@@ -1,0 +1,1 @@
+"""Shared pytest configuration. Fakes live next to the tests that use them."""
