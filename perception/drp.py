@@ -40,21 +40,24 @@ from .keypoints import KP
 from .pose.base import PersonDetection
 
 # Anthropometric priors: means over all 6,068 ANSUR II subjects (Gordon et al.
-# 2014; perception/data/ansur2_subset.csv), expressed as what a pose
-# estimator sees — joint centres, not skin-surface landmarks — with the same
-# mapping the keypoint generator (perception.body) uses.
-#: Mean distance between the shoulder keypoints (m): biacromial breadth
-#: (399 mm mean) less the acromion-to-glenohumeral-centre inset on each side.
-SHOULDER_WIDTH_PRIOR_M = 0.34
-#: Mean shoulder-keypoint-to-hip-keypoint distance, along the body (m).
-TORSO_LENGTH_PRIOR_M = 0.52
+# 2014; perception/data/ansur2_subset.csv) of what a pose estimator sees on a
+# diver in gear, computed with the keypoint generator's own joint-centre model
+# (perception.body: JointCentreModel, PostureParams gear offsets, standing at
+# rest). tests/perception/test_drp.py recomputes them from that model, so the
+# two cannot drift apart.
+#: Shoulder keypoint width (m): 0.86 × biacromial breadth (399 mm mean) =
+#: 343 mm between the glenohumeral centres, plus 2 × 20 mm where an estimator
+#: puts the shoulders on a BCD harness (SD over people 26 mm).
+SHOULDER_WIDTH_PRIOR_M = 0.383
+#: Shoulder-to-hip keypoint distance along one side of the torso (m; SD 39 mm).
+TORSO_LENGTH_PRIOR_M = 0.503
 #: Visible body height a person box spans for an upright diver (m): stature
-#: (1714 mm mean), the box running from the top of the head to the feet.
-PERSON_HEIGHT_PRIOR_M = 1.71
-#: Where the torso centre sits in an upright person's box, as a fraction of
-#: the box height from its top: (stature − mean of shoulder and hip keypoint
-#: heights) / stature ≈ (1714 − 1146) / 1714.
-BBOX_AIM_FRACTION = 0.33
+#: (1714 mm mean, SD 90 mm), the box running from the top of the head to the
+#: soles of the feet.
+PERSON_HEIGHT_PRIOR_M = 1.714
+#: Where the torso centre (mean of the shoulder and hip keypoints) sits in an
+#: upright person's box, as a fraction of the box height from its top.
+BBOX_AIM_FRACTION = 0.342
 
 SOURCES = ("pose", "bbox")
 
@@ -268,13 +271,16 @@ class DRPEstimator:
                          np.ones(uv.shape[:-1])], axis=-1)
         return rays / np.linalg.norm(rays, axis=-1, keepdims=True)
 
-    def _angles(self, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Vehicle-frame bearing and elevation of pixels ``(..., 2)``."""
+    def _vehicle_rays(self, uv: np.ndarray) -> np.ndarray:
+        """Unit rays ``(..., 3)`` (forward, right, down) of pixels ``(..., 2)``."""
         ray = self._rays(uv)
         sp, cp = math.sin(self.mount_pitch_rad), math.cos(self.mount_pitch_rad)
-        forward = ray[..., 2] * cp + ray[..., 1] * sp
-        right = ray[..., 0]
-        down = -ray[..., 2] * sp + ray[..., 1] * cp
+        return np.stack([ray[..., 2] * cp + ray[..., 1] * sp, ray[..., 0],
+                         -ray[..., 2] * sp + ray[..., 1] * cp], axis=-1)
+
+    def _angles(self, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vehicle-frame bearing and elevation of pixels ``(..., 2)``."""
+        forward, right, down = np.moveaxis(self._vehicle_rays(uv), -1, 0)
         return np.arctan2(right, forward), np.arctan2(-down, np.hypot(forward, right))
 
     def _subtended(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -321,6 +327,11 @@ class DRPEstimator:
         shoulders = seen[:, _LS] & seen[:, _RS]
         shoulder_px = np.linalg.norm(xy[:, _LS] - xy[:, _RS], axis=1)
         d_shoulder = self._range(self.shoulder_width_prior_m, self._subtended(xy[:, _LS], xy[:, _RS]))
+        # That is the range to the shoulders' midpoint; the torso centre sits
+        # half a torso below it (upright diver), which matters at close range.
+        shoulder_point = d_shoulder[:, None] * self._vehicle_rays((xy[:, _LS] + xy[:, _RS]) / 2)
+        shoulder_point[:, 2] += self.torso_length_prior_m / 2
+        d_shoulder = np.linalg.norm(shoulder_point, axis=1)
         d_shoulder = np.where(shoulders & (shoulder_px >= self.pose_min_px), d_shoulder, np.nan)
 
         # Pose cue 2: torso length (upright), per side; one side is enough.

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from perception.drp import (DRP, PERSON_HEIGHT_PRIOR_M, SHOULDER_WIDTH_PRIOR_M,
+from perception.drp import (BBOX_AIM_FRACTION, DRP, PERSON_HEIGHT_PRIOR_M, SHOULDER_WIDTH_PRIOR_M,
                             TORSO_LENGTH_PRIOR_M, DRPEstimator, wrap_angle)
 from perception.errors import InputError
 from perception.keypoints import KP, empty_keypoints
@@ -35,7 +35,9 @@ def diver(distance, bearing=0.0, elevation=0.0, turn=0.0, t=0.0, keypoints=True,
                                   math.cos(elevation) * math.cos(bearing)])
     face = bearing + math.pi + turn           # facing direction (towards the camera when turn=0)
     right = np.array([math.cos(face), 0.0, -math.sin(face)])  # diver's left→right axis... any horizontal ⟂
-    half_w, half_t = SHOULDER_WIDTH_PRIOR_M / 2, TORSO_LENGTH_PRIOR_M / 2
+    half_w = SHOULDER_WIDTH_PRIOR_M / 2
+    # Hips narrower than shoulders; each torso side is exactly the prior long.
+    half_t = math.sqrt(TORSO_LENGTH_PRIOR_M ** 2 - (0.4 * half_w) ** 2) / 2
     up = np.array([0.0, -1.0, 0.0])
     pts = {
         "left_shoulder": centre - half_w * right + half_t * up,
@@ -49,7 +51,7 @@ def diver(distance, bearing=0.0, elevation=0.0, turn=0.0, t=0.0, keypoints=True,
             kps[KP[name], :2] = project(p)
             kps[KP[name], 2] = 0.9
     # Box: top of the head to the feet, on the torso centre's vertical line.
-    torso_from_top = 0.33 * PERSON_HEIGHT_PRIOR_M
+    torso_from_top = BBOX_AIM_FRACTION * PERSON_HEIGHT_PRIOR_M
     top = project(centre + torso_from_top * up)
     bottom = project(centre - (PERSON_HEIGHT_PRIOR_M - torso_from_top) * up)
     half_box = FX * 0.25 / centre[2]
@@ -214,3 +216,25 @@ def test_bad_params_raise_input_error(field, value):
     kw[field] = value
     with pytest.raises(InputError, match=field):
         DRPEstimator(**kw)
+
+
+def test_priors_are_the_body_models_population_means():
+    """The defaults are what perception.body generates for divers in gear."""
+    import dataclasses
+
+    from perception.body import Body, PoseAngles, load_ansur, pose_keypoints, stack_bodies
+
+    table = load_ansur()
+    dims = stack_bodies([Body.from_ansur(row) for row in table])
+    n = len(table)
+    rest = dataclasses.replace(PoseAngles.zeros(n), stance_left=np.zeros(n), stance_right=np.zeros(n))
+    kps = pose_keypoints(dims, rest, gear=np.ones(n, bool))
+    shoulder = np.linalg.norm(kps[:, KP["left_shoulder"]] - kps[:, KP["right_shoulder"]], axis=1)
+    side = (np.linalg.norm(kps[:, KP["left_shoulder"]] - kps[:, KP["left_hip"]], axis=1)
+            + np.linalg.norm(kps[:, KP["right_shoulder"]] - kps[:, KP["right_hip"]], axis=1)) / 2
+    centre_y = kps[:, [KP["left_shoulder"], KP["right_shoulder"], KP["left_hip"], KP["right_hip"]], 1].mean(1)
+    assert shoulder.mean() == pytest.approx(SHOULDER_WIDTH_PRIOR_M, rel=0.005)
+    assert side.mean() == pytest.approx(TORSO_LENGTH_PRIOR_M, rel=0.005)
+    assert dims["stature"].mean() == pytest.approx(PERSON_HEIGHT_PRIOR_M, rel=0.005)
+    assert ((dims["stature"] - centre_y) / dims["stature"]).mean() == pytest.approx(
+        BBOX_AIM_FRACTION, abs=0.003)
