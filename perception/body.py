@@ -272,9 +272,11 @@ class PostureParams:
     shoulder_flexion_mean: float = 0.0
     """Upper arm forward (+) / backward (−) in the sagittal plane."""
     shoulder_flexion_sd: float = 5.0
-    elbow_flexion_mean: float = 15.0
-    """Forearm bent forward from the straight arm; clipped to [0, 120]."""
-    elbow_flexion_sd: float = 8.0
+    elbow_flexion_mean: float = 12.0
+    """Forearm bent forward from the straight arm; clipped to [0, 120]. Seen
+    from the front a bent forearm looks short: past ≈ 40° the upper/lower arm
+    ratio leaves the pose filter's range, so relaxed standing stays below."""
+    elbow_flexion_sd: float = 6.0
     humeral_rotation_sd: float = 10.0
     """Rotation of the elbow's bending plane: + turns the forearm toward the
     body's midline."""
@@ -296,7 +298,7 @@ class PostureParams:
     head_pitch_sd: float = 5.0
     """Head nod (+ looks down)."""
     habit_arm_abduction_sd: float = 4.0
-    habit_elbow_flexion_sd: float = 6.0
+    habit_elbow_flexion_sd: float = 4.0
     habit_stance_sd: float = 0.02
     habit_torso_lean_sd: float = 1.5
     gear_shoulder_widening: float = 0.02
@@ -309,9 +311,9 @@ class PostureParams:
         """Defaults per role: a diver's BCD holds the arms further out and the
         elbows more bent than a swimmer's."""
         if role == "diver":
-            return cls(arm_abduction_mean=16.0, elbow_flexion_mean=22.0)
+            return cls(arm_abduction_mean=16.0, elbow_flexion_mean=15.0)
         if role == "swimmer":
-            return cls(arm_abduction_mean=8.0, elbow_flexion_mean=12.0)
+            return cls(arm_abduction_mean=8.0, elbow_flexion_mean=10.0)
         raise InputError(f"is {role!r} (expected 'diver' or 'swimmer')", "role")
 
 
