@@ -66,6 +66,69 @@ class EmbeddingParams:
 
 
 @dataclass(frozen=True)
+class TrainingSchedule:
+    """How the embedding network is trained (optimiser, triplets, stopping).
+
+    Two presets: :meth:`paper` is the paper's schedule exactly as published
+    (plain SGD, lr 5e-4, batch 512, 1,000 epochs, one random positive and
+    negative per anchor, raw ADR inputs); :meth:`fast`, the default, reaches
+    the same accuracy in a fraction of the time (``benchmarks/bench_perception.py``
+    measures both). The loss (triplet, cosine distance, margin from
+    :class:`EmbeddingParams`) and the network are the same in both.
+    """
+
+    name: str = "fast"
+    epochs: int = 60
+    """Upper bound on passes over the training set."""
+    optimizer: str = "adam"
+    """``"sgd"`` or ``"adam"``."""
+    learning_rate: float = 1e-3
+    momentum: float = 0.0
+    """SGD momentum (ignored by Adam)."""
+    batch_size: int = 512
+    mining: str = "semi_hard"
+    """Triplet selection within each batch: ``"random"`` (one random positive
+    and negative per anchor, the paper's plain reading), ``"batch_hard"``
+    (hardest positive and hardest negative per anchor) or ``"semi_hard"``
+    (a random positive and FaceNet's semi-hard negative: the closest one
+    still farther than the positive). Mined schedules use class-balanced
+    batches so every anchor has positives and negatives."""
+    standardize: bool = True
+    """Scale each ADR to zero mean and unit variance (learned on the training
+    set, folded into the first layer so inference is unchanged)."""
+    validation_fraction: float = 0.1
+    """Share of the training set held out (stratified) for early stopping;
+    0 trains on everything and keeps the last epoch."""
+    patience: int = 8
+    """Stop after this many epochs without a better held-out accuracy
+    (0: never stop early)."""
+    min_delta: float = 1e-3
+    """Smallest held-out accuracy gain that counts as better."""
+
+    @classmethod
+    def paper(cls, embedding: EmbeddingParams = EmbeddingParams()) -> "TrainingSchedule":
+        """The paper's published schedule (§IV-B)."""
+        return cls(name="paper", epochs=embedding.epochs, optimizer="sgd",
+                   learning_rate=embedding.learning_rate, momentum=0.0,
+                   batch_size=embedding.batch_size, mining="random", standardize=False,
+                   validation_fraction=0.0, patience=0)
+
+    @classmethod
+    def fast(cls) -> "TrainingSchedule":
+        """The default: class-balanced batches, semi-hard mining, Adam, early stopping."""
+        return cls()
+
+    @classmethod
+    def named(cls, name: str, embedding: EmbeddingParams = EmbeddingParams()) -> "TrainingSchedule":
+        """``"fast"`` or ``"paper"``."""
+        if name == "paper":
+            return cls.paper(embedding)
+        if name == "fast":
+            return cls.fast()
+        raise KeyError(f"unknown training schedule {name!r}; expected 'fast' or 'paper'")
+
+
+@dataclass(frozen=True)
 class ClassifierParams:
     """Classifiers on ADRs or embeddings (paper §IV-B)."""
 
@@ -73,6 +136,15 @@ class ClassifierParams:
     """Neighbours of the KNN models."""
     classifier_hidden: int = 64
     """Hidden width of the two-layer *_NN classification net."""
+    classifier_epochs: int = 30
+    """Passes over the training set for the *_NN classification net."""
+    classifier_learning_rate: float = 1e-2
+    """Adam learning rate of the *_NN classification net."""
+    classifier_batch_size: int = 256
+    svm_c: float = 1.0
+    """SVM regularisation (scikit-learn's default, the paper used its defaults)."""
+    svm_gamma: str | float = "scale"
+    """RBF kernel width; ``"scale"`` = 1 / (n_features * X.var()) as in scikit-learn."""
 
 
 @dataclass(frozen=True)
@@ -84,6 +156,10 @@ class IdentifyParams:
     reject_threshold: float = 0.5
     """Open-set rejection: below this confidence the answer is "none of the
     known divers"."""
+    method: str = "aggregate"
+    """How the F frames become one decision: ``"vote"`` (majority of per-frame
+    predictions), ``"mean_proba"`` (average of per-frame probabilities) or
+    ``"aggregate"`` (median ADR of the F frames, classified once)."""
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,455 @@
+"""The paper's 10 identification models (Table II) and their building blocks.
+
+Names say what a model is::
+
+    <All|Diver>_<KNN|SVM>       on raw 45-d ADRs
+    <All|Diver>_NN_<KNN|SVM>    on the 16-d embedding of the same training set
+    <All|Diver>_NN              a two-layer softmax net on that embedding
+
+"All" models are trained on divers and swimmers, "Diver" models on divers
+only. Every model follows scikit-learn's conventions (``fit`` returns self,
+``predict``, ``predict_proba``, ``classes_``) and takes ADRs ``(N, 45)``.
+
+Training uses scikit-learn (SVMs, libsvm with Platt scaling) and torch (the
+softmax net); inference is numpy only, on arrays extracted from the fitted
+models, so a model set loads from plain arrays and a decision on a few
+frames costs microseconds rather than library call overheads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .embedding import EmbeddingModel, check_features, encode_labels
+from .features import NUM_ADRS
+from .params import ClassifierParams
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """What one named model is made of."""
+
+    name: str
+    training_set: str  #: "All" (divers + swimmers) or "Diver" (divers only)
+    embedded: bool  #: on the 16-d embedding (True) or raw ADRs (False)
+    head: str  #: "knn", "svm" or "net"
+
+
+MODEL_SPECS: dict[str, ModelSpec] = {s.name: s for s in (
+    ModelSpec("All_KNN", "All", False, "knn"),
+    ModelSpec("Diver_KNN", "Diver", False, "knn"),
+    ModelSpec("All_SVM", "All", False, "svm"),
+    ModelSpec("Diver_SVM", "Diver", False, "svm"),
+    ModelSpec("All_NN_KNN", "All", True, "knn"),
+    ModelSpec("Diver_NN_KNN", "Diver", True, "knn"),
+    ModelSpec("All_NN_SVM", "All", True, "svm"),
+    ModelSpec("Diver_NN_SVM", "Diver", True, "svm"),
+    ModelSpec("All_NN", "All", True, "net"),
+    ModelSpec("Diver_NN", "Diver", True, "net"),
+)}
+MODEL_NAMES: tuple[str, ...] = tuple(MODEL_SPECS)
+"""The 10 models, in the paper's Table II order."""
+ONLINE_MODEL_NAMES: tuple[str, ...] = ("Diver_KNN", "Diver_SVM", "All_NN_KNN", "Diver_NN_KNN",
+                                       "All_NN_SVM", "Diver_NN_SVM")
+"""Table II's Online column: the models re-trained in the water."""
+TRAINING_SETS = ("All", "Diver")
+
+
+def _check_labels(y, n: int) -> tuple[np.ndarray, np.ndarray]:
+    classes, yi = encode_labels(y)
+    if len(yi) != n:
+        raise ValueError(f"got {n} samples but {len(yi)} labels")
+    if len(classes) < 2:
+        raise ValueError(f"need at least 2 classes to train a classifier, got {list(classes)}")
+    return classes, yi
+
+
+def _require(arrays: dict, shapes: dict[str, tuple]) -> None:
+    """ValueError naming the first missing, misshapen or non-finite array."""
+    for key, shape in shapes.items():
+        if key not in arrays:
+            raise ValueError(f"missing array {key!r}")
+        got = tuple(arrays[key].shape)
+        if len(got) != len(shape) or any(s is not None and s != g for s, g in zip(shape, got)):
+            want = tuple("*" if s is None else s for s in shape)
+            raise ValueError(f"array {key!r} has shape {got} (expected {want})")
+        if key != "classes" and arrays[key].dtype.kind == "f" and not np.isfinite(arrays[key]).all():
+            raise ValueError(f"array {key!r} contains NaN or infinite values")
+
+
+class _Head:
+    """Shared sklearn-style surface of the numpy inference heads."""
+
+    classes_: np.ndarray
+    n_features_in_: int
+
+    def predict(self, X) -> np.ndarray:
+        return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
+
+    def score(self, X, y) -> float:
+        return float(np.mean(self.predict(X) == np.asarray(y).astype(str)))
+
+
+class KNNClassifier(_Head):
+    """k-nearest neighbours (Euclidean, uniform votes), as scikit-learn's.
+
+    ``predict_proba`` is the share of the k neighbours in each class; ties
+    in ``predict`` go to the first class in sorted order.
+    """
+
+    kind = "knn"
+
+    def __init__(self, k: int = 5):
+        self.k = k
+
+    def fit(self, X, y) -> "KNNClassifier":
+        X = check_features(X, np.asarray(X).shape[-1])
+        self.classes_, self.labels_ = _check_labels(y, len(X))
+        self.X_ = X.astype(np.float32)
+        self.n_features_in_ = X.shape[1]
+        self._prepare()
+        return self
+
+    def _prepare(self) -> None:
+        self._sq = np.einsum("ij,ij->i", self.X_, self.X_)
+        self._k = int(min(self.k, len(self.X_)))
+
+    def predict_proba(self, X) -> np.ndarray:
+        X = check_features(X, self.n_features_in_).astype(np.float32)
+        out = np.empty((len(X), len(self.classes_)))
+        block = max(1, 2 ** 24 // max(1, len(self.X_)))  # ≈ 64 MB of distances at a time
+        for start in range(0, len(X), block):
+            q = X[start:start + block]
+            d = self._sq[None, :] - 2.0 * (q @ self.X_.T)
+            nearest = np.argpartition(d, self._k - 1, axis=1)[:, :self._k]
+            votes = self.labels_[nearest]
+            out[start:start + block] = (votes[..., None] == np.arange(len(self.classes_))).mean(axis=1)
+        return out
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        return {"X": self.X_, "labels": self.labels_.astype(np.int64), "k": np.array(self.k),
+                "classes": self.classes_.astype(str)}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict) -> "KNNClassifier":
+        _require(arrays, {"X": (None, None), "labels": (None,), "k": (), "classes": (None,)})
+        n, c = len(arrays["X"]), len(arrays["classes"])
+        if len(arrays["labels"]) != n:
+            raise ValueError(f"array 'labels' has {len(arrays['labels'])} entries (expected {n}, one per row of 'X')")
+        labels = np.asarray(arrays["labels"]).astype(np.int64)
+        if n == 0 or labels.min() < 0 or labels.max() >= c:
+            raise ValueError(f"array 'labels' must index the {c} classes")
+        model = cls(int(arrays["k"]))
+        if model.k < 1:
+            raise ValueError("k must be at least 1")
+        model.X_, model.labels_ = np.asarray(arrays["X"], dtype=np.float32), labels
+        model.classes_ = np.asarray(arrays["classes"]).astype(str)
+        model.n_features_in_ = model.X_.shape[1]
+        model._prepare()
+        return model
+
+
+_CALIBRATION_FOLDS = 5
+
+
+def fit_platt(dec: np.ndarray, positive: np.ndarray) -> tuple[float, float]:
+    """Platt's sigmoid ``P(positive | f) = 1 / (1 + exp(A f + B))``.
+
+    Lin, Lin & Weng (2007), "A note on Platt's probabilistic outputs for
+    support vector machines": regularised targets and a Newton method with
+    backtracking (the algorithm inside libsvm).
+    """
+    dec = np.asarray(dec, dtype=float)
+    n_pos = float(np.sum(positive))
+    n_neg = float(len(dec) - n_pos)
+    t = np.where(positive, (n_pos + 1.0) / (n_pos + 2.0), 1.0 / (n_neg + 2.0))
+    A, B = 0.0, float(np.log((n_neg + 1.0) / (n_pos + 1.0)))
+
+    def objective(a: float, b: float) -> float:
+        f = dec * a + b
+        return float(np.sum(np.where(f >= 0, t * f + np.log1p(np.exp(-np.abs(f))),
+                                     (t - 1.0) * f + np.log1p(np.exp(-np.abs(f))))))
+
+    fval = objective(A, B)
+    for _ in range(100):
+        f = dec * A + B
+        p = 1.0 / (1.0 + np.exp(np.clip(f, -500, 500)))  # P(positive)
+        d2 = p * (1.0 - p)
+        h11, h22, h21 = 1e-12 + np.sum(dec * dec * d2), 1e-12 + np.sum(d2), np.sum(dec * d2)
+        d1 = t - p
+        g1, g2 = np.sum(dec * d1), np.sum(d1)
+        if abs(g1) < 1e-5 and abs(g2) < 1e-5:
+            break
+        det = h11 * h22 - h21 * h21
+        dA, dB = -(h22 * g1 - h21 * g2) / det, -(-h21 * g1 + h11 * g2) / det
+        gd = g1 * dA + g2 * dB
+        step = 1.0
+        while step >= 1e-10:
+            new_a, new_b = A + step * dA, B + step * dB
+            new_f = objective(new_a, new_b)
+            if new_f < fval + 1e-4 * step * gd:
+                A, B, fval = new_a, new_b, new_f
+                break
+            step /= 2.0
+        else:
+            break
+    return A, B
+
+
+class SVMClassifier(_Head):
+    """RBF support vector machine with Platt-scaled probabilities.
+
+    Trained by scikit-learn's ``SVC`` (libsvm); inference
+    re-implements libsvm's one-vs-one decision values, pairwise Platt
+    sigmoids and Wu–Lin–Weng pairwise coupling in numpy, batched. The
+    sigmoids are fitted as libsvm does: on 5-fold cross-validated decision
+    values, with Platt's targets and Lin–Lin–Weng's Newton method. ``predict``
+    is the argmax of ``predict_proba`` (so labels and confidences agree).
+    """
+
+    kind = "svm"
+
+    def __init__(self, C: float = 1.0, gamma: str | float = "scale", seed: int = 0):
+        self.C = C
+        self.gamma = gamma
+        self.seed = seed
+
+    def fit(self, X, y) -> "SVMClassifier":
+        X = check_features(X, np.asarray(X).shape[-1])
+        self.classes_, yi = _check_labels(y, len(X))
+        if np.bincount(yi).min() < 2:
+            raise ValueError("every class needs at least 2 samples for the SVM's probability calibration")
+        svc = self._svc(X).fit(X, yi)
+        sign = -1.0 if len(self.classes_) == 2 else 1.0  # sklearn flips libsvm's signs for two classes
+        self.support_vectors_ = svc.support_vectors_.astype(np.float64)
+        self.dual_coef_ = sign * svc.dual_coef_.astype(np.float64)
+        self.intercept_ = sign * svc.intercept_.astype(np.float64)
+        self.n_support_ = svc.n_support_.astype(np.int64)
+        self.gamma_ = float(svc._gamma)
+        self.n_features_in_ = X.shape[1]
+        self._prepare()
+        self.prob_a_, self.prob_b_ = self._calibrate(X, yi)
+        return self
+
+    def _svc(self, X):
+        from sklearn.svm import SVC
+
+        return SVC(C=self.C, kernel="rbf", gamma=self.gamma if not hasattr(self, "gamma_") else self.gamma_,
+                   decision_function_shape="ovo", random_state=self.seed)
+
+    def _calibrate(self, X: np.ndarray, yi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Platt sigmoids per class pair, fitted on cross-validated decision values
+        (what libsvm's ``probability=True`` does, without its deprecation)."""
+        from sklearn.model_selection import StratifiedKFold
+
+        n_folds = int(min(_CALIBRATION_FOLDS, np.bincount(yi).min()))
+        dec = np.zeros((len(X), len(self._pair_i)))
+        folds = StratifiedKFold(n_folds, shuffle=True, random_state=self.seed)
+        sign = -1.0 if len(self.classes_) == 2 else 1.0
+        for train, held in folds.split(X, yi):
+            if len(np.unique(yi[train])) < len(self.classes_):
+                continue
+            fold = self._svc(X).fit(X[train], yi[train])
+            dec[held] = sign * fold.decision_function(X[held]).reshape(len(held), -1)
+        a, b = np.zeros(len(self._pair_i)), np.zeros(len(self._pair_i))
+        for p, (i, j) in enumerate(zip(self._pair_i, self._pair_j)):
+            rows = (yi == i) | (yi == j)
+            a[p], b[p] = fit_platt(dec[rows, p], yi[rows] == i)
+        return a, b
+
+    def _prepare(self) -> None:
+        c = len(self.classes_)
+        start = np.concatenate([[0], np.cumsum(self.n_support_)])
+        pairs = [(i, j) for i in range(c) for j in range(i + 1, c)]
+        coef = np.zeros((len(self.support_vectors_), len(pairs)))
+        for p, (i, j) in enumerate(pairs):  # libsvm's layout of one-vs-one coefficients
+            coef[start[i]:start[i + 1], p] = self.dual_coef_[j - 1, start[i]:start[i + 1]]
+            coef[start[j]:start[j + 1], p] = self.dual_coef_[i, start[j]:start[j + 1]]
+        self._coef = coef
+        self._pair_i = np.array([i for i, _ in pairs])
+        self._pair_j = np.array([j for _, j in pairs])
+        self._sv_sq = np.einsum("ij,ij->i", self.support_vectors_, self.support_vectors_)
+
+    def decision_function(self, X) -> np.ndarray:
+        """libsvm's one-vs-one decision values ``(N, C(C-1)/2)``, pairs (0,1), (0,2), …"""
+        X = check_features(X, self.n_features_in_)
+        d2 = np.einsum("ij,ij->i", X, X)[:, None] + self._sv_sq[None, :] - 2.0 * (X @ self.support_vectors_.T)
+        K = np.exp(-self.gamma_ * np.maximum(d2, 0.0))
+        return K @ self._coef + self.intercept_
+
+    def predict_proba(self, X) -> np.ndarray:
+        dec = self.decision_function(X)
+        c = len(self.classes_)
+        f = dec * self.prob_a_ + self.prob_b_
+        r = np.clip(1.0 / (1.0 + np.exp(np.clip(f, -500, 500))), 1e-7, 1 - 1e-7)  # P(i | i or j)
+        if c == 2:
+            return np.stack([r[:, 0], 1.0 - r[:, 0]], axis=1)
+        R = np.zeros((len(dec), c, c))  # R[n, i, j] = P(i | i or j)
+        R[:, self._pair_i, self._pair_j] = r
+        R[:, self._pair_j, self._pair_i] = 1.0 - r
+        # Wu, Lin & Weng (2004) method 2: min p'Qp s.t. sum p = 1
+        Q = -R.transpose(0, 2, 1) * R
+        idx = np.arange(c)
+        Q[:, idx, idx] = (R.transpose(0, 2, 1) ** 2).sum(axis=2) - R[:, idx, idx] ** 2
+        p = np.linalg.solve(Q, np.ones((len(dec), c, 1)))[..., 0]
+        p = np.clip(p / p.sum(axis=1, keepdims=True), 0.0, None)
+        return p / p.sum(axis=1, keepdims=True)
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        return {"support_vectors": self.support_vectors_, "dual_coef": self.dual_coef_,
+                "intercept": self.intercept_, "n_support": self.n_support_, "prob_a": self.prob_a_,
+                "prob_b": self.prob_b_, "gamma": np.array(self.gamma_), "C": np.array(float(self.C)),
+                "classes": self.classes_.astype(str)}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict) -> "SVMClassifier":
+        _require(arrays, {"classes": (None,), "support_vectors": (None, None), "gamma": (), "C": ()})
+        c = len(arrays["classes"])
+        n_sv = len(arrays["support_vectors"])
+        n_pairs = c * (c - 1) // 2
+        if c < 2:
+            raise ValueError("an SVM needs at least 2 classes")
+        _require(arrays, {"dual_coef": (c - 1, n_sv), "intercept": (n_pairs,), "n_support": (c,),
+                          "prob_a": (n_pairs,), "prob_b": (n_pairs,)})
+        if int(np.sum(arrays["n_support"])) != n_sv or (np.asarray(arrays["n_support"]) < 0).any():
+            raise ValueError(f"array 'n_support' must be non-negative and sum to {n_sv} support vectors")
+        model = cls(C=float(arrays["C"]), gamma=float(arrays["gamma"]))
+        model.classes_ = np.asarray(arrays["classes"]).astype(str)
+        model.support_vectors_ = np.asarray(arrays["support_vectors"], dtype=np.float64)
+        model.dual_coef_ = np.asarray(arrays["dual_coef"], dtype=np.float64)
+        model.intercept_ = np.asarray(arrays["intercept"], dtype=np.float64)
+        model.n_support_ = np.asarray(arrays["n_support"]).astype(np.int64)
+        model.prob_a_ = np.asarray(arrays["prob_a"], dtype=np.float64)
+        model.prob_b_ = np.asarray(arrays["prob_b"], dtype=np.float64)
+        model.gamma_ = float(arrays["gamma"])
+        model.n_features_in_ = model.support_vectors_.shape[1]
+        model._prepare()
+        return model
+
+
+class SoftmaxNetClassifier(_Head):
+    """Two-layer classification net: Linear–ReLU–Linear–softmax (the *_NN models).
+
+    Trained with cross-entropy and Adam (torch, CPU); inference in numpy.
+    """
+
+    kind = "net"
+
+    def __init__(self, hidden: int = 64, epochs: int = 30, learning_rate: float = 1e-2,
+                 batch_size: int = 256, seed: int = 0):
+        self.hidden = hidden
+        self.epochs = epochs
+        self.learning_rate = learning_rate
+        self.batch_size = batch_size
+        self.seed = seed
+
+    def fit(self, X, y) -> "SoftmaxNetClassifier":
+        import torch
+        from torch import nn
+
+        X = check_features(X, np.asarray(X).shape[-1])
+        self.classes_, yi = _check_labels(y, len(X))
+        self.n_features_in_ = X.shape[1]
+        rng = np.random.default_rng(self.seed)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self.seed)
+            net = nn.Sequential(nn.Linear(X.shape[1], self.hidden), nn.ReLU(),
+                                nn.Linear(self.hidden, len(self.classes_)))
+            opt = torch.optim.Adam(net.parameters(), lr=self.learning_rate)
+            Xt = torch.from_numpy(X.astype(np.float32))
+            yt = torch.from_numpy(yi.astype(np.int64))
+            for _ in range(self.epochs):
+                order = torch.from_numpy(rng.permutation(len(X)))
+                for start in range(0, len(X), self.batch_size):
+                    idx = order[start:start + self.batch_size]
+                    loss = nn.functional.cross_entropy(net(Xt[idx]), yt[idx])
+                    opt.zero_grad()
+                    loss.backward()
+                    opt.step()
+        self.W1_ = net[0].weight.detach().numpy().T.astype(np.float64).copy()
+        self.b1_ = net[0].bias.detach().numpy().astype(np.float64).copy()
+        self.W2_ = net[2].weight.detach().numpy().T.astype(np.float64).copy()
+        self.b2_ = net[2].bias.detach().numpy().astype(np.float64).copy()
+        return self
+
+    def predict_proba(self, X) -> np.ndarray:
+        X = check_features(X, self.n_features_in_)
+        logits = np.maximum(X @ self.W1_ + self.b1_, 0.0) @ self.W2_ + self.b2_
+        logits -= logits.max(axis=1, keepdims=True)
+        e = np.exp(logits)
+        return e / e.sum(axis=1, keepdims=True)
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        return {"W1": self.W1_, "b1": self.b1_, "W2": self.W2_, "b2": self.b2_,
+                "classes": self.classes_.astype(str)}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict) -> "SoftmaxNetClassifier":
+        _require(arrays, {"classes": (None,), "W1": (None, None)})
+        c = len(arrays["classes"])
+        d, h = arrays["W1"].shape
+        _require(arrays, {"b1": (h,), "W2": (h, c), "b2": (c,)})
+        if c < 2:
+            raise ValueError("a classifier needs at least 2 classes")
+        model = cls(hidden=h)
+        model.classes_ = np.asarray(arrays["classes"]).astype(str)
+        for name in ("W1", "b1", "W2", "b2"):
+            setattr(model, name + "_", np.asarray(arrays[name], dtype=np.float64))
+        model.n_features_in_ = d
+        return model
+
+
+HEAD_TYPES = {cls.kind: cls for cls in (KNNClassifier, SVMClassifier, SoftmaxNetClassifier)}
+
+
+def make_head(kind: str, params: ClassifierParams = ClassifierParams(), seed: int = 0) -> _Head:
+    """An untrained head of ``kind`` ("knn", "svm", "net") configured from ``params``."""
+    if kind == "knn":
+        return KNNClassifier(params.knn_k)
+    if kind == "svm":
+        return SVMClassifier(params.svm_c, params.svm_gamma, seed)
+    if kind == "net":
+        return SoftmaxNetClassifier(params.classifier_hidden, params.classifier_epochs,
+                                    params.classifier_learning_rate, params.classifier_batch_size, seed)
+    raise ValueError(f"unknown classifier kind {kind!r}; expected one of {sorted(HEAD_TYPES)}")
+
+
+class ADRClassifier:
+    """One named model: optional embedding, then a classification head, on ADRs.
+
+    Args:
+        head: the classifier (KNN, SVM or softmax net).
+        embedding: a fitted :class:`EmbeddingModel`, or None for raw ADRs.
+        name: the model's name (e.g. ``"All_NN_SVM"``).
+    """
+
+    def __init__(self, head: _Head, embedding: EmbeddingModel | None = None, name: str = ""):
+        self.head = head
+        self.embedding = embedding
+        self.name = name
+
+    @property
+    def classes_(self) -> np.ndarray:
+        return self.head.classes_
+
+    def features(self, X) -> np.ndarray:
+        """What the head sees: the embedding of ``X`` or ``X`` itself (checked)."""
+        X = check_features(X, NUM_ADRS, "ADRs")
+        return X if self.embedding is None else self.embedding.transform(X)
+
+    def fit(self, X, y) -> "ADRClassifier":
+        self.head.fit(self.features(X), y)
+        return self
+
+    def predict_proba(self, X) -> np.ndarray:
+        """``(N, C)`` class probabilities, columns in :attr:`classes_` order."""
+        return self.head.predict_proba(self.features(X))
+
+    def predict(self, X) -> np.ndarray:
+        return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
+
+    def score(self, X, y) -> float:
+        """Per-frame accuracy."""
+        return float(np.mean(self.predict(X) == np.asarray(y).astype(str)))
