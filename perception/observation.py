@@ -8,7 +8,8 @@ project: the synthetic dataset generator and the simulator's camera both use
 it.
 
 Noise follows COCO's object keypoint similarity (OKS): a keypoint's error is
-Gaussian with a per-coordinate SD of ``noise_scale · 2σ_k · s``, where
+Gaussian with a per-coordinate SD of ``noise_scale · 2σ_k · s`` (combined
+with a small resolution floor ``pixel_noise``), where
 ``σ_k`` is the keypoint's COCO OKS sigma (annotators' spread) and ``s`` the
 person's scale — the square root of their silhouette area in pixels (see
 :func:`person_scale_px`). ``noise_scale = 1`` would make the estimator as
@@ -60,6 +61,9 @@ class ObservationModel:
     Attributes:
         noise_scale: keypoint noise SD per coordinate, in units of
             ``2σ_k · s`` (COCO OKS); 1 = COCO annotator spread.
+        pixel_noise: SD in pixels of an error independent of the person's
+            size (pixel quantisation, blur, the estimator's heatmap stride),
+            added in quadrature; it makes far-away people relatively noisier.
         fast_arm_rate: per arm and frame, chance the arm moved fast.
         fast_arm_displacement: ``(min, max)`` wrist displacement, in units of
             ``s``, uniformly drawn, in a random direction.
@@ -78,14 +82,15 @@ class ObservationModel:
         score_min: smallest score of a reported keypoint.
     """
 
-    noise_scale: float = 0.3
-    fast_arm_rate: float = 0.04
+    noise_scale: float = 0.1
+    pixel_noise: float = 1.5
+    fast_arm_rate: float = 0.03
     fast_arm_displacement: tuple[float, float] = (0.15, 0.5)
     fast_arm_elbow_fraction: float = 0.4
     swap_rate: float = 0.03
-    pair_swap_rate: float = 0.04
-    miss_rate: float = 0.02
-    garbage_rate: float = 0.02
+    pair_swap_rate: float = 0.03
+    miss_rate: float = 0.005
+    garbage_rate: float = 0.01
     score_max: float = 0.95
     score_tolerance: float = 2.0
     score_sd: float = 0.04
@@ -96,8 +101,9 @@ class ObservationModel:
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name} is {value} (expected a probability in [0, 1])")
-        if self.noise_scale < 0:
-            raise ValueError(f"noise_scale is {self.noise_scale} (expected >= 0)")
+        for name in ("noise_scale", "pixel_noise"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} is {getattr(self, name)} (expected >= 0)")
 
     def observe(self, pixels, person_scale_px, rng: np.random.Generator, *,
                 return_events: bool = False):
@@ -126,7 +132,8 @@ class ObservationModel:
         kappa = 2.0 * COCO_OKS_SIGMAS[None, :] * s[:, None]  # (N, 17) OKS scale per keypoint
         seen = np.isfinite(true).all(-1)
 
-        xy = true + rng.normal(size=true.shape) * (self.noise_scale * kappa)[..., None]
+        sd = np.hypot(self.noise_scale * kappa, self.pixel_noise)
+        xy = true + rng.normal(size=true.shape) * sd[..., None]
 
         # Fast arm motion: wrist thrown off, elbow partly.
         fast_arm = rng.random((n, 2)) < self.fast_arm_rate
