@@ -1,0 +1,295 @@
+"""Drawing what the robot saw and decided onto frames, and writing them out.
+
+- :func:`draw_skeleton` — COCO-17 keypoints and limbs.
+- :func:`draw_person` — a detection's box, skeleton and the pose filter's
+  verdict (kept, or rejected with the first rule that failed).
+- :func:`draw_drp` — the diver-relative position estimate.
+- :func:`draw_mission_overlay` — the mission's current state and identity;
+  the mission runtime calls it on its camera frames.
+- :class:`FrameAnnotator` — all of the above for one frame's detections,
+  running the pose filter and (optionally) a DRP estimator.
+- :class:`AnnotatedWriter` — a video file (``.mp4`` etc.) or a folder of PNGs.
+
+Colours are BGR. Every function draws in place and returns the image.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .errors import InputError
+from .keypoints import SKELETON
+from .pose.base import Frame, PersonDetection
+
+KEPT_COLOR = (60, 200, 60)
+REJECTED_COLOR = (40, 40, 230)
+BOX_ONLY_COLOR = (170, 170, 170)
+DRP_COLOR = (0, 215, 255)
+TEXT_COLOR = (255, 255, 255)
+PANEL_COLOR = (30, 30, 30)
+
+#: File suffixes written as video (others are folders of PNG frames).
+VIDEO_SUFFIXES = {".mp4": "mp4v", ".mov": "mp4v", ".m4v": "mp4v", ".mkv": "mp4v", ".avi": "MJPG"}
+
+_FONT = cv2.FONT_HERSHEY_SIMPLEX
+
+
+@dataclass(frozen=True)
+class PoseVerdict:
+    """What the pose filter said about one pose.
+
+    Attributes:
+        kept: the pose passed every rule.
+        failed_rule: the first rule (in the filter's order) it failed, or None.
+    """
+
+    kept: bool
+    failed_rule: str | None = None
+
+    @property
+    def label(self) -> str:
+        return "kept" if self.kept else f"rejected: {self.failed_rule}"
+
+
+def filter_verdicts(detections: Sequence[PersonDetection], pose_filter) -> list[PoseVerdict | None]:
+    """The filter's verdict on each detection (None for box-only detections).
+
+    Args:
+        detections: one frame's detections.
+        pose_filter: a :class:`perception.filtering.PoseFilter` (anything with
+            ``evaluate(kps)`` returning ``rules`` and a ``passed`` (N, R) array).
+    """
+    with_pose = [i for i, d in enumerate(detections) if d.keypoints is not None]
+    verdicts: list[PoseVerdict | None] = [None] * len(detections)
+    if not with_pose:
+        return verdicts
+    report = pose_filter.evaluate(np.stack([detections[i].keypoints for i in with_pose]))
+    failed = ~np.asarray(report.passed, dtype=bool)
+    first = failed.argmax(axis=1)
+    for row, i in enumerate(with_pose):
+        kept = not failed[row].any()
+        verdicts[i] = PoseVerdict(kept, None if kept else report.rules[int(first[row])])
+    return verdicts
+
+
+def _scale(image: np.ndarray) -> float:
+    """Font/line scale for the image size (1 at 720 lines)."""
+    return max(0.4, min(image.shape[0], image.shape[1] * 9 / 16) / 720.0)
+
+
+def _text(image: np.ndarray, text: str, origin: tuple[int, int], *, color=TEXT_COLOR,
+          background=PANEL_COLOR, scale: float | None = None) -> int:
+    """Text with a filled background box at ``origin`` (top-left); returns the line height."""
+    s = _scale(image) if scale is None else scale
+    font_scale, thickness = 0.6 * s, max(1, round(1.5 * s))
+    (w, h), baseline = cv2.getTextSize(text, _FONT, font_scale, thickness)
+    x, y = int(origin[0]), int(origin[1])
+    pad = max(2, round(4 * s))
+    height, width = image.shape[:2]
+    x = min(max(0, x), max(0, width - w - 2 * pad))
+    y = min(max(0, y), max(0, height - h - baseline - 2 * pad))
+    if background is not None:
+        cv2.rectangle(image, (x, y), (x + w + 2 * pad, y + h + baseline + 2 * pad), background, cv2.FILLED)
+    cv2.putText(image, text, (x + pad, y + pad + h), _FONT, font_scale, color, thickness, cv2.LINE_AA)
+    return h + baseline + 2 * pad
+
+
+def draw_skeleton(image: np.ndarray, keypoints: np.ndarray, color=KEPT_COLOR, *,
+                  min_score: float = 0.0, thickness: int | None = None) -> np.ndarray:
+    """Limbs and joints of one ``(17, 3)`` pose; missing keypoints are skipped."""
+    kps = np.asarray(keypoints, dtype=float)
+    seen = np.isfinite(kps[:, 0]) & np.isfinite(kps[:, 1]) & (kps[:, 2] > min_score)
+    t = thickness or max(1, round(2 * _scale(image)))
+    pts = np.where(seen[:, None], kps[:, :2], 0).round().astype(int)
+    for a, b in SKELETON:
+        if seen[a] and seen[b]:
+            cv2.line(image, tuple(pts[a]), tuple(pts[b]), color, t, cv2.LINE_AA)
+    for k in np.flatnonzero(seen):
+        cv2.circle(image, tuple(pts[k]), t + 2, color, cv2.FILLED, cv2.LINE_AA)
+        cv2.circle(image, tuple(pts[k]), t + 2, (0, 0, 0), 1, cv2.LINE_AA)
+    return image
+
+
+def draw_person(image: np.ndarray, detection: PersonDetection, verdict: PoseVerdict | None = None,
+                *, label: str | None = None) -> np.ndarray:
+    """Box, skeleton and verdict of one detection.
+
+    Green: kept by the filter; red: rejected (the first failed rule is
+    written); gray: no verdict (box only, or no filter run).
+    """
+    if verdict is None:
+        color = BOX_ONLY_COLOR
+    else:
+        color = KEPT_COLOR if verdict.kept else REJECTED_COLOR
+    x0, y0, x1, y1 = (int(round(v)) for v in detection.box)
+    cv2.rectangle(image, (x0, y0), (x1, y1), color, max(1, round(2 * _scale(image))))
+    if detection.keypoints is not None:
+        draw_skeleton(image, detection.keypoints, color)
+    text = label or (verdict.label if verdict is not None else
+                     ("box only" if detection.keypoints is None else f"score {detection.score:.2f}"))
+    _text(image, text, (x0, y0), color=TEXT_COLOR, background=color)
+    return image
+
+
+def draw_drp(image: np.ndarray, drp) -> np.ndarray:
+    """The DRP estimate: a marker on the tracked person and a line of figures.
+
+    Args:
+        drp: a :class:`perception.drp.DRP`, or None ("no diver").
+    """
+    height = image.shape[0]
+    s = _scale(image)
+    if drp is None:
+        _text(image, "DRP: no diver", (8, height), color=DRP_COLOR)
+        return image
+    if drp.detection is not None:
+        x0, y0, x1, y1 = drp.detection.box
+        centre = (int(round((x0 + x1) / 2)), int(round((y0 + y1) / 2)))
+        cv2.drawMarker(image, centre, DRP_COLOR, cv2.MARKER_CROSS, int(24 * s), max(1, round(2 * s)))
+    text = (f"DRP {drp.distance:.2f} m  bearing {np.degrees(drp.bearing):+.1f} deg  "
+            f"elevation {np.degrees(drp.elevation):+.1f} deg  ({drp.source}, track {drp.track}, "
+            f"age {drp.age:.2f} s)")
+    _text(image, text, (8, height), color=DRP_COLOR)
+    return image
+
+
+def draw_mission_overlay(image: np.ndarray, state: str | None, identity: str | None,
+                         confidence: float | None = None) -> np.ndarray:
+    """The mission's current state and identity decision, top-left.
+
+    Args:
+        image: BGR frame, drawn on in place.
+        state: the state machine's current state name (e.g. ``"APPROACH"``).
+        identity: the identified diver, or None while undecided / unknown.
+        confidence: the identification's confidence in [0, 1], if any.
+    """
+    y = 8
+    y += _text(image, f"state: {state if state is not None else '-'}", (8, y))
+    who = identity if identity is not None else "-"
+    if confidence is not None and np.isfinite(confidence):
+        who = f"{who} ({confidence:.2f})"
+    _text(image, f"identity: {who}", (8, y + 2))
+    return image
+
+
+class FrameAnnotator:
+    """Draws one frame's detections with the filter's verdicts and the DRP.
+
+    Args:
+        pose_filter: the pose filter to judge poses with (default:
+            :class:`perception.filtering.PoseFilter` with the paper's params);
+            False to draw without verdicts.
+        drp_estimator: a :class:`perception.drp.DRPEstimator` updated with
+            every frame (None: no DRP drawn).
+    """
+
+    def __init__(self, pose_filter=None, drp_estimator=None):
+        if pose_filter is None:
+            from .filtering import PoseFilter
+            pose_filter = PoseFilter()
+        self.pose_filter = pose_filter or None
+        self.drp_estimator = drp_estimator
+        self.last_verdicts: list[PoseVerdict | None] = []
+        self.last_drp = None
+
+    def annotate(self, frame: Frame, detections: Sequence[PersonDetection], *,
+                 verdicts: Sequence[PoseVerdict | None] | None = None, mission: tuple | None = None,
+                 out: np.ndarray | None = None) -> np.ndarray:
+        """A copy of ``frame.image`` with everything drawn.
+
+        Args:
+            frame: the frame (must carry pixels).
+            detections: its detections.
+            verdicts: precomputed filter verdicts (else the filter is run).
+            mission: optional ``(state, identity, confidence)`` to overlay.
+            out: optional buffer for the result (same shape as the image).
+        """
+        if frame.image is None:
+            raise ValueError("cannot annotate a frame without pixels")
+        if out is None or out.shape != frame.image.shape:
+            out = frame.image.copy()
+        else:
+            np.copyto(out, frame.image)
+        if verdicts is None:
+            verdicts = (filter_verdicts(detections, self.pose_filter) if self.pose_filter is not None
+                        else [None] * len(detections))
+        self.last_verdicts = list(verdicts)
+        for detection, verdict in zip(detections, verdicts):
+            draw_person(out, detection, verdict)
+        if self.drp_estimator is not None:
+            self.last_drp = self.drp_estimator.update(list(detections), frame.timestamp)
+            draw_drp(out, self.last_drp)
+        if mission is not None:
+            draw_mission_overlay(out, *mission)
+        _text(out, f"frame {frame.index}  t={frame.timestamp:.2f} s", (out.shape[1], 8), scale=_scale(out) * 0.8)
+        return out
+
+
+class AnnotatedWriter:
+    """Writes annotated frames to a video file or a folder of PNG frames.
+
+    ``out`` ending in ``.mp4``, ``.mov``, ``.m4v``, ``.mkv`` (MPEG-4 part 2,
+    ``mp4v``) or ``.avi`` (MJPG) is a video; anything else is a folder that
+    receives ``frame_000000.png`` … named by frame index. A video takes its
+    size from the first frame; later frames of another size are resized.
+
+    Args:
+        out: the video file or folder.
+        fps: the video's frame rate.
+
+    Raises:
+        InputError: the path is an existing file but not a video name, or the
+            video cannot be created.
+    """
+
+    def __init__(self, out: str | os.PathLike, fps: float = 30.0):
+        self.path = Path(out)
+        self.fps = float(fps) if fps and fps > 0 else 30.0
+        self.is_video = self.path.suffix.lower() in VIDEO_SUFFIXES
+        self.written = 0
+        self._writer = None
+        self._size: tuple[int, int] | None = None
+        if self.is_video:
+            if self.path.is_dir():
+                raise InputError("is a folder (expected a video file name to write)", str(self.path))
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        else:
+            if self.path.exists() and not self.path.is_dir():
+                raise InputError("is an existing file but not a video name (expected a folder for PNG frames "
+                                 f"or a name ending in {', '.join(VIDEO_SUFFIXES)})", str(self.path))
+            self.path.mkdir(parents=True, exist_ok=True)
+
+    def write(self, image: np.ndarray, index: int | None = None) -> None:
+        """Append one BGR frame (``index`` names the PNG; default: a counter)."""
+        if self.is_video:
+            if self._writer is None:
+                self._size = (image.shape[1], image.shape[0])
+                fourcc = cv2.VideoWriter_fourcc(*VIDEO_SUFFIXES[self.path.suffix.lower()])
+                self._writer = cv2.VideoWriter(str(self.path), fourcc, self.fps, self._size)
+                if not self._writer.isOpened():
+                    raise InputError("cannot create the video (OpenCV has no writer for it; try .mp4 or "
+                                     ".avi, or a folder for PNG frames)", str(self.path))
+            if (image.shape[1], image.shape[0]) != self._size:
+                image = cv2.resize(image, self._size, interpolation=cv2.INTER_AREA)
+            self._writer.write(image)
+        else:
+            number = self.written if index is None else index
+            cv2.imwrite(str(self.path / f"frame_{number:06d}.png"), image)
+        self.written += 1
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.release()
+            self._writer = None
+
+    def __enter__(self) -> "AnnotatedWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

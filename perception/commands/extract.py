@@ -1,0 +1,252 @@
+"""``diverid extract``: recordings → keypoint dataset rows.
+
+Runs a pose backend over a video, a folder of images or a camera, keeps the
+subject's pose in each frame (the largest person when several are found),
+judges it with the paper's pose filter and appends the kept poses to a
+keypoint dataset CSV (:mod:`perception.datasets`). The file's header is
+checked before anything is processed, so one file can collect many
+recordings safely; rows are appended in chunks, so an interrupted run keeps
+what it had done.
+
+Frame sources come from :mod:`drivers.camera` (imported inside ``run``: the
+command line is the one place where perception and drivers meet).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+NAME = "extract"
+HELP = "Run a pose backend over a video or image folder and append the poses to a keypoint dataset CSV."
+
+#: Rows are appended to the CSV every this many kept poses.
+WRITE_CHUNK = 200
+
+
+def add_source_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options shared by ``extract`` and ``annotate``: input, backend, colour."""
+    parser.add_argument("--input", required=True, metavar="VIDEO_OR_FOLDER",
+                        help="a video file, a folder of images, or camera:N for a camera device")
+    parser.add_argument("--backend", default="mediapipe", metavar="NAME",
+                        help="pose backend: mediapipe (default) or onnx")
+    parser.add_argument("--model", metavar="FILE.onnx", help="the ONNX pose model (onnx backend)")
+    parser.add_argument("--box", metavar="X0,Y0,X1,Y1",
+                        help="fixed person box in pixels for every frame (onnx backend; default: "
+                             "MediaPipe's person detector)")
+    parser.add_argument("--no-color-correction", action="store_true",
+                        help="do not white-balance frames (the default corrects the underwater colour cast)")
+    parser.add_argument("--clahe", action="store_true",
+                        help="also equalise contrast (CLAHE) after the white balance")
+    parser.add_argument("--fps", type=float, default=30.0,
+                        help="frame rate for image-folder timestamps and PNG-to-video output (default 30)")
+    parser.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_source_arguments(parser)
+    parser.add_argument("--subject", required=True, help="the person's label written in every row")
+    parser.add_argument("--role", required=True, choices=("diver", "swimmer"), help="diver or swimmer")
+    parser.add_argument("--session", required=True, help="recording session label (camera, day, distance …)")
+    parser.add_argument("--out", required=True, metavar="FILE.csv",
+                        help="keypoint dataset CSV; created, or appended to when it exists")
+    parser.add_argument("--annotate", metavar="OUT.mp4|DIR",
+                        help="also write annotated frames: a video file or a folder of PNGs")
+    parser.add_argument("--keep-rejected", action="store_true",
+                        help="write poses the pose filter rejects too (default: kept poses only)")
+
+
+def parse_box(text: str | None):
+    """``"x0,y0,x1,y1"`` → a tuple of floats (or None)."""
+    from perception.errors import InputError
+
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 4 or not (values[2] > values[0] and values[3] > values[1]):
+        raise InputError(f"is {text!r} (expected X0,Y0,X1,Y1 in pixels with X1 > X0 and Y1 > Y0)", "--box")
+    return values
+
+
+def open_source_from_args(args):
+    """The frame source ``--input`` names (InputError when it cannot be read)."""
+    from drivers.camera import ImageFolderSource, VideoFileSource, open_source, parse_device
+    from perception.errors import InputError
+
+    if args.max_frames is not None and args.max_frames < 1:
+        raise InputError(f"is {args.max_frames} (expected at least 1)", "--max-frames")
+    underwater = not args.no_color_correction
+    device = parse_device(args.input)
+    if device is not None:
+        return open_source({"type": "camera", "device": device, "underwater": underwater,
+                            "max_frames": args.max_frames})
+    path = Path(args.input)
+    if path.is_dir():
+        return ImageFolderSource(path, fps=args.fps, underwater=underwater, max_frames=args.max_frames)
+    return VideoFileSource(path, underwater=underwater, max_frames=args.max_frames)
+
+
+def make_backend_from_args(args, source):
+    """The pose backend ``--backend`` names, set up for ``source``."""
+    from drivers.camera import ImageFolderSource
+    from perception.errors import InputError
+    from perception.pose.color import ColorCorrection
+    from perception.pose.registry import backend_takes_images, make_backend
+
+    name = args.backend
+    if not backend_takes_images(name):
+        raise InputError(f"the {name!r} backend reads simulated frames, not pixels (expected mediapipe or onnx)",
+                         "--backend")
+    color = ColorCorrection(clahe=args.clahe) if source.underwater else False
+    options = {}
+    if name == "mediapipe":
+        # Unrelated images get the detector every time; video is tracked.
+        options["static_image_mode"] = isinstance(source, ImageFolderSource)
+    elif name == "onnx":
+        if not args.model:
+            raise InputError("the onnx backend needs --model FILE.onnx", "--model")
+        options["model"] = args.model
+        box = parse_box(args.box)
+        if box is not None:
+            options["box"] = box
+    if args.model and name != "onnx":
+        raise InputError(f"--model is for the onnx backend (got --backend {name})", "--model")
+    if args.box and name != "onnx":
+        raise InputError(f"--box is for the onnx backend (got --backend {name})", "--box")
+    return make_backend(name, color_correction=color, **options)
+
+
+def progress(source, args):
+    """A tqdm bar over the source's frames (hidden when stderr is not a terminal)."""
+    from tqdm import tqdm
+
+    total = len(source) if hasattr(source, "__len__") and len(source) else None
+    if total is not None and args.max_frames is not None:
+        total = min(total, args.max_frames)
+    return tqdm(source, total=total, unit="frame", desc=Path(str(source.name)).name,
+                disable=True if args.no_progress else None, file=sys.stderr)
+
+
+def largest(detections):
+    """The detection with the largest box among those with keypoints (or None)."""
+    with_pose = [d for d in detections if d.keypoints is not None]
+    if not with_pose:
+        return None
+    return max(with_pose, key=lambda d: (d.box[2] - d.box[0]) * (d.box[3] - d.box[1]))
+
+
+@dataclass
+class ExtractSummary:
+    """Counts of one extraction."""
+
+    frames_read: int = 0
+    frames_skipped: int = 0
+    skipped_items: list[str] = field(default_factory=list)
+    frames_with_person: int = 0
+    persons_found: int = 0
+    poses_kept: int = 0
+    rows_written: int = 0
+    rejections: dict[str, int] = field(default_factory=dict)
+
+    def lines(self) -> list[str]:
+        skipped = f"{self.frames_skipped} broken/unreadable skipped"
+        if self.skipped_items:
+            shown = ", ".join(self.skipped_items[:5]) + (" …" if len(self.skipped_items) > 5 else "")
+            skipped += f" ({shown})"
+        out = [f"frames read:      {self.frames_read} ({skipped})",
+               f"persons found:    {self.persons_found} in {self.frames_with_person} frames",
+               f"poses kept:       {self.poses_kept} of {self.frames_with_person} by the pose filter"]
+        if self.rejections:
+            top = sorted(self.rejections.items(), key=lambda kv: -kv[1])
+            out.append("  first failed rule: " + ", ".join(f"{rule} {n}" for rule, n in top))
+        return out
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from perception.annotate import AnnotatedWriter, FrameAnnotator, filter_verdicts
+    from perception.datasets import KeypointDataset, write_keypoint_csv
+    from perception.errors import InputError
+    from perception.filtering import PoseFilter
+
+    for name in ("subject", "session"):
+        if not str(getattr(args, name)).strip():
+            raise InputError("is empty (expected a label)", f"--{name}")
+    out = Path(args.out)
+    if out.is_dir():
+        raise InputError("is a folder (expected a CSV file name)", str(out))
+    if out.exists() and out.stat().st_size > 0:
+        # Check the header before hours of processing, not after.
+        write_keypoint_csv(out, KeypointDataset(np.zeros((0, 17, 3)), np.array([], str), np.array([], str),
+                                                np.array([], str), np.array([], int), np.array([], float),
+                                                np.array([], float)), append=True)
+    source = open_source_from_args(args)
+    backend = None
+    writer = None
+    summary = ExtractSummary()
+    pending: list[tuple[int, int, int, np.ndarray]] = []
+    pose_filter = PoseFilter()
+
+    def flush() -> None:
+        if not pending:
+            return
+        n = len(pending)
+        data = KeypointDataset(np.stack([p[3] for p in pending]), np.full(n, args.subject.strip()),
+                               np.full(n, args.role), np.full(n, args.session.strip()),
+                               np.array([p[0] for p in pending]), np.array([float(p[1]) for p in pending]),
+                               np.array([float(p[2]) for p in pending]), source=str(out))
+        write_keypoint_csv(out, data, append=True)
+        summary.rows_written += n
+        pending.clear()
+
+    try:
+        backend = make_backend_from_args(args, source)
+        annotator = None
+        if args.annotate:
+            writer = AnnotatedWriter(args.annotate, fps=source.fps)
+            annotator = FrameAnnotator(pose_filter=pose_filter, drp_estimator=None)
+        for frame in progress(source, args):
+            detections = backend.detect(frame)
+            summary.persons_found += sum(d.keypoints is not None for d in detections)
+            subject = largest(detections)
+            verdicts = filter_verdicts(detections, pose_filter)
+            if subject is not None:
+                summary.frames_with_person += 1
+                verdict = verdicts[detections.index(subject)]
+                if verdict.kept:
+                    summary.poses_kept += 1
+                else:
+                    summary.rejections[verdict.failed_rule] = summary.rejections.get(verdict.failed_rule, 0) + 1
+                if verdict.kept or args.keep_rejected:
+                    pending.append((frame.index, frame.width, frame.height, subject.keypoints))
+                    if len(pending) >= WRITE_CHUNK:
+                        flush()
+            if writer is not None:
+                writer.write(annotator.annotate(frame, detections, verdicts=verdicts), frame.index)
+    finally:
+        flush()
+        summary.frames_read = source.stats.read
+        summary.frames_skipped = source.stats.skipped
+        summary.skipped_items = list(source.stats.skipped_items)
+        source.close()
+        if backend is not None:
+            backend.close()
+        if writer is not None:
+            writer.close()
+    if summary.frames_read == 0:
+        raise InputError(f"no frame could be read ({summary.frames_skipped} broken/unreadable; expected a "
+                         "video or images OpenCV can decode)", str(source.name))
+    for line in summary.lines():
+        print(line)
+    print(f"wrote {summary.rows_written} rows to {out} (subject {args.subject.strip()}, role {args.role}, "
+          f"session {args.session.strip()})")
+    if writer is not None:
+        print(f"annotated frames: {writer.written} to {writer.path}")
+    return 0

@@ -1,0 +1,152 @@
+"""Underwater colour correction in front of every image pose backend.
+
+Water absorbs red light first, then green, and scatters ambient light into a
+blue-green haze. Pose networks trained on land photos can then miss a person
+entirely; balancing the colours brings them back (a gray-world white balance
+alone restores all 10 identification keypoints on a test photo where an
+uncorrected cast hides the person).
+
+The correction is a per-channel look-up table (cheap: one ``cv2.LUT`` pass
+over an already downscaled image) plus, optionally, CLAHE on the lightness
+channel of LAB for contrast lost to haze. :func:`underwater_cast` makes the
+synthetic cast the tests and the benchmark measure the correction on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+#: Balancing methods :class:`ColorCorrection` knows.
+METHODS = ("gray_world", "stretch", "none")
+
+
+@dataclass(frozen=True)
+class ColorCorrection:
+    """A white balance, optionally followed by CLAHE, for BGR uint8 images.
+
+    Attributes:
+        method: ``"gray_world"`` scales each channel so that its mean equals
+            the mean over channels (the scene is assumed gray on average);
+            ``"stretch"`` maps each channel's ``[low, high]`` percentiles onto
+            0–255, which removes an additive haze as well as the cast;
+            ``"none"`` leaves colours alone (useful with ``clahe`` only).
+        max_gain: largest factor a channel may be amplified by. Red can be
+            almost gone at depth; unbounded gains would turn sensor noise
+            into the image.
+        stretch_percentiles: the ``(low, high)`` percentiles of ``stretch``.
+        clahe: also equalise contrast with CLAHE on L of LAB.
+        clahe_clip_limit: CLAHE's contrast limit (OpenCV's ``clipLimit``).
+        clahe_tiles: CLAHE's tile grid is ``clahe_tiles x clahe_tiles``.
+        statistics_stride: channel statistics are taken on every n-th pixel
+            of every n-th row; the image is smooth enough for that to change
+            nothing and it keeps the cost per frame small.
+    """
+
+    method: str = "gray_world"
+    max_gain: float = 4.0
+    stretch_percentiles: tuple[float, float] = (1.0, 99.0)
+    clahe: bool = False
+    clahe_clip_limit: float = 2.0
+    clahe_tiles: int = 8
+    statistics_stride: int = 4
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"unknown colour-correction method {self.method!r}; expected one of {METHODS}")
+        if self.max_gain < 1.0:
+            raise ValueError(f"max_gain must be >= 1, got {self.max_gain}")
+        low, high = self.stretch_percentiles
+        if not 0.0 <= low < high <= 100.0:
+            raise ValueError(f"stretch_percentiles must satisfy 0 <= low < high <= 100, got {self.stretch_percentiles}")
+        if self.clahe_tiles < 1 or self.statistics_stride < 1:
+            raise ValueError("clahe_tiles and statistics_stride must be >= 1")
+
+    def lookup_table(self, image: np.ndarray) -> np.ndarray | None:
+        """The ``(256, 1, 3)`` uint8 per-channel table the balance applies, or None."""
+        if self.method == "none":
+            return None
+        s = self.statistics_stride
+        sample = image[::s, ::s].reshape(-1, 3)
+        levels = np.arange(256, dtype=np.float32)[:, None]
+        if self.method == "gray_world":
+            means = sample.mean(axis=0, dtype=np.float64)
+            gains = means.mean() / np.maximum(means, 1e-3)
+            gains = np.clip(gains, 1.0 / self.max_gain, self.max_gain)
+            table = levels * gains[None, :].astype(np.float32)
+        else:
+            low, high = np.percentile(sample, self.stretch_percentiles, axis=0)
+            span = np.maximum(high - low, 255.0 / self.max_gain)
+            table = (levels - low[None, :]) * (255.0 / span[None, :])
+        return np.clip(table + 0.5, 0, 255).astype(np.uint8).reshape(256, 1, 3)
+
+    def apply(self, image: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Correct a BGR uint8 ``(H, W, 3)`` image.
+
+        Args:
+            image: the input; not modified unless it is also ``out``.
+            out: optional preallocated result buffer of the same shape (lets a
+                video loop avoid an allocation per frame).
+        """
+        if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+            raise ValueError(f"expected a BGR uint8 (H, W, 3) image, got {image.dtype} {image.shape}")
+        table = self.lookup_table(image)
+        if table is None:
+            if out is None:
+                out = image.copy()
+            elif out is not image:
+                np.copyto(out, image)
+        else:
+            out = cv2.LUT(image, table, dst=out)
+        if self.clahe:
+            out = _clahe_lightness(out, self.clahe_clip_limit, self.clahe_tiles, out)
+        return out
+
+    __call__ = apply
+
+
+def _clahe_lightness(image: np.ndarray, clip_limit: float, tiles: int, out: np.ndarray) -> np.ndarray:
+    lab = cv2.cvtColor(image, cv2.COLOR_BGR2LAB)
+    clahe = cv2.createCLAHE(clipLimit=clip_limit, tileGridSize=(tiles, tiles))
+    lab[..., 0] = clahe.apply(np.ascontiguousarray(lab[..., 0]))
+    return cv2.cvtColor(lab, cv2.COLOR_LAB2BGR, dst=out)
+
+
+def resolve_color_correction(value) -> ColorCorrection | None:
+    """Normalise a backend's ``color_correction`` option.
+
+    ``True`` → the default :class:`ColorCorrection` (what underwater sources
+    get), ``False``/``None`` → no correction, a :class:`ColorCorrection` as
+    given, a dict → ``ColorCorrection(**value)`` (from a YAML config).
+    """
+    if value is True:
+        return ColorCorrection()
+    if value is False or value is None:
+        return None
+    if isinstance(value, ColorCorrection):
+        return value
+    if isinstance(value, dict):
+        return ColorCorrection(**value)
+    raise TypeError(f"color_correction must be a bool, a dict or a ColorCorrection, got {type(value).__name__}")
+
+
+def underwater_cast(image: np.ndarray, *, red: float = 0.15, green: float = 0.65, blue: float = 0.9,
+                    haze: float = 0.25, haze_bgr: tuple[float, float, float] = (170.0, 130.0, 20.0)) -> np.ndarray:
+    """A synthetic blue-green underwater look, for tests and benchmarks.
+
+    Each channel is attenuated (red most), then a blue-green veiling light is
+    mixed in: ``out = (1 - haze) * gain * image + haze * haze_bgr``.
+
+    Args:
+        image: BGR uint8 image.
+        red, green, blue: transmission of each channel in [0, 1].
+        haze: weight of the veiling light in [0, 1].
+        haze_bgr: colour of the veiling light, BGR.
+    """
+    gains = np.array([blue, green, red], dtype=np.float32) * (1.0 - haze)
+    offset = np.asarray(haze_bgr, dtype=np.float32) * haze
+    levels = np.arange(256, dtype=np.float32)[:, None]
+    table = np.clip(levels * gains[None, :] + offset[None, :] + 0.5, 0, 255).astype(np.uint8)
+    return cv2.LUT(image, table.reshape(256, 1, 3))
