@@ -1,0 +1,522 @@
+"""The vehicle over MAVLink, the way ArduSub expects a ground station to talk.
+
+:class:`MavlinkVehicle` implements :class:`drivers.vehicle.Vehicle` for an
+ArduSub vehicle (a BlueROV2-class ROV/AUV or :mod:`drivers.sim`):
+
+* it is a ground station: HEARTBEAT at ``heartbeat_hz`` as MAV_TYPE_GCS /
+  MAV_AUTOPILOT_INVALID from ``gcs_system_id`` (ArduSub only accepts
+  MANUAL_CONTROL and RC override from its configured GCS system id,
+  parameter MAV_GCS_SYSID / SYSID_MYGCS, 255 by default);
+* it locks onto the first vehicle heartbeat (or ``vehicle_system_id``),
+  arms/disarms with COMMAND_LONG MAV_CMD_COMPONENT_ARM_DISARM and changes
+  mode with MAV_CMD_DO_SET_MODE, confirming both from the vehicle's
+  heartbeat (MAV_MODE_FLAG_SAFETY_ARMED, ``custom_mode``), and asks for
+  telemetry rates with MAV_CMD_SET_MESSAGE_INTERVAL;
+* setpoints go out as MANUAL_CONTROL (ArduSub's joystick message, see
+  :func:`setpoint_to_manual_control`) streamed at ``control_rate_hz``, so
+  ArduSub's pilot-input failsafe (FS_PILOT_TIMEOUT, 3 s) never fires while
+  the mission runs;
+* a vehicle silent for ``link_timeout_s`` is a lost link: the driver
+  commands neutral at once and :meth:`MavlinkVehicle.update` raises
+  :class:`~drivers.vehicle.LinkLostError`.
+
+All timing comes from the injected clock. :meth:`update` never blocks; the
+blocking helpers (:meth:`connect`, :meth:`arm`, :meth:`disarm`,
+:meth:`set_mode`) wait by calling ``pump`` when one is given (the lock-step
+helper :class:`drivers.sim.lockstep.Lockstep` passes one that steps the
+simulator and the shared :class:`~drivers.clock.SimClock`), otherwise by
+``clock.sleep_until`` in short steps (real time). On a SimClock without a
+pump nothing answers, so the waits time out at once instead of hanging.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import select
+from collections.abc import Callable, Mapping
+
+from .clock import Clock
+from .vehicle import NEUTRAL, LinkLostError, Setpoint, Telemetry
+
+# MAVLink 2 framing: pymavlink picks the wire protocol from this variable
+# when a dialect is loaded, so set it before mavutil is imported.
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+#: ArduSub flight modes (``custom_mode`` numbers), from ArduSub/mode.h
+#: ``Mode::Number``.
+ARDUSUB_MODES: dict[str, int] = {
+    "STABILIZE": 0,
+    "ACRO": 1,
+    "ALT_HOLD": 2,
+    "AUTO": 3,
+    "GUIDED": 4,
+    "CIRCLE": 7,
+    "SURFACE": 9,
+    "POSHOLD": 16,
+    "MANUAL": 19,
+    "MOTOR_DETECT": 20,
+    "SURFTRAK": 21,
+}
+ARDUSUB_MODE_NAMES: dict[int, str] = {number: name for name, number in ARDUSUB_MODES.items()}
+
+#: Telemetry the driver asks for on connect (Hz; 0 or less disables a stream).
+DEFAULT_TELEMETRY_RATES_HZ: dict[str, float] = {
+    "ATTITUDE": 20.0,
+    "LOCAL_POSITION_NED": 20.0,
+    "VFR_HUD": 10.0,
+    "SYS_STATUS": 1.0,
+}
+
+MAV_COMP_ID_MISSIONPLANNER = 190
+_TIME_TOLERANCE_S = 1e-6  # float slack when comparing clock times on a grid
+_REAL_TIME_POLL_S = 0.01
+
+
+class CommandError(RuntimeError):
+    """The vehicle refused a command or did not confirm it in time."""
+
+
+def open_connection(url: str, *, source_system: int, source_component: int):
+    """Open a pymavlink connection speaking MAVLink 2 (ardupilotmega dialect).
+
+    Args:
+        url: a pymavlink connection string: ``udpin:HOST:PORT`` (listen),
+            ``udpout:HOST:PORT`` (send to), ``tcp:HOST:PORT``,
+            ``tcpin:HOST:PORT`` or a serial device such as ``/dev/ttyACM0``
+            (optionally ``,BAUD``; needs pyserial).
+        source_system: our MAVLink system id.
+        source_component: our MAVLink component id.
+
+    Raises:
+        ValueError: the connection string cannot be opened.
+    """
+    os.environ["MAVLINK20"] = "1"
+    device, baud = url, 115200
+    if "," in url and not url.startswith(("udp", "tcp")):
+        device, _, baud_text = url.partition(",")
+        try:
+            baud = int(baud_text)
+        except ValueError:
+            raise ValueError(f"MAVLink connection {url!r}: baud rate {baud_text!r} is not an integer") from None
+    try:
+        conn = mavutil.mavlink_connection(device, baud=baud, source_system=source_system,
+                                          source_component=source_component, dialect="ardupilotmega")
+    except ImportError as exc:
+        raise ValueError(f"MAVLink connection {url!r}: serial links need pyserial ({exc})") from None
+    except Exception as exc:  # pymavlink raises plain OSError/ValueError/SerialException
+        raise ValueError(
+            f"MAVLink connection {url!r} cannot be opened ({exc}); expected udpin:HOST:PORT, "
+            "udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or a serial device") from None
+    if conn.WIRE_PROTOCOL_VERSION != "2.0":  # guarded by MAVLINK20 above
+        raise RuntimeError("pymavlink did not load the MAVLink 2 dialect")
+    return conn
+
+
+def setpoint_to_manual_control(setpoint: Setpoint) -> tuple[int, int, int, int]:
+    """Map a normalised setpoint to MANUAL_CONTROL ``(x, y, z, r)``.
+
+    ArduSub reads ``x`` as forward, ``y`` as right (lateral), ``r`` as yaw
+    clockwise, each in [-1000, 1000], and ``z`` as throttle in [0, 1000]
+    with 500 neutral and up above 500 (ArduSub/joystick.cpp,
+    ``transform_manual_control_to_rc_override``).
+    """
+    sp = setpoint.clipped()
+    return (round(sp.surge * 1000), round(sp.sway * 1000),
+            round(500 + sp.heave * 500), round(sp.yaw * 1000))
+
+
+def _is_vehicle_heartbeat(msg) -> bool:
+    return (msg.type not in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER)
+            and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID)
+
+
+def _result_name(result: int) -> str:
+    entry = mavlink.enums["MAV_RESULT"].get(result)
+    return entry.name if entry is not None else f"MAV_RESULT {result}"
+
+
+class MavlinkVehicle:
+    """An ArduSub vehicle over MAVLink (see the module docstring).
+
+    Args:
+        url: pymavlink connection string, e.g. ``udpin:0.0.0.0:14550`` (a
+            BlueROV2's topside port) or ``udpout:192.168.2.2:14550``.
+        clock: the injected clock (real or simulated).
+        gcs_system_id: our system id; must equal the vehicle's MAV_GCS_SYSID.
+        gcs_component_id: our component id (190, MAV_COMP_ID_MISSIONPLANNER).
+        control_rate_hz: MANUAL_CONTROL stream rate.
+        link_timeout_s: vehicle silence (no heartbeat) that counts as a lost link.
+        heartbeat_hz: our GCS heartbeat rate.
+        telemetry_rates_hz: message name → rate requested on connect
+            (defaults to :data:`DEFAULT_TELEMETRY_RATES_HZ`).
+        vehicle_system_id: only talk to this system (default: the first
+            vehicle heard).
+        command_retry_s: resend interval of unconfirmed arm/mode commands.
+        pump: called to make progress while a blocking helper waits (see
+            the module docstring); may also be assigned later.
+        statustext_history: STATUSTEXT lines kept in the telemetry.
+    """
+
+    def __init__(self, url: str, *, clock: Clock, gcs_system_id: int = 255,
+                 gcs_component_id: int = MAV_COMP_ID_MISSIONPLANNER, control_rate_hz: float = 20.0,
+                 link_timeout_s: float = 3.0, heartbeat_hz: float = 1.0,
+                 telemetry_rates_hz: Mapping[str, float] | None = None,
+                 vehicle_system_id: int | None = None, command_retry_s: float = 1.0,
+                 pump: Callable[[], object] | None = None, statustext_history: int = 100):
+        for name, value in (("control_rate_hz", control_rate_hz), ("link_timeout_s", link_timeout_s),
+                            ("heartbeat_hz", heartbeat_hz), ("command_retry_s", command_retry_s)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"MavlinkVehicle {name} must be a positive number, got {value!r}")
+        if not 1 <= int(gcs_system_id) <= 255:
+            raise ValueError(f"MavlinkVehicle gcs_system_id must be in 1..255, got {gcs_system_id!r}")
+        rates = dict(DEFAULT_TELEMETRY_RATES_HZ if telemetry_rates_hz is None else telemetry_rates_hz)
+        self._rate_requests: list[tuple[int, float]] = []
+        for name, hz in rates.items():
+            msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}", None)
+            if msg_id is None:
+                raise ValueError(f"MavlinkVehicle telemetry_rates_hz: unknown MAVLink message {name!r}")
+            self._rate_requests.append((msg_id, float(hz)))
+
+        self.url = url
+        self.clock = clock
+        self.gcs_system_id = int(gcs_system_id)
+        self.gcs_component_id = int(gcs_component_id)
+        self.control_period_s = 1.0 / control_rate_hz
+        self.heartbeat_period_s = 1.0 / heartbeat_hz
+        self.link_timeout_s = float(link_timeout_s)
+        self.command_retry_s = float(command_retry_s)
+        self.vehicle_system_id = vehicle_system_id
+        self.pump = pump
+        self.statustext_history = int(statustext_history)
+
+        self._conn = open_connection(url, source_system=self.gcs_system_id,
+                                     source_component=self.gcs_component_id)
+        self._telemetry = Telemetry()
+        self.target_system: int | None = None
+        self.target_component: int | None = None
+        self.demand: Setpoint = NEUTRAL
+        """The setpoint currently streamed (neutral when idle or after link loss)."""
+        self.last_control_sent: tuple[int, int, int, int] | None = None
+        """MANUAL_CONTROL ``(x, y, z, r)`` last sent."""
+        self.last_control_sent_at = -math.inf
+        self._control_pending = False
+        self._setpoint_since_update = False
+        self._last_heartbeat_sent_at = -math.inf
+        self._vehicle_heartbeat_at: float | None = None
+        self._connected = False
+        self._link_lost = False
+        self._acks: dict[int, int] = {}
+        self.received_from: dict[int, int] = {}
+        """Packets read per source system id."""
+
+    # ------------------------------------------------------------------ state
+    @property
+    def telemetry(self) -> Telemetry:
+        return self._telemetry
+
+    @property
+    def connected(self) -> bool:
+        return self._connected
+
+    @property
+    def link_lost(self) -> bool:
+        return self._link_lost
+
+    @property
+    def local_port(self) -> int | None:
+        """The local UDP/TCP port of the connection (useful with ``udpin:…:0``)."""
+        sock = getattr(self._conn, "port", None)
+        try:
+            return sock.getsockname()[1]
+        except (AttributeError, OSError):
+            return None
+
+    @property
+    def packets_sent(self) -> int:
+        return self._conn.mav.total_packets_sent
+
+    @property
+    def packets_received(self) -> int:
+        return self._conn.mav.total_packets_received
+
+    @property
+    def fileno(self) -> int | None:
+        """File descriptor to wait on for incoming data (None if not selectable)."""
+        fd = getattr(self._conn, "fd", None)
+        return fd if isinstance(fd, int) and fd >= 0 else None
+
+    # --------------------------------------------------------------- protocol
+    def connect(self, timeout: float = 10.0) -> None:
+        """Wait for the vehicle's heartbeat, then request telemetry rates.
+
+        Raises:
+            LinkLostError: no vehicle heartbeat within ``timeout`` seconds.
+        """
+        deadline = self.clock.now() + timeout
+        while self._vehicle_heartbeat_at is None:
+            self.receive()
+            self._send_heartbeat_if_due(self.clock.now())
+            if self._vehicle_heartbeat_at is not None:
+                break
+            if self.clock.now() >= deadline:
+                raise LinkLostError(f"no vehicle heartbeat on {self.url} within {timeout:g} s")
+            self._wait(deadline)
+        self._connected = True
+        now = self.clock.now()
+        self._send_heartbeat(now)
+        self._request_rates()
+        self._send_control(now)
+
+    def arm(self, timeout: float = 5.0) -> None:
+        """Arm and wait until the heartbeat shows MAV_MODE_FLAG_SAFETY_ARMED.
+
+        Raises:
+            CommandError: refused (COMMAND_ACK) or not confirmed in time.
+            LinkLostError: the vehicle went silent meanwhile.
+        """
+        self._set_armed(True, timeout)
+
+    def disarm(self, timeout: float = 5.0) -> None:
+        """Disarm and wait until the heartbeat shows it (see :meth:`arm`)."""
+        self._set_armed(False, timeout)
+
+    def set_mode(self, name: str, timeout: float = 5.0) -> None:
+        """Change flight mode by ArduSub name and wait for ``custom_mode`` to show it.
+
+        Raises:
+            ValueError: ``name`` is not an ArduSub mode (:data:`ARDUSUB_MODES`).
+            CommandError: refused or not confirmed in time.
+            LinkLostError: the vehicle went silent meanwhile.
+        """
+        key = str(name).strip().upper()
+        if key not in ARDUSUB_MODES:
+            raise ValueError(f"unknown ArduSub mode {name!r}; expected one of {', '.join(ARDUSUB_MODES)}")
+        number = ARDUSUB_MODES[key]
+        self._require_connected()
+        if self._telemetry.mode == key:
+            return
+
+        def send() -> None:
+            self._conn.mav.command_long_send(
+                self.target_system, self.target_component, mavlink.MAV_CMD_DO_SET_MODE, 0,
+                mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number, 0, 0, 0, 0, 0)
+
+        self._command_until(send, mavlink.MAV_CMD_DO_SET_MODE, lambda: self._telemetry.mode == key,
+                            timeout, f"mode {key}")
+
+    def send_setpoint(self, setpoint: Setpoint) -> None:
+        """Set the streamed demand; sent at once unless that would exceed the control rate.
+
+        While the link is lost the demand stays neutral.
+        """
+        self.demand = NEUTRAL if self._link_lost else setpoint.clipped()
+        self._setpoint_since_update = True
+        if self.target_system is None:
+            return
+        now = self.clock.now()
+        if now - self.last_control_sent_at >= self.control_period_s - _TIME_TOLERANCE_S:
+            self._send_control(now)
+        else:
+            self._control_pending = True
+
+    def neutral(self) -> None:
+        """Command zero thrust now (and keep streaming it)."""
+        self.demand = NEUTRAL
+        if self.target_system is not None:
+            self._send_control(self.clock.now())
+
+    def update(self) -> Telemetry:
+        """Process all pending messages and keep the streams alive; never blocks.
+
+        The MANUAL_CONTROL stream is filled in here only when no setpoint was
+        given since the previous call, so a mission that calls
+        :meth:`send_setpoint` every tick sets the stream itself.
+
+        Raises:
+            LinkLostError: connected, and no vehicle heartbeat for ``link_timeout_s``
+                (raised on every call until the vehicle is heard again; neutral
+                is commanded the moment the loss is seen).
+        """
+        self.receive()
+        now = self.clock.now()
+        if self._connected and not self._link_lost and now - self._vehicle_heartbeat_at > self.link_timeout_s:
+            self._link_lost = True
+            self.demand = NEUTRAL
+            self._send_control(now)
+        self._send_heartbeat_if_due(now)
+        if self.target_system is not None:
+            since = now - self.last_control_sent_at
+            if self._control_pending and since >= self.control_period_s - _TIME_TOLERANCE_S:
+                self._send_control(now)
+            elif not self._setpoint_since_update and since >= self.control_period_s - _TIME_TOLERANCE_S:
+                self._send_control(now)
+        self._setpoint_since_update = False
+        if self._link_lost:
+            age = now - self._vehicle_heartbeat_at
+            raise LinkLostError(f"no heartbeat from vehicle {self.target_system} for {age:.1f} s "
+                                f"(link timeout {self.link_timeout_s:g} s); neutral commanded")
+        return self._telemetry
+
+    def receive(self) -> int:
+        """Read and handle every message already received; returns how many."""
+        count = 0
+        conn = self._conn
+        fd = self.fileno
+        while True:
+            msg = conn.recv_msg()
+            if msg is None:
+                if fd is None or not select.select([fd], [], [], 0)[0]:
+                    break
+                continue
+            if msg.get_type() == "BAD_DATA":
+                continue
+            count += 1
+            src = msg.get_srcSystem()
+            self.received_from[src] = self.received_from.get(src, 0) + 1
+            self._handle(msg, src)
+        return count
+
+    def close(self) -> None:
+        """Command neutral (if the vehicle is reachable) and close the connection."""
+        try:
+            if self.target_system is not None and not self._link_lost:
+                self.neutral()
+        finally:
+            self._conn.close()
+
+    def __enter__(self) -> "MavlinkVehicle":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ---------------------------------------------------------------- helpers
+    def _require_connected(self) -> None:
+        if not self._connected:
+            raise CommandError("not connected: call connect() first")
+
+    def _wait(self, deadline: float) -> None:
+        if self.pump is not None:
+            self.pump()
+        else:
+            now = self.clock.now()
+            self.clock.sleep_until(min(deadline, now + _REAL_TIME_POLL_S))
+
+    def _set_armed(self, armed: bool, timeout: float) -> None:
+        self._require_connected()
+        if self._telemetry.armed == armed:
+            return
+
+        def send() -> None:
+            self._conn.mav.command_long_send(
+                self.target_system, self.target_component, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                1 if armed else 0, 0, 0, 0, 0, 0, 0)
+
+        self._command_until(send, mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+                            lambda: self._telemetry.armed == armed, timeout,
+                            "arming" if armed else "disarming")
+
+    def _command_until(self, send: Callable[[], None], command: int, confirmed: Callable[[], bool],
+                       timeout: float, what: str) -> None:
+        start = self.clock.now()
+        deadline = start + timeout
+        self._acks.pop(command, None)
+        send()
+        last_sent = start
+        while True:
+            self.update()
+            if confirmed():
+                return
+            result = self._acks.get(command)
+            if result is not None and result not in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
+                recent = self._telemetry.statustext[-1:] if self._telemetry.statustext else []
+                detail = f" ({recent[0]})" if recent else ""
+                raise CommandError(f"vehicle refused {what}: {_result_name(result)}{detail}")
+            now = self.clock.now()
+            if now >= deadline:
+                raise CommandError(f"vehicle did not confirm {what} within {timeout:g} s")
+            if now - last_sent >= self.command_retry_s - _TIME_TOLERANCE_S:
+                self._acks.pop(command, None)
+                send()
+                last_sent = now
+            self._wait(deadline)
+
+    def _request_rates(self) -> None:
+        for msg_id, hz in self._rate_requests:
+            interval_us = 1e6 / hz if hz > 0 else -1
+            self._conn.mav.command_long_send(
+                self.target_system, self.target_component, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                msg_id, interval_us, 0, 0, 0, 0, 0)
+
+    def _can_send(self) -> bool:
+        # A listening UDP socket has nobody to send to until a packet arrives.
+        return not (getattr(self._conn, "udp_server", False) and not self._conn.clients)
+
+    def _send_heartbeat_if_due(self, now: float) -> None:
+        if now - self._last_heartbeat_sent_at >= self.heartbeat_period_s - _TIME_TOLERANCE_S:
+            self._send_heartbeat(now)
+
+    def _send_heartbeat(self, now: float) -> None:
+        if not self._can_send():
+            return
+        self._conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                      mavlink.MAV_STATE_ACTIVE)
+        self._last_heartbeat_sent_at = now
+
+    def _send_control(self, now: float) -> None:
+        if not self._can_send() or self.target_system is None:
+            return
+        x, y, z, r = setpoint_to_manual_control(self.demand)
+        self._conn.mav.manual_control_send(self.target_system, x, y, z, r, 0)
+        self.last_control_sent = (x, y, z, r)
+        self.last_control_sent_at = now
+        self._control_pending = False
+
+    def _handle(self, msg, src: int) -> None:
+        mtype = msg.get_type()
+        now = self.clock.now()
+        if mtype == "HEARTBEAT":
+            self._on_heartbeat(msg, src, msg.get_srcComponent(), now)
+            return
+        if src != self.target_system:
+            return  # other systems on the link, or a vehicle not yet heard
+        t = self._telemetry
+        if mtype == "ATTITUDE":
+            t.roll, t.pitch, t.yaw = msg.roll, msg.pitch, msg.yaw
+            t.updated["roll"] = t.updated["pitch"] = t.updated["yaw"] = now
+        elif mtype == "LOCAL_POSITION_NED":
+            t.position = (msg.x, msg.y, msg.z)
+            t.velocity = (msg.vx, msg.vy, msg.vz)
+            t.updated["position"] = t.updated["velocity"] = now
+        elif mtype == "VFR_HUD":
+            t.depth = -msg.alt  # ArduSub reports depth as negative altitude
+            t.updated["depth"] = now
+        elif mtype == "GLOBAL_POSITION_INT":
+            t.depth = -msg.relative_alt / 1000.0
+            t.updated["depth"] = now
+        elif mtype == "STATUSTEXT":
+            t.statustext.append(msg.text)
+            del t.statustext[:-self.statustext_history]
+            t.updated["statustext"] = now
+        elif mtype == "COMMAND_ACK":
+            self._acks[msg.command] = msg.result
+
+    def _on_heartbeat(self, msg, src: int, comp: int, now: float) -> None:
+        if src == self.gcs_system_id or not _is_vehicle_heartbeat(msg):
+            return
+        if self.target_system is None:
+            if self.vehicle_system_id is not None and src != self.vehicle_system_id:
+                return
+            self.target_system, self.target_component = src, comp
+        if (src, comp) != (self.target_system, self.target_component):
+            return
+        self._vehicle_heartbeat_at = now
+        self._link_lost = False
+        t = self._telemetry
+        t.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        if msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            t.mode = ARDUSUB_MODE_NAMES.get(msg.custom_mode, f"MODE({msg.custom_mode})")
+        t.updated["heartbeat"] = t.updated["armed"] = t.updated["mode"] = now

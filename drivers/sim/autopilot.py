@@ -1,0 +1,763 @@
+"""A simulated ArduSub autopilot speaking MAVLink over UDP.
+
+Our own autopilot, ArduSub-compatible enough that :class:`drivers.mavlink.
+MavlinkVehicle` (or MAVProxy / QGroundControl) cannot tell: pymavlink does
+the MAVLink 2 encoding, this module does what ArduSub does with it.
+
+What it emulates (ArduSub source files in brackets):
+
+* HEARTBEAT at 1 Hz as MAV_TYPE_SUBMARINE / MAV_AUTOPILOT_ARDUPILOTMEGA,
+  ``custom_mode`` = ArduSub mode number, ``base_mode`` with
+  CUSTOM_MODE_ENABLED | MANUAL_INPUT_ENABLED | STABILIZE_ENABLED
+  (+ GUIDED_ENABLED in POSHOLD, + SAFETY_ARMED when armed), system status
+  CRITICAL while a failsafe is active [GCS_MAVLink_Sub.cpp].
+* COMMAND_LONG: arm/disarm, MAV_CMD_DO_SET_MODE, SET/GET_MESSAGE_INTERVAL,
+  REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES, each with a COMMAND_ACK;
+  SET_MODE (acked with command id 11, as ArduPilot does); REQUEST_DATA_STREAM;
+  PARAM_REQUEST_LIST / _READ / PARAM_SET for the ArduSub parameters of
+  :class:`AutopilotParams`; MISSION_REQUEST_LIST (no mission: count 0).
+* MANUAL_CONTROL and RC_CHANNELS_OVERRIDE only from the GCS system id and
+  only when addressed to us; MANUAL_CONTROL is turned into channels the
+  way joystick.cpp does it (x forward, y lateral, r yaw: ±1000 scaled by the
+  pilot gain JS_GAIN_DEFAULT onto ±400 µs; z throttle 0..1000, 500 neutral,
+  scaled by 0.8 × gain × JS_THR_GAIN); RC override takes channels 3 (throttle),
+  4 (yaw), 5 (forward), 6 (lateral) directly in µs.
+* Modes: MANUAL (thrust = sticks), STABILIZE (heading hold, yaw stick =
+  yaw rate), ACRO (yaw-rate control, no heading hold), ALT_HOLD (STABILIZE +
+  depth hold while the throttle is inside THR_DZ, climb rate outside it),
+  POSHOLD (ALT_HOLD + horizontal position hold while the sticks are
+  centred), SURFACE (climb to the surface, pilot keeps horizontal control).
+  AUTO, GUIDED, CIRCLE, MOTOR_DETECT and SURFTRAK need a mission, guided
+  targets, motor detection or a rangefinder that this simulated vehicle does
+  not carry, so it refuses them with MAV_RESULT_FAILED, as ArduSub refuses a
+  mode whose requirements are not met.
+* Failsafes [failsafe.cpp, Parameters.cpp defaults]: pilot input —
+  FS_PILOT_INPUT = 2 (disarm), FS_PILOT_TIMEOUT = 3 s: no MANUAL_CONTROL /
+  RC override for that long while armed → "Lost manual control", neutral
+  controls, then the action (ArduSub skips this check in SITL; we keep it).
+  GCS — FS_GCS_ENABLE = 2 (disarm), FS_GCS_TIMEOUT = 5 s (FS_GCS_TIMEOUT_S):
+  no heartbeat from the GCS system id for that long, after one was seen,
+  while armed → "MYGCS: <id>, heartbeat lost", neutral, then the action.
+* Telemetry at the requested rates: ATTITUDE, LOCAL_POSITION_NED, VFR_HUD
+  (``alt`` = -depth), SYS_STATUS, GLOBAL_POSITION_INT; STATUSTEXT on events.
+
+It runs two ways from the same code: :meth:`SimulatedAutopilot.step` in
+lock-step with a :class:`~drivers.clock.SimClock` (see
+:mod:`drivers.sim.lockstep`), or :meth:`SimulatedAutopilot.run_realtime`
+(``diverid sim``), which by default sends to ``udpout:127.0.0.1:14550`` like
+a BlueROV2 to its topside computer. The true state for the simulated world
+and camera is :attr:`SimulatedAutopilot.state`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import select
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from simple_pid import PID
+
+from ..clock import Clock, SimClock
+from ..mavlink import ARDUSUB_MODE_NAMES, ARDUSUB_MODES, mavlink, open_connection
+from .dynamics import DynamicsParams, VehicleDynamics, VehicleState, Wrench, ZERO_WRENCH, wrap_angle
+
+FS_PILOT_INPUT_DISABLED, FS_PILOT_INPUT_WARN_ONLY, FS_PILOT_INPUT_DISARM = 0, 1, 2
+FS_GCS_DISABLED, FS_GCS_WARN_ONLY, FS_GCS_DISARM, FS_GCS_HOLD, FS_GCS_SURFACE = 0, 1, 2, 3, 4
+
+#: Modes this simulated vehicle can fly (see the module docstring).
+FLYABLE_MODES = ("MANUAL", "STABILIZE", "ACRO", "ALT_HOLD", "POSHOLD", "SURFACE")
+_MODE_PREREQUISITE = {
+    "AUTO": "a stored mission",
+    "GUIDED": "guided position targets",
+    "CIRCLE": "waypoint navigation",
+    "MOTOR_DETECT": "motor detection",
+    "SURFTRAK": "a rangefinder",
+}
+_DEPTH_HOLD_MODES = ("ALT_HOLD", "POSHOLD")
+_HEADING_HOLD_MODES = ("STABILIZE", "ALT_HOLD", "POSHOLD", "SURFACE")
+
+#: Streams the autopilot can send, with their rate before any request (Hz).
+#: ArduSub's own defaults depend on the SRx_ parameters of each port; these
+#: modest rates let a ground station show something before it asks.
+DEFAULT_STREAM_RATES_HZ: dict[str, float] = {
+    "SYS_STATUS": 1.0,
+    "ATTITUDE": 4.0,
+    "VFR_HUD": 4.0,
+    "GLOBAL_POSITION_INT": 4.0,
+    "LOCAL_POSITION_NED": 4.0,
+}
+# REQUEST_DATA_STREAM groups, as ArduPilot maps them [GCS_Common.cpp].
+_DATA_STREAMS = {
+    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS",),
+    mavlink.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
+    mavlink.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE",),
+    mavlink.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
+}
+_EARTH_RADIUS_M = 6378137.0
+_UINT16_MAX = 65535
+_INT16_MAX = 32767
+
+
+@dataclass
+class AutopilotParams:
+    """ArduSub parameters (defaults = ArduSub's) and the simulator's controller gains.
+
+    The first block mirrors ArduSub parameters of the same name (exposed over
+    PARAM_* messages, see :data:`PARAMETERS`); the second block is this
+    simulator's own depth/heading/position controllers.
+    """
+
+    fs_pilot_input: int = FS_PILOT_INPUT_DISARM  #: FS_PILOT_INPUT
+    fs_pilot_timeout_s: float = 3.0  #: FS_PILOT_TIMEOUT
+    fs_gcs_enable: int = FS_GCS_DISARM  #: FS_GCS_ENABLE
+    fs_gcs_timeout_s: float = 5.0  #: FS_GCS_TIMEOUT (FS_GCS_TIMEOUT_S)
+    js_gain: float = 0.5  #: JS_GAIN_DEFAULT, pilot gain on MANUAL_CONTROL
+    js_thr_gain: float = 1.0  #: JS_THR_GAIN
+    thr_dz_us: float = 100.0  #: THR_DZ, throttle deadzone around 1500 µs
+    pilot_speed_up_mps: float = 1.0  #: PILOT_SPEED_UP (ArduSub board default 100 cm/s)
+    pilot_speed_dn_mps: float = 1.0  #: PILOT_SPEED_DN (0 in ArduSub means "same as up")
+    acro_yaw_p: float = 3.375  #: ACRO_YAW_P: full yaw stick = ACRO_YAW_P × 45 °/s
+    surface_depth_m: float = 0.10  #: SURFACE_DEPTH (-10 cm)
+
+    heading_p: float = 2.0
+    """Heading error (rad) → yaw-rate target (rad/s)."""
+    yaw_rate_pid: tuple[float, float, float] = (0.8, 2.0, 0.0)
+    """Yaw-rate error (rad/s) → normalised yaw torque."""
+    yaw_hold_delay_s: float = 0.25
+    """Yaw stick released → heading captured this much later (ArduSub: 250 ms)."""
+    depth_p: float = 1.0
+    """Depth error (m) → climb-rate target (m/s)."""
+    climb_rate_pid: tuple[float, float, float] = (1.5, 1.0, 0.0)
+    """Climb-rate error (m/s) → normalised heave thrust."""
+    position_p: float = 0.6
+    """POSHOLD: position error (m) → normalised horizontal thrust."""
+    position_d: float = 1.2
+    """POSHOLD: velocity (m/s) → normalised horizontal thrust (damping)."""
+    stick_deadzone: float = 0.02
+    """Normalised channel magnitude below which a stick counts as centred."""
+    battery_capacity_ah: float = 18.0  #: Blue Robotics 18 Ah Li-ion pack
+    battery_idle_current_a: float = 0.6
+    battery_full_thrust_current_a: float = 20.0
+
+
+# name → (AutopilotParams field, MAVLink param type, scale from field units to param units)
+PARAMETERS: dict[str, tuple[str, int, float]] = {
+    "FS_PILOT_INPUT": ("fs_pilot_input", mavlink.MAV_PARAM_TYPE_INT8, 1.0),
+    "FS_PILOT_TIMEOUT": ("fs_pilot_timeout_s", mavlink.MAV_PARAM_TYPE_REAL32, 1.0),
+    "FS_GCS_ENABLE": ("fs_gcs_enable", mavlink.MAV_PARAM_TYPE_INT8, 1.0),
+    "FS_GCS_TIMEOUT": ("fs_gcs_timeout_s", mavlink.MAV_PARAM_TYPE_REAL32, 1.0),
+    "JS_GAIN_DEFAULT": ("js_gain", mavlink.MAV_PARAM_TYPE_REAL32, 1.0),
+    "JS_THR_GAIN": ("js_thr_gain", mavlink.MAV_PARAM_TYPE_REAL32, 1.0),
+    "THR_DZ": ("thr_dz_us", mavlink.MAV_PARAM_TYPE_INT16, 1.0),
+    "PILOT_SPEED_UP": ("pilot_speed_up_mps", mavlink.MAV_PARAM_TYPE_INT16, 100.0),
+    "PILOT_SPEED_DN": ("pilot_speed_dn_mps", mavlink.MAV_PARAM_TYPE_INT16, 100.0),
+    "ACRO_YAW_P": ("acro_yaw_p", mavlink.MAV_PARAM_TYPE_REAL32, 1.0),
+    "SURFACE_DEPTH": ("surface_depth_m", mavlink.MAV_PARAM_TYPE_INT16, -100.0),
+}
+_INTEGER_PARAM_TYPES = (mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_INT16)
+
+
+@dataclass(frozen=True)
+class PilotInput:
+    """Pilot channels as normalised PWM offsets, (µs - 1500) / 400, in [-1, 1]."""
+
+    forward: float = 0.0
+    lateral: float = 0.0
+    throttle: float = 0.0
+    yaw: float = 0.0
+
+
+NEUTRAL_INPUT = PilotInput()
+
+
+def _clip(value: float, limit: float = 1.0) -> float:
+    return max(-limit, min(limit, value))
+
+
+def manual_control_to_pilot(x: int, y: int, z: int, r: int, gain: float, throttle_gain: float) -> PilotInput:
+    """ArduSub's MANUAL_CONTROL → channel mapping (joystick.cpp), normalised.
+
+    ``INT16_MAX`` on an axis means "not used" in MAVLink and is read as centred.
+    """
+    used = lambda value, centre: centre if value == _INT16_MAX else value
+    x, y, r, z = used(x, 0), used(y, 0), used(r, 0), used(z, 500)
+    return PilotInput(forward=_clip(x / 1000.0 * gain), lateral=_clip(y / 1000.0 * gain),
+                      throttle=_clip((z - 500) / 500.0 * gain * throttle_gain), yaw=_clip(r / 1000.0 * gain))
+
+
+def _pwm_channel(raw: int, previous: float) -> float:
+    if raw == _UINT16_MAX:
+        return previous  # "ignore this field"
+    if raw == 0:
+        return 0.0  # "release": back to neutral
+    return _clip((raw - 1500) / 400.0)
+
+
+class SimulatedAutopilot:
+    """A BlueROV2 running ArduSub, simulated (see the module docstring).
+
+    Args:
+        url: pymavlink connection string; ``udpout:HOST:PORT`` sends to a
+            ground station listening there (a BlueROV2's default).
+        clock: the injected clock; a :class:`~drivers.clock.SimClock` for
+            :meth:`step` in lock-step, a real clock for :meth:`run_realtime`.
+        system_id: our MAVLink system id (ArduSub SYSID_THISMAV, 1).
+        component_id: our component id (1, the autopilot).
+        gcs_system_id: the only system whose pilot input is accepted
+            (ArduSub MAV_GCS_SYSID / SYSID_MYGCS, 255).
+        params: ArduSub parameters and controller gains.
+        dynamics: physical parameters of the vehicle.
+        initial_state: where the vehicle starts (at rest at the origin,
+            at the surface, heading north by default).
+        rate_hz: loop rate of :meth:`run_realtime`.
+        home: (latitude, longitude) in degrees of the local origin, for
+            GLOBAL_POSITION_INT.
+        on_event: called with one human-readable line on arming, mode
+            changes, failsafes and GCS contact.
+    """
+
+    def __init__(self, url: str = "udpout:127.0.0.1:14550", *, clock: Clock, system_id: int = 1,
+                 component_id: int = 1, gcs_system_id: int = 255, params: AutopilotParams | None = None,
+                 dynamics: DynamicsParams | None = None, initial_state: VehicleState | None = None,
+                 rate_hz: float = 100.0, home: tuple[float, float] = (44.9727, -93.2354),
+                 on_event: Callable[[str], object] | None = None):
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"SimulatedAutopilot rate_hz must be a positive number, got {rate_hz!r}")
+        self.url = url
+        self.clock = clock
+        self.system_id = int(system_id)
+        self.component_id = int(component_id)
+        self.gcs_system_id = int(gcs_system_id)
+        self.params = dataclasses.replace(params) if params is not None else AutopilotParams()
+        self.rate_hz = float(rate_hz)
+        self.home = (float(home[0]), float(home[1]))
+        self.on_event = on_event
+        self.transmit_enabled = True
+        """False simulates a cut downlink: nothing is sent."""
+        self.receive_enabled = True
+        """False simulates a cut uplink: everything received is dropped."""
+
+        self._conn = open_connection(url, source_system=self.system_id, source_component=self.component_id)
+        self._mav = self._conn.mav
+        self.dynamics = VehicleDynamics(dynamics, initial_state)
+        self.received_from: dict[int, int] = {}
+        """Packets read per source system id (dropped ones included)."""
+
+        self.armed = False
+        self.mode = "MANUAL"  # ArduSub always boots in MANUAL
+        self.pilot = NEUTRAL_INPUT
+        self.thrust_demand: Wrench = ZERO_WRENCH
+        """Normalised demand handed to the thrusters at the last step."""
+        self.last_pilot_input_at: float | None = None
+        """Clock time of the last accepted MANUAL_CONTROL / RC override."""
+        self.last_step_at: float | None = None
+        self.failsafe_pilot_input = False
+        self.failsafe_gcs = False
+        self.gcs_heartbeat_at: float | None = None
+
+        now = clock.now()
+        self._boot_time = now
+        self._armed_at = now
+        self._last_gcs_warning_at = -math.inf
+        self._next_heartbeat = now
+        self._streams: dict[str, tuple[float | None, float]] = {}
+        for name, hz in DEFAULT_STREAM_RATES_HZ.items():
+            self._set_stream(name, 1.0 / hz, now)
+        self._battery_used_ah = 0.0
+        self._battery_current_a = self.params.battery_idle_current_a
+
+        kp, ki, kd = self.params.yaw_rate_pid
+        self._yaw_rate_pid = PID(kp, ki, kd, output_limits=(-1.0, 1.0))
+        kp, ki, kd = self.params.climb_rate_pid
+        self._climb_pid = PID(kp, ki, kd, output_limits=(-1.0, 1.0))
+        self._target_heading: float | None = None
+        self._yaw_released_at: float | None = None
+        self._target_depth: float | None = None
+        self._target_position: tuple[float, float] | None = None
+        self._reset_controllers()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def state(self) -> VehicleState:
+        """The true vehicle state (live object; NED metres, yaw rad from north)."""
+        return self.dynamics.state
+
+    @property
+    def packets_sent(self) -> int:
+        return self._mav.total_packets_sent
+
+    @property
+    def fileno(self) -> int | None:
+        fd = getattr(self._conn, "fd", None)
+        return fd if isinstance(fd, int) and fd >= 0 else None
+
+    @property
+    def local_port(self) -> int | None:
+        try:
+            return self._conn.port.getsockname()[1]
+        except (AttributeError, OSError):
+            return None
+
+    @property
+    def any_failsafe(self) -> bool:
+        return self.failsafe_pilot_input or self.failsafe_gcs
+
+    # -------------------------------------------------------------- main loop
+    def step(self, dt: float) -> VehicleState:
+        """One autopilot loop: handle pending input, fly ``dt`` seconds, send due telemetry.
+
+        The clock must already read the end of the step (the lock-step helper
+        advances it first; in real time it simply moves on).
+        """
+        if dt < 0:
+            raise ValueError("dt must be non-negative")
+        self.receive()
+        now = self.clock.now()
+        self._check_failsafes(now)
+        if dt > 0:
+            demand = self._control(now, dt) if self.armed else ZERO_WRENCH
+            self.thrust_demand = demand
+            self.dynamics.step(demand, dt)
+            self._drain_battery(dt)
+        self.last_step_at = now
+        self._send_due(now)
+        return self.dynamics.state
+
+    def run_realtime(self, duration: float | None = None) -> None:
+        """Run at :attr:`rate_hz` in real time for ``duration`` seconds (forever if None).
+
+        Input is handled as soon as it arrives; physics and telemetry run at the
+        loop rate. Needs a clock that follows wall time (not a SimClock).
+        """
+        if isinstance(self.clock, SimClock):
+            raise ValueError("run_realtime needs a real-time clock; drive a SimClock with step()")
+        period = 1.0 / self.rate_hz
+        start = last = self.clock.now()
+        next_step = start + period
+        fd = self.fileno
+        while duration is None or self.clock.now() - start < duration:
+            while True:
+                remaining = next_step - self.clock.now()
+                if remaining <= 0:
+                    break
+                if fd is None:
+                    self.clock.sleep_until(next_step)
+                elif select.select([fd], [], [], remaining)[0]:
+                    self.receive()
+            now = self.clock.now()
+            self.step(now - last)
+            last = now
+            next_step += period
+            if next_step < now:  # fell behind: skip rather than burst
+                next_step = now + period
+
+    def receive(self) -> int:
+        """Read and handle every message already received; returns how many."""
+        count = 0
+        fd = self.fileno
+        while True:
+            msg = self._conn.recv_msg()
+            if msg is None:
+                if fd is None or not select.select([fd], [], [], 0)[0]:
+                    break
+                continue
+            if msg.get_type() == "BAD_DATA":
+                continue
+            count += 1
+            src = msg.get_srcSystem()
+            self.received_from[src] = self.received_from.get(src, 0) + 1
+            if self.receive_enabled:
+                self._handle(msg, src)
+        return count
+
+    def close(self) -> None:
+        self._conn.close()
+
+    def __enter__(self) -> "SimulatedAutopilot":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------ arm & mode
+    def set_armed(self, armed: bool, reason: str = "GCS command") -> None:
+        if armed == self.armed:
+            return
+        self.armed = armed
+        now = self.clock.now()
+        if armed:
+            self._armed_at = now
+            self.failsafe_pilot_input = False
+            self._reset_controllers()
+            self._statustext(mavlink.MAV_SEVERITY_INFO, "Arming motors")
+        else:
+            self.thrust_demand = ZERO_WRENCH
+            self._statustext(mavlink.MAV_SEVERITY_INFO, "Disarming motors")
+        self._event(f"{'armed' if armed else 'disarmed'} ({reason})")
+
+    def set_mode(self, name: str, reason: str = "GCS command") -> bool:
+        """Enter a flight mode by name; False (and a STATUSTEXT) when refused."""
+        if name not in ARDUSUB_MODES:
+            return False
+        if name not in FLYABLE_MODES:
+            self._statustext(mavlink.MAV_SEVERITY_WARNING,
+                             f"Mode change to {name} failed: needs {_MODE_PREREQUISITE[name]}")
+            return False
+        if name != self.mode:
+            self.mode = name
+            self._reset_controllers()
+            self._event(f"mode {name} ({reason})")
+        return True
+
+    # -------------------------------------------------------------- failsafes
+    def _check_failsafes(self, now: float) -> None:
+        p = self.params
+        # Pilot input [failsafe.cpp failsafe_pilot_input_check]; the timer starts at arming.
+        if self.armed and p.fs_pilot_input != FS_PILOT_INPUT_DISABLED and not self.failsafe_pilot_input:
+            last = max(self.last_pilot_input_at or -math.inf, self._armed_at)
+            if now - last >= p.fs_pilot_timeout_s:
+                self.failsafe_pilot_input = True
+                self._statustext(mavlink.MAV_SEVERITY_CRITICAL, "Lost manual control")
+                self._event(f"failsafe: no pilot input for {p.fs_pilot_timeout_s:g} s")
+                self.pilot = NEUTRAL_INPUT
+                if p.fs_pilot_input == FS_PILOT_INPUT_DISARM:
+                    self.set_armed(False, "pilot input failsafe")
+        # GCS heartbeat [failsafe.cpp failsafe_gcs_check]: only once a GCS was seen.
+        if p.fs_gcs_enable == FS_GCS_DISABLED or self.gcs_heartbeat_at is None:
+            return
+        if now - self.gcs_heartbeat_at < p.fs_gcs_timeout_s:
+            if self.failsafe_gcs:
+                self.failsafe_gcs = False
+                self._event("GCS heartbeat back")
+            return
+        if now - self._last_gcs_warning_at >= 30.0:
+            self._last_gcs_warning_at = now
+            self._statustext(mavlink.MAV_SEVERITY_WARNING, f"MYGCS: {self.gcs_system_id}, heartbeat lost")
+        if self.failsafe_gcs or not self.armed:
+            return
+        self.failsafe_gcs = True
+        self.pilot = NEUTRAL_INPUT
+        self._event(f"failsafe: no GCS heartbeat for {p.fs_gcs_timeout_s:g} s")
+        if p.fs_gcs_enable == FS_GCS_DISARM:
+            self.set_armed(False, "GCS failsafe")
+        elif p.fs_gcs_enable == FS_GCS_HOLD:
+            self.set_mode("ALT_HOLD", "GCS failsafe")
+        elif p.fs_gcs_enable == FS_GCS_SURFACE:
+            self.set_mode("SURFACE", "GCS failsafe")
+
+    # ------------------------------------------------------------ controllers
+    def _reset_controllers(self) -> None:
+        s = self.dynamics.state
+        self._target_heading = s.yaw
+        self._yaw_released_at = None
+        self._target_depth = s.z
+        self._target_position = None
+        self._yaw_rate_pid.reset()
+        self._climb_pid.reset()
+
+    def _control(self, now: float, dt: float) -> Wrench:
+        """The flight mode's demand for this step (normalised body wrench)."""
+        p, s, pilot = self.params, self.dynamics.state, self.pilot
+        if self.mode == "MANUAL":
+            return Wrench(pilot.forward, pilot.lateral, pilot.throttle, pilot.yaw)
+
+        # Yaw: stick = rate demand; centred stick holds the heading (not in ACRO).
+        max_rate = math.radians(p.acro_yaw_p * 45.0)
+        if abs(pilot.yaw) > p.stick_deadzone or self.mode not in _HEADING_HOLD_MODES:
+            rate_target = pilot.yaw * max_rate
+            self._target_heading = None
+            self._yaw_released_at = now
+        else:
+            released_at = now if self._yaw_released_at is None else self._yaw_released_at
+            if self._target_heading is None and now - released_at >= p.yaw_hold_delay_s:
+                self._target_heading = s.yaw
+            rate_target = 0.0 if self._target_heading is None else _clip(
+                p.heading_p * wrap_angle(self._target_heading - s.yaw), max_rate)
+        self._yaw_rate_pid.setpoint = rate_target
+        yaw = self._yaw_rate_pid(s.r, dt=dt)
+
+        heave = pilot.throttle
+        if self.mode in _DEPTH_HOLD_MODES or self.mode == "SURFACE":
+            heave = self._depth_control(pilot.throttle, s, dt)
+
+        forward, lateral = pilot.forward, pilot.lateral
+        if self.mode == "POSHOLD":
+            forward, lateral = self._position_control(forward, lateral, s)
+        return Wrench(forward, lateral, heave, yaw)
+
+    def _depth_control(self, throttle: float, s: VehicleState, dt: float) -> float:
+        p = self.params
+        climb = -s.w  # up-positive
+        if self.mode == "SURFACE":
+            if s.z <= p.surface_depth_m:
+                return 0.0  # surfaced: positive buoyancy keeps it there
+            climb_target = p.pilot_speed_up_mps
+        else:
+            deadzone = p.thr_dz_us / 400.0
+            if abs(throttle) <= deadzone:
+                if self._target_depth is None:
+                    self._target_depth = s.z
+                self._target_depth = max(self._target_depth, 0.0)
+                climb_target = max(-p.pilot_speed_dn_mps,
+                                   min(p.pilot_speed_up_mps, p.depth_p * (s.z - self._target_depth)))
+            else:
+                self._target_depth = None  # recaptured when the stick returns to the deadzone
+                excess = (abs(throttle) - deadzone) / (1.0 - deadzone)
+                climb_target = excess * (p.pilot_speed_up_mps if throttle > 0 else -p.pilot_speed_dn_mps)
+        self._climb_pid.setpoint = climb_target
+        return self._climb_pid(climb, dt=dt)
+
+    def _position_control(self, forward: float, lateral: float, s: VehicleState) -> tuple[float, float]:
+        p = self.params
+        if abs(forward) > p.stick_deadzone or abs(lateral) > p.stick_deadzone:
+            self._target_position = None
+            return forward, lateral
+        if self._target_position is None:
+            self._target_position = (s.x, s.y)
+        dn, de = self._target_position[0] - s.x, self._target_position[1] - s.y
+        c, sn = math.cos(s.yaw), math.sin(s.yaw)
+        ex, ey = dn * c + de * sn, -dn * sn + de * c  # error in the body frame
+        return (_clip(p.position_p * ex - p.position_d * s.u),
+                _clip(p.position_p * ey - p.position_d * s.v))
+
+    def _drain_battery(self, dt: float) -> None:
+        p, t = self.params, self.dynamics.thrust
+        load = (abs(t.surge) + abs(t.sway) + abs(t.yaw)) / 3.0 + abs(t.heave)
+        current = p.battery_idle_current_a + p.battery_full_thrust_current_a * min(1.0, load)
+        self._battery_used_ah += current * dt / 3600.0
+        self._battery_current_a = current
+
+    # --------------------------------------------------------------- handlers
+    def _handle(self, msg, src: int) -> None:
+        mtype = msg.get_type()
+        if mtype == "HEARTBEAT":
+            if src == self.gcs_system_id:
+                if self.gcs_heartbeat_at is None:
+                    self._event(f"GCS {src} connected")
+                    self._statustext(mavlink.MAV_SEVERITY_INFO, "ArduSub simulator (diverid)")
+                    self._statustext(mavlink.MAV_SEVERITY_INFO, "Frame: VECTORED")
+                self.gcs_heartbeat_at = self.clock.now()
+        elif mtype == "MANUAL_CONTROL":
+            if src == self.gcs_system_id and msg.target == self.system_id:
+                p = self.params
+                self._pilot_input(manual_control_to_pilot(msg.x, msg.y, msg.z, msg.r, p.js_gain, p.js_thr_gain))
+        elif mtype == "RC_CHANNELS_OVERRIDE":
+            if src == self.gcs_system_id and msg.target_system == self.system_id:
+                old = self.pilot
+                self._pilot_input(PilotInput(forward=_pwm_channel(msg.chan5_raw, old.forward),
+                                             lateral=_pwm_channel(msg.chan6_raw, old.lateral),
+                                             throttle=_pwm_channel(msg.chan3_raw, old.throttle),
+                                             yaw=_pwm_channel(msg.chan4_raw, old.yaw)))
+        elif mtype == "COMMAND_LONG":
+            if msg.target_system in (self.system_id, 0):
+                self._command_long(msg, src)
+        elif mtype == "COMMAND_INT":
+            if msg.target_system in (self.system_id, 0):
+                self._ack(msg.command, mavlink.MAV_RESULT_UNSUPPORTED, src, msg.get_srcComponent())
+        elif mtype == "SET_MODE":
+            if msg.target_system == self.system_id:
+                result = self._mode_request(msg.base_mode, msg.custom_mode)
+                self._ack(mavlink.MAVLINK_MSG_ID_SET_MODE, result, src, msg.get_srcComponent())
+        elif mtype == "REQUEST_DATA_STREAM":
+            if msg.target_system == self.system_id:
+                self._request_data_stream(msg.req_stream_id, msg.req_message_rate, msg.start_stop)
+        elif mtype == "PARAM_REQUEST_LIST":
+            if msg.target_system == self.system_id:
+                for index, name in enumerate(PARAMETERS):
+                    self._send_param(name, index)
+        elif mtype == "PARAM_REQUEST_READ":
+            if msg.target_system == self.system_id:
+                names = list(PARAMETERS)
+                name = msg.param_id if msg.param_index < 0 else (
+                    names[msg.param_index] if msg.param_index < len(names) else None)
+                if name in PARAMETERS:
+                    self._send_param(name, names.index(name))
+        elif mtype == "PARAM_SET":
+            if msg.target_system == self.system_id and msg.param_id in PARAMETERS:
+                self._set_param(msg.param_id, msg.param_value)
+        elif mtype == "MISSION_REQUEST_LIST":
+            if msg.target_system == self.system_id:
+                self._tx(self._mav.mission_count_encode(src, msg.get_srcComponent(), 0,
+                                                        getattr(msg, "mission_type", 0)))
+
+    def _pilot_input(self, pilot: PilotInput) -> None:
+        self.last_pilot_input_at = self.clock.now()
+        if self.failsafe_pilot_input:
+            self.failsafe_pilot_input = False
+            self._event("pilot input back")
+        self.pilot = pilot
+
+    def _command_long(self, msg, src: int) -> None:
+        command, comp = msg.command, msg.get_srcComponent()
+        result = mavlink.MAV_RESULT_ACCEPTED
+        if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            if msg.param1 not in (0.0, 1.0):
+                result = mavlink.MAV_RESULT_DENIED
+            else:
+                self.set_armed(msg.param1 == 1.0)
+        elif command == mavlink.MAV_CMD_DO_SET_MODE:
+            result = self._mode_request(int(msg.param1), int(msg.param2))
+        elif command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            result = self._message_interval(int(msg.param1), msg.param2)
+        elif command == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
+            name = self._stream_name(int(msg.param1))
+            if name is None:
+                result = mavlink.MAV_RESULT_UNSUPPORTED
+            else:
+                interval = self._streams.get(name, (None, 0.0))[0]
+                interval_us = -1 if interval is None else int(round(interval * 1e6))
+                self._tx(self._mav.message_interval_encode(int(msg.param1), interval_us))
+        elif command == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            if not self._send_message_now(int(msg.param1)):
+                result = mavlink.MAV_RESULT_UNSUPPORTED
+        elif command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            self._send_autopilot_version()
+        else:
+            result = mavlink.MAV_RESULT_UNSUPPORTED
+        self._ack(command, result, src, comp)
+
+    def _mode_request(self, base_mode: int, custom_mode: int) -> int:
+        if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return mavlink.MAV_RESULT_DENIED
+        name = ARDUSUB_MODE_NAMES.get(custom_mode)
+        if name is None:
+            return mavlink.MAV_RESULT_DENIED
+        return mavlink.MAV_RESULT_ACCEPTED if self.set_mode(name) else mavlink.MAV_RESULT_FAILED
+
+    def _stream_name(self, msg_id: int) -> str | None:
+        for name in DEFAULT_STREAM_RATES_HZ:
+            if getattr(mavlink, f"MAVLINK_MSG_ID_{name}") == msg_id:
+                return name
+        return None
+
+    def _message_interval(self, msg_id: int, interval_us: float) -> int:
+        name = self._stream_name(msg_id)
+        if name is None:
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        now = self.clock.now()
+        if interval_us < 0:
+            self._set_stream(name, None, now)
+        elif interval_us == 0:
+            self._set_stream(name, 1.0 / DEFAULT_STREAM_RATES_HZ[name], now)
+        else:
+            self._set_stream(name, interval_us / 1e6, now)
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _request_data_stream(self, stream_id: int, rate_hz: int, start: int) -> None:
+        names = DEFAULT_STREAM_RATES_HZ if stream_id == mavlink.MAV_DATA_STREAM_ALL else _DATA_STREAMS.get(stream_id, ())
+        now = self.clock.now()
+        for name in names:
+            self._set_stream(name, 1.0 / rate_hz if start and rate_hz > 0 else None, now)
+
+    def _set_stream(self, name: str, interval: float | None, now: float) -> None:
+        self._streams[name] = (interval, now if interval is None else now + interval)
+
+    def _set_param(self, name: str, value: float) -> None:
+        field, ptype, scale = PARAMETERS[name]
+        converted = value / scale
+        if ptype in _INTEGER_PARAM_TYPES and scale == 1.0:
+            converted = int(round(converted))
+        setattr(self.params, field, converted)
+        self._send_param(name, list(PARAMETERS).index(name))
+
+    def _send_param(self, name: str, index: int) -> None:
+        field, ptype, scale = PARAMETERS[name]
+        value = float(getattr(self.params, field)) * scale
+        self._tx(self._mav.param_value_encode(name.encode(), value, ptype, len(PARAMETERS), index))
+
+    # -------------------------------------------------------------- telemetry
+    def _tx(self, msg) -> None:
+        if self.transmit_enabled:
+            self._mav.send(msg)
+
+    def _ack(self, command: int, result: int, target_system: int, target_component: int) -> None:
+        self._tx(self._mav.command_ack_encode(command, result, 0, 0, target_system, target_component))
+
+    def _statustext(self, severity: int, text: str) -> None:
+        self._tx(self._mav.statustext_encode(severity, text[:50].encode()))
+
+    def _event(self, text: str) -> None:
+        if self.on_event is not None:
+            self.on_event(text)
+
+    def _time_boot_ms(self, now: float) -> int:
+        return int((now - self._boot_time) * 1000) & 0xFFFFFFFF
+
+    def _send_due(self, now: float) -> None:
+        if now >= self._next_heartbeat - 1e-9:
+            self._send_heartbeat()
+            self._next_heartbeat += 1.0
+            if self._next_heartbeat <= now:
+                self._next_heartbeat = now + 1.0
+        for name, (interval, due) in self._streams.items():
+            if interval is None or now < due - 1e-9:
+                continue
+            self._send_stream(name, now)
+            due += interval
+            self._streams[name] = (interval, now + interval if due <= now else due)
+
+    def _send_message_now(self, msg_id: int) -> bool:
+        if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            self._send_heartbeat()
+        elif msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            self._send_autopilot_version()
+        else:
+            name = self._stream_name(msg_id)
+            if name is None:
+                return False
+            self._send_stream(name, self.clock.now())
+        return True
+
+    def _send_heartbeat(self) -> None:
+        base = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+                | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED)
+        if self.mode == "POSHOLD":
+            base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        if self.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        status = (mavlink.MAV_STATE_CRITICAL if self.any_failsafe
+                  else mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY)
+        self._tx(self._mav.heartbeat_encode(mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                            base, ARDUSUB_MODES[self.mode], status))
+
+    def _send_autopilot_version(self) -> None:
+        capabilities = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                        | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
+        version = (4 << 24) | (5 << 16) | (0 << 8) | 255  # 4.5.0 official, the ArduSub this mimics
+        self._tx(self._mav.autopilot_version_encode(capabilities, version, 0, 0, 0, [0] * 8, [0] * 8,
+                                                    [0] * 8, 0, 0, self.system_id))
+
+    def _send_stream(self, name: str, now: float) -> None:
+        s, mav, boot_ms = self.dynamics.state, self._mav, self._time_boot_ms(now)
+        vn, ve, vd = s.velocity_ned
+        if name == "ATTITUDE":
+            self._tx(mav.attitude_encode(boot_ms, 0.0, 0.0, s.yaw, 0.0, 0.0, s.r))
+        elif name == "LOCAL_POSITION_NED":
+            self._tx(mav.local_position_ned_encode(boot_ms, s.x, s.y, s.z, vn, ve, vd))
+        elif name == "VFR_HUD":
+            heading = int(round(math.degrees(s.yaw))) % 360
+            throttle = int(round(50 + 50 * self.thrust_demand.heave))
+            speed = math.hypot(s.u, s.v)
+            self._tx(mav.vfr_hud_encode(speed, speed, heading, throttle, -s.z, -vd))
+        elif name == "GLOBAL_POSITION_INT":
+            lat0 = math.radians(self.home[0])
+            lat = self.home[0] + math.degrees(s.x / _EARTH_RADIUS_M)
+            lon = self.home[1] + math.degrees(s.y / (_EARTH_RADIUS_M * math.cos(lat0)))
+            hdg = int(round(math.degrees(s.yaw) * 100)) % 36000
+            self._tx(mav.global_position_int_encode(
+                boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(-s.z * 1000)),
+                int(round(-s.z * 1000)), int(round(vn * 100)), int(round(ve * 100)), int(round(vd * 100)), hdg))
+        elif name == "SYS_STATUS":
+            sensors = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                       | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+                       | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+                       | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+                       | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+                       | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY)
+            remaining = max(0.0, 1.0 - self._battery_used_ah / self.params.battery_capacity_ah)
+            voltage_mv = int(round((13.6 + 3.2 * remaining) * 1000))  # 4S Li-ion, 16.8 V full
+            current_ca = int(round(self._battery_current_a * 100))
+            self._tx(mav.sys_status_encode(sensors, sensors, sensors, 150, voltage_mv, current_ca,
+                                           int(round(remaining * 100)), 0, 0, 0, 0, 0, 0))
