@@ -267,31 +267,30 @@ class DRPEstimator:
 
     def _rays(self, uv: np.ndarray) -> np.ndarray:
         """Unit camera rays ``(..., 3)`` (x right, y down, z forward) of pixels ``(..., 2)``."""
-        rays = np.stack([(uv[..., 0] - self.cx) / self.fx, (uv[..., 1] - self.cy) / self.fy,
-                         np.ones(uv.shape[:-1])], axis=-1)
-        return rays / np.linalg.norm(rays, axis=-1, keepdims=True)
+        rays = np.empty(uv.shape[:-1] + (3,))
+        rays[..., 0] = (uv[..., 0] - self.cx) / self.fx
+        rays[..., 1] = (uv[..., 1] - self.cy) / self.fy
+        rays[..., 2] = 1.0
+        return rays / np.sqrt(np.einsum("...k,...k->...", rays, rays))[..., None]
 
-    def _vehicle_rays(self, uv: np.ndarray) -> np.ndarray:
-        """Unit rays ``(..., 3)`` (forward, right, down) of pixels ``(..., 2)``."""
-        ray = self._rays(uv)
+    def _to_vehicle(self, rays: np.ndarray) -> np.ndarray:
+        """Camera-frame vectors ``(..., 3)`` as (forward, right, down) on the vehicle."""
         sp, cp = math.sin(self.mount_pitch_rad), math.cos(self.mount_pitch_rad)
-        return np.stack([ray[..., 2] * cp + ray[..., 1] * sp, ray[..., 0],
-                         -ray[..., 2] * sp + ray[..., 1] * cp], axis=-1)
-
-    def _angles(self, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Vehicle-frame bearing and elevation of pixels ``(..., 2)``."""
-        forward, right, down = np.moveaxis(self._vehicle_rays(uv), -1, 0)
-        return np.arctan2(right, forward), np.arctan2(-down, np.hypot(forward, right))
-
-    def _subtended(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Angle (rad) between the rays of pixels ``a`` and ``b`` (``(..., 2)``)."""
-        ra, rb = self._rays(a), self._rays(b)
-        return np.arctan2(np.linalg.norm(np.cross(ra, rb), axis=-1), np.sum(ra * rb, axis=-1))
+        rotation = np.array([[0.0, sp, cp], [1.0, 0.0, 0.0], [0.0, cp, -sp]])
+        return rays @ rotation.T
 
     @staticmethod
     def _range(length: np.ndarray | float, angle: np.ndarray) -> np.ndarray:
+        """Range of a segment ``length`` long, perpendicular to the line of
+        sight, seen under ``angle`` (NaN where the angle is not positive)."""
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(angle > 0, length / (2.0 * np.tan(angle / 2.0)), np.nan)
+
+    # Rows of the per-detection pixel array built in measure(), and the
+    # segments whose subtended angles it needs (start row, end row).
+    _ROWS = ("left_shoulder", "right_shoulder", "left_hip", "right_hip", "aim",
+             "shoulder_mid", "box_top", "box_bottom")
+    _SEGMENTS = np.array([(0, 1), (0, 2), (1, 3), (6, 7)])  # shoulders, left/right side, box
 
     def measure(self, detections: Sequence[PersonDetection]) -> DRPMeasurements:
         """Distance, bearing and elevation of every detection (vectorised)."""
@@ -301,50 +300,56 @@ class DRPEstimator:
             return DRPMeasurements(empty, empty, empty, np.zeros(0, bool), np.zeros(0, bool))
         boxes = np.array([d.box for d in detections], dtype=float).reshape(m, 4)
         scores = np.array([d.score for d in detections], dtype=float)
-        kps = np.full((m, 17, 3), np.nan)
-        has_pose = np.array([d.keypoints is not None for d in detections])
-        if has_pose.any():
-            kps[has_pose] = np.stack([np.asarray(d.keypoints, dtype=float).reshape(17, 3)
-                                      for d in detections if d.keypoints is not None])
-        seen = (np.isfinite(kps[..., 0]) & np.isfinite(kps[..., 1])
-                & (np.nan_to_num(kps[..., 2]) >= self.min_keypoint_score))
-        xy = kps[..., :2]
+        torso = np.full((m, 4, 3), np.nan)
+        for i, d in enumerate(detections):
+            if d.keypoints is not None:
+                torso[i] = np.asarray(d.keypoints, dtype=float).reshape(17, 3)[[_LS, _RS, _LH, _RH]]
+        seen = (np.isfinite(torso[..., 0]) & np.isfinite(torso[..., 1])
+                & (np.nan_to_num(torso[..., 2]) >= self.min_keypoint_score))   # (M, 4)
+        xy = torso[..., :2]
 
+        pts = np.empty((m, 8, 2))
+        pts[:, :4] = np.where(seen[..., None], xy, 0.0)
         # Aim point: the torso centre (mean of the seen shoulders and hips),
         # else the box point where an upright torso centre sits.
-        torso = [_LS, _RS, _LH, _RH]
-        n_torso = seen[:, torso].sum(axis=1)
-        with np.errstate(invalid="ignore"):
-            torso_centre = (np.where(seen[:, torso, None], xy[:, torso], 0.0).sum(axis=1)
-                            / n_torso[:, None])
-        box_aim = np.stack([(boxes[:, 0] + boxes[:, 2]) / 2,
-                            boxes[:, 1] + BBOX_AIM_FRACTION * (boxes[:, 3] - boxes[:, 1])], axis=1)
-        aim = np.where((n_torso > 0)[:, None], torso_centre, box_aim)
-        bearing, elevation = self._angles(aim)
-        cos_elev = np.cos(elevation)
+        n_seen = seen.sum(axis=1)
+        centre_u = (boxes[:, 0] + boxes[:, 2]) / 2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            torso_centre = pts[:, :4].sum(axis=1) / n_seen[:, None]
+        box_aim = np.stack([centre_u, boxes[:, 1] + BBOX_AIM_FRACTION * (boxes[:, 3] - boxes[:, 1])], 1)
+        pts[:, 4] = np.where((n_seen > 0)[:, None], torso_centre, box_aim)
+        pts[:, 5] = (pts[:, 0] + pts[:, 1]) / 2
+        pts[:, 6, 0] = pts[:, 7, 0] = centre_u
+        pts[:, 6, 1], pts[:, 7, 1] = boxes[:, 1], boxes[:, 3]
 
-        # Pose cue 1: shoulder width (horizontal, facing the camera).
-        shoulders = seen[:, _LS] & seen[:, _RS]
-        shoulder_px = np.linalg.norm(xy[:, _LS] - xy[:, _RS], axis=1)
-        d_shoulder = self._range(self.shoulder_width_prior_m, self._subtended(xy[:, _LS], xy[:, _RS]))
-        # That is the range to the shoulders' midpoint; the torso centre sits
+        rays = self._rays(pts)                                             # (M, 8, 3)
+        a, b = rays[:, self._SEGMENTS[:, 0]], rays[:, self._SEGMENTS[:, 1]]
+        cross = a[..., [1, 2, 0]] * b[..., [2, 0, 1]] - a[..., [2, 0, 1]] * b[..., [1, 2, 0]]
+        angle = np.arctan2(np.sqrt(np.einsum("msk,msk->ms", cross, cross)),
+                           np.einsum("msk,msk->ms", a, b))
+        seg_px = np.linalg.norm(pts[:, self._SEGMENTS[:, 0]] - pts[:, self._SEGMENTS[:, 1]], axis=-1)
+        aim_vehicle = self._to_vehicle(rays[:, [4, 5]])                    # aim, shoulder midpoint
+        forward, right, down = aim_vehicle[:, 0, 0], aim_vehicle[:, 0, 1], aim_vehicle[:, 0, 2]
+        bearing = np.arctan2(right, forward)
+        elevation = np.arctan2(-down, np.hypot(forward, right))
+        cos_elev = np.cos(elevation)
+        big = seg_px >= self.pose_min_px
+
+        # Pose cue 1: shoulder width (horizontal, facing the camera). That
+        # gives the range to the shoulders' midpoint; the torso centre sits
         # half a torso below it (upright diver), which matters at close range.
-        shoulder_point = d_shoulder[:, None] * self._vehicle_rays((xy[:, _LS] + xy[:, _RS]) / 2)
+        d_shoulder = self._range(self.shoulder_width_prior_m, angle[:, 0])
+        shoulder_point = d_shoulder[:, None] * aim_vehicle[:, 1]
         shoulder_point[:, 2] += self.torso_length_prior_m / 2
-        d_shoulder = np.linalg.norm(shoulder_point, axis=1)
-        d_shoulder = np.where(shoulders & (shoulder_px >= self.pose_min_px), d_shoulder, np.nan)
+        d_shoulder = np.where(seen[:, 0] & seen[:, 1] & big[:, 0],
+                              np.linalg.norm(shoulder_point, axis=1), np.nan)
 
         # Pose cue 2: torso length (upright), per side; one side is enough.
-        side_ok = np.stack([seen[:, _LS] & seen[:, _LH], seen[:, _RS] & seen[:, _RH]], axis=1)
-        side_angle = np.stack([self._subtended(xy[:, _LS], xy[:, _LH]),
-                               self._subtended(xy[:, _RS], xy[:, _RH])], axis=1)
-        side_px = np.stack([np.linalg.norm(xy[:, _LS] - xy[:, _LH], axis=1),
-                            np.linalg.norm(xy[:, _RS] - xy[:, _RH], axis=1)], axis=1)
-        side_ok &= side_px >= self.pose_min_px
+        side_ok = np.stack([seen[:, 0] & seen[:, 2], seen[:, 1] & seen[:, 3]], axis=1) & big[:, 1:3]
         with np.errstate(invalid="ignore"):
-            torso_angle = np.where(side_ok, side_angle, 0.0).sum(axis=1) / side_ok.sum(axis=1)
-        d_torso = self._range(self.torso_length_prior_m * cos_elev, torso_angle)
-        d_torso = np.where(side_ok.any(axis=1), d_torso, np.nan)
+            torso_angle = np.where(side_ok, angle[:, 1:3], 0.0).sum(axis=1) / side_ok.sum(axis=1)
+        d_torso = np.where(side_ok.any(axis=1),
+                           self._range(self.torso_length_prior_m * cos_elev, torso_angle), np.nan)
 
         both = np.isfinite(d_shoulder) & np.isfinite(d_torso)
         with np.errstate(invalid="ignore"):
@@ -353,10 +358,7 @@ class DRPEstimator:
         d_pose = np.where(both & agree, (d_shoulder + d_torso) / 2, np.fmin(d_shoulder, d_torso))
 
         # Box cue: box height against the visible body height (upright).
-        centre_u = (boxes[:, 0] + boxes[:, 2]) / 2
-        top = np.stack([centre_u, boxes[:, 1]], axis=1)
-        bottom = np.stack([centre_u, boxes[:, 3]], axis=1)
-        d_box = self._range(self.person_height_prior_m * cos_elev, self._subtended(top, bottom))
+        d_box = self._range(self.person_height_prior_m * cos_elev, angle[:, 3])
 
         from_pose = np.isfinite(d_pose)
         distance = np.where(from_pose, d_pose, d_box)

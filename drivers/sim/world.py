@@ -191,6 +191,8 @@ def body_for_subject(subject_id: int) -> Body:
 def _as_body(subject) -> Body:
     if isinstance(subject, Body):
         return subject
+    if isinstance(getattr(subject, "body", None), Body):   # e.g. perception.synth.Subject
+        return subject.body
     if isinstance(subject, (int, np.integer)) or (isinstance(subject, str) and subject.isdigit()):
         return body_for_subject(int(subject))
     raise InputError(f"is {subject!r} (expected an ANSUR II subject id or a Body)", "subjects")
@@ -230,6 +232,8 @@ class World:
         self._centre_height = np.array(
             [d.body.rest_keypoints()[_TORSO, 1].mean() for d in self.divers]).reshape(n)
         self._stature = np.array([d.body.stature for d in self.divers]).reshape(n)
+        self._head_above_ears = np.array([d.body.stature - d.body.ear_height
+                                          for d in self.divers]).reshape(n)
         # (D, 2, 4): upper arm, upper arm, thigh, thigh; forearm, forearm, shank, shank.
         self._segment = np.array([[[b.upper_arm, b.upper_arm, b.thigh, b.thigh],
                                    [b.forearm, b.forearm, b.shank, b.shank]]
@@ -266,10 +270,13 @@ class World:
         Args:
             n_divers: how many (ignored when ``subjects`` is given).
             seed: fixes subjects, placement and motion.
-            subjects: ANSUR II subject ids or :class:`Body` objects, e.g. the
-                subjects of a synthetic training set; default: drawn at random
-                from the ANSUR table (``sex`` restricts the draw).
-            labels: names; default ``diver_1`` … ``diver_n``.
+            subjects: ANSUR II subject ids, :class:`Body` objects or objects
+                with ``body`` and ``label`` attributes (the
+                :class:`perception.synth.Subject` of a synthetic training
+                set, so pre-trained models know these divers); default: drawn
+                at random from the ANSUR table (``sex`` restricts the draw).
+            labels: names; default the subjects' ``label`` attributes, else
+                ``diver_1`` … ``diver_n``.
             vehicle_start: ``(north, east, down, yaw)`` of the vehicle.
             distance_range: horizontal distance from the start, metres.
             depth: torso-centre depth, metres, jittered by ``depth_jitter_m``.
@@ -285,6 +292,9 @@ class World:
         else:
             bodies = [_as_body(s) for s in subjects]
         n = len(bodies)
+        if labels is None and subjects is not None and all(
+                isinstance(getattr(s, "label", None), str) for s in subjects):
+            labels = [s.label for s in subjects]
         if labels is None:
             labels = [f"diver_{i + 1}" for i in range(n)]
         labels = [str(label) for label in labels]
@@ -401,20 +411,22 @@ class World:
         position, heading = self.centres(t)
         body_kps = self.body_keypoints(t)
         labels, stature = self.labels, self._stature
-        centre_height = self._centre_height
+        centre_height, head_above_ears = self._centre_height, self._head_above_ears
         if index is not None:
             index = np.asarray(index, dtype=int).reshape(-1)
             position, heading, body_kps = position[index], heading[index], body_kps[index]
             labels = tuple(labels[i] for i in index)
             stature, centre_height = stature[index], centre_height[index]
+            head_above_ears = head_above_ears[index]
         n = len(labels)
 
         # Body-frame points: the 17 joint centres, then the head top and the
         # soles under the ankles.
         body = np.empty((n, 20, 3))
         body[:, :17] = body_kps
-        body[:, 17] = 0.0
-        body[:, 17, 1] = stature
+        # Head top: above the ears by the body's tragion-to-top height (moves with the head).
+        body[:, 17] = (body_kps[:, KP["left_ear"]] + body_kps[:, KP["right_ear"]]) / 2
+        body[:, 17, 1] += head_above_ears
         body[:, 18:] = body[:, [KP["left_ankle"], KP["right_ankle"]]]
         body[:, 18:, 1] = 0.0
 

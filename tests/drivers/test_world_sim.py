@@ -77,6 +77,14 @@ def test_subjects_of_a_synthetic_training_set_are_usable():
     assert [d.body for d in world.divers] == [Body.from_ansur(r) for r in rows]
 
 
+def test_divers_of_a_synthetic_training_set():
+    synth = pytest.importorskip("perception.synth")
+    chosen = [s for s in synth.choose_subjects(synth.SynthConfig(seed=3)) if s.role == "diver"]
+    world = World.generate(subjects=chosen, seed=0)
+    assert world.labels == tuple(s.label for s in chosen)
+    assert [d.body for d in world.divers] == [s.body for s in chosen]
+
+
 @pytest.mark.parametrize("kwargs,field", [
     (dict(subjects=[123]), "subject 123"),
     (dict(subjects=["nobody"]), "subjects"),
@@ -127,9 +135,9 @@ def test_upright_facing_heading_with_left_on_the_left():
     # The torso centre is the diver's position.
     torso = kps[[KP["left_shoulder"], KP["right_shoulder"], KP["left_hip"], KP["right_hip"]]]
     np.testing.assert_allclose(torso.mean(0), (5.0, 0.0, 3.0), atol=0.05)
-    # Head top is one stature above the soles.
+    # Head top about one stature above the soles (posture bends it a little).
     head_top, left_sole = state.extent[0, 0], state.extent[0, 1]
-    assert left_sole[2] - head_top[2] == pytest.approx(body.stature, abs=1e-9)
+    assert left_sole[2] - head_top[2] == pytest.approx(body.stature, rel=0.02)
 
 
 def test_natural_motion_is_small_and_alive():

@@ -1,0 +1,403 @@
+"""The simulated camera on the vehicle and the simulated pose backend.
+
+:class:`SimCamera` looks at a :class:`~drivers.sim.world.World` from a
+camera fixed on the vehicle (pinhole, :data:`perception.camera.CAMERA_PRESETS`
+``'1080p'`` by default, its mounting position and pitch configurable) and
+returns :class:`~perception.pose.base.Frame` objects whose ``scene`` is the
+projected ground truth of every diver (:class:`SimScene`) instead of pixels.
+
+:class:`SimPoseBackend` is the :class:`~perception.pose.base.PoseBackend`
+for those frames: it reports what a pose estimator would, with the perception
+core's estimator error model (:class:`perception.observation.ObservationModel`,
+the same one the synthetic training sets use):
+
+- a diver in view, close and large enough, facing the camera well enough:
+  17 COCO keypoints with realistic noise and failures; turned sideways, the
+  far side of the body is self-occluded and its keypoints go missing;
+- too far, too small, too turbid or seen from behind: a person box only
+  (``keypoints is None``);
+- out of view, behind the camera or beyond the visibility: nothing.
+
+Camera frame: ``x`` right, ``y`` down, ``z`` forward (OpenCV). Vehicle frame:
+forward, right, down; a vehicle pose is ``(north, east, down, yaw)`` in NED
+(4 DOF: the vehicle stays level).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from perception.camera import CAMERA_PRESETS, PinholeCamera
+from perception.drp import DRPEstimator
+from perception.errors import InputError
+from perception.keypoints import COCO_KEYPOINTS, NUM_KEYPOINTS
+from perception.observation import ObservationModel, person_scale_px
+from perception.pose.base import Frame, PersonDetection
+
+from .world import World
+
+_LEFT = np.array([n.startswith("left_") for n in COCO_KEYPOINTS])
+_RIGHT = np.array([n.startswith("right_") for n in COCO_KEYPOINTS])
+_FACE = np.array([n in ("nose", "left_eye", "right_eye") for n in COCO_KEYPOINTS])
+
+
+@dataclass(frozen=True)
+class CameraMount:
+    """Where the camera sits on the vehicle.
+
+    Attributes:
+        position: ``(forward, right, down)`` metres from the vehicle's origin
+            (a BlueROV2's camera sits ≈ 0.2 m ahead of its centre).
+        pitch_rad: tilt of the optical axis, positive up.
+    """
+
+    position: tuple[float, float, float] = (0.2, 0.0, 0.0)
+    pitch_rad: float = 0.0
+
+    def __post_init__(self):
+        pos = np.asarray(self.position, dtype=float).reshape(-1)
+        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+            raise InputError(f"must be 3 numbers (forward, right, down), got {self.position!r}",
+                             "camera mount position")
+        if not math.isfinite(float(self.pitch_rad)):
+            raise InputError(f"must be a finite angle in radians, got {self.pitch_rad!r}",
+                             "camera mount pitch_rad")
+        object.__setattr__(self, "position", tuple(float(v) for v in pos))
+
+
+@dataclass(frozen=True)
+class SimScene:
+    """Projected ground truth of one frame, arrays aligned with ``labels``.
+
+    Only divers whose body can reach into the camera's view cone are in the
+    scene (the others cannot be seen); ``labels`` says which.
+
+    Attributes:
+        camera: the intrinsics.
+        labels: ``(D,)`` diver labels.
+        pixels: ``(D, 17, 2)`` true keypoint pixels, NaN where the keypoint
+            is outside the image or behind the camera.
+        box: ``(D, 4)`` true person box ``x0, y0, x1, y1`` (head top to soles,
+            joint extents widened by the body's flesh), not clipped to the
+            image; NaN when the diver is not in front of the camera.
+        visible_fraction: ``(D,)`` share of the box inside the image.
+        in_front: ``(D,)`` every point of the diver is ahead of the camera.
+        range_m: ``(D,)`` camera to torso centre, metres.
+        depth_m: ``(D,)`` torso centre's depth along the optical axis.
+        bearing, elevation: ``(D,)`` true vehicle-frame angles of the torso
+            centre from the camera (+ right, + up), radians.
+        view_angle: ``(D,)`` direction to the camera seen from the diver,
+            radians: 0 the diver faces the camera, ±π/2 side-on (+ the camera
+            is on the diver's left), ±π from behind.
+        stature_px: ``(D,)`` the diver's height in the image (pixels).
+        scale_px: ``(D,)`` OKS person scale (see
+            :func:`perception.observation.person_scale_px`).
+        vehicle_pose: ``(north, east, down, yaw)`` at capture.
+        camera_position: ``(3,)`` NED position of the camera.
+    """
+
+    camera: PinholeCamera
+    labels: tuple[str, ...]
+    pixels: np.ndarray
+    box: np.ndarray
+    visible_fraction: np.ndarray
+    in_front: np.ndarray
+    range_m: np.ndarray
+    depth_m: np.ndarray
+    bearing: np.ndarray
+    elevation: np.ndarray
+    view_angle: np.ndarray
+    stature_px: np.ndarray
+    scale_px: np.ndarray
+    vehicle_pose: tuple[float, float, float, float]
+    camera_position: np.ndarray
+
+
+def _vehicle_pose(pose) -> tuple[float, float, float, float]:
+    try:
+        values = tuple(float(v) for v in pose)
+    except (TypeError, ValueError):
+        values = ()
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+        raise InputError(f"is {pose!r} (expected 4 finite numbers: north, east, down, yaw)",
+                         "vehicle_pose")
+    return values
+
+
+class SimCamera:
+    """A camera fixed on the simulated vehicle, looking at the world.
+
+    Args:
+        world: the divers.
+        intrinsics: the pinhole camera (default the ``'1080p'`` preset).
+        mount: position and pitch on the vehicle.
+        rate_hz: frames per second (see :meth:`due`).
+        near_clip_m: points closer than this along the optical axis count as
+            behind the camera.
+        flesh_margin_m: the person box extends this far beyond the outermost
+            joint centres on each side (arms and shoulders have flesh).
+        max_range_m: divers farther away are left out of the scene (the pose
+            backend's visibility is the real limit; this only saves work).
+    """
+
+    def __init__(self, world: World, intrinsics: PinholeCamera | None = None, *,
+                 mount: CameraMount = CameraMount(), rate_hz: float = 30.0,
+                 near_clip_m: float = 0.1, flesh_margin_m: float = 0.06,
+                 max_range_m: float = 50.0):
+        self.world = world
+        self.intrinsics = CAMERA_PRESETS["1080p"] if intrinsics is None else intrinsics
+        self.mount = mount
+        if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+            raise InputError(f"must be a positive number of frames per second, got {rate_hz!r}",
+                             "camera rate_hz")
+        self.rate_hz = float(rate_hz)
+        self.near_clip_m = float(near_clip_m)
+        self.flesh_margin_m = float(flesh_margin_m)
+        self.max_range_m = float(max_range_m)
+        # Culling: the view cone's half-angle (image corner) and a radius
+        # around the torso centre that holds any body.
+        self._half_diagonal = math.atan(math.hypot(self.intrinsics.width / 2 / self.intrinsics.fx,
+                                                   self.intrinsics.height / 2 / self.intrinsics.fy))
+        self._body_radius = 0.75 * max((d.body.stature for d in world.divers), default=0.0) + 0.5
+        self._image_limits = np.array([self.intrinsics.width, self.intrinsics.height] * 2, float)
+        self.frames_captured_ = 0
+        self.last_capture_time_: float | None = None
+
+    @property
+    def period(self) -> float:
+        """Seconds between frames."""
+        return 1.0 / self.rate_hz
+
+    def due(self, t: float) -> bool:
+        """Whether a frame is due at ``t`` at the camera's rate."""
+        last = self.last_capture_time_
+        return last is None or t - last >= self.period - 1e-9
+
+    def drp_estimator(self, **params) -> DRPEstimator:
+        """A :class:`~perception.drp.DRPEstimator` for this camera's
+        intrinsics and mounting pitch (``params`` override its defaults)."""
+        params.setdefault("mount_pitch_rad", self.mount.pitch_rad)
+        return DRPEstimator.from_camera(self.intrinsics, **params)
+
+    def _axes(self, yaw: float) -> np.ndarray:
+        """``(3, 3)``: rows are the camera's x (right), y (down), z (forward) in NED."""
+        cp, sp = math.cos(self.mount.pitch_rad), math.sin(self.mount.pitch_rad)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        return np.array([[-sy, cy, 0.0],                  # right
+                         [sp * cy, sp * sy, cp],          # down = forward × right
+                         [cp * cy, cp * sy, -sp]])        # forward
+
+    def scene(self, t: float, vehicle_pose) -> SimScene:
+        """The projected ground truth at ``t`` from ``vehicle_pose`` (vectorised over divers)."""
+        north, east, down, yaw = _vehicle_pose(vehicle_pose)
+        cam = self.intrinsics
+        c, s = math.cos(yaw), math.sin(yaw)
+        fwd, right, dn = self.mount.position
+        position = np.array([north + c * fwd - s * right, east + s * fwd + c * right, down + dn])
+        axes = self._axes(yaw)
+
+        # Cull: only divers whose body can reach into the view cone are projected.
+        centres, _ = self.world.centres(t)
+        centre_cam = (centres - position) @ axes.T
+        dist = np.sqrt(np.einsum("dk,dk->d", centre_cam, centre_cam))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            off_axis = np.arccos(np.clip(centre_cam[:, 2] / dist, -1.0, 1.0))
+            reach = np.arcsin(np.clip(self._body_radius / dist, 0.0, 1.0))
+        keep = (dist <= self.max_range_m) & (off_axis <= self._half_diagonal + reach)
+        if not keep.any():
+            e = np.zeros(0)
+            return SimScene(camera=cam, labels=(), pixels=np.zeros((0, NUM_KEYPOINTS, 2)),
+                            box=np.zeros((0, 4)), visible_fraction=e, in_front=np.zeros(0, bool),
+                            range_m=e, depth_m=e, bearing=e, elevation=e, view_angle=e,
+                            stature_px=e, scale_px=e, vehicle_pose=(north, east, down, yaw),
+                            camera_position=position)
+        state = self.world.state(t, np.flatnonzero(keep))
+        in_cam = (state.points - position) @ axes.T                     # (D, 20, 3)
+        rel = state.position - position                                 # (D, 3) NED
+        depth = rel @ axes[2]                                           # torso centre along the axis
+        z = in_cam[..., 2]
+        in_front = (z > self.near_clip_m).all(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            # Pinhole projection (as perception.camera.PinholeCamera.project),
+            # written out: this runs for every frame.
+            inv_z = np.where(in_front[:, None], 1.0 / z, np.nan)
+            u = cam.fx * in_cam[..., 0] * inv_z + cam.cx
+            v = cam.fy * in_cam[..., 1] * inv_z + cam.cy
+            margin = cam.fx * self.flesh_margin_m / depth
+            box = np.stack([u.min(axis=1) - margin, v.min(axis=1),
+                            u.max(axis=1) + margin, v.max(axis=1)], axis=1)
+            clipped = np.clip(box, 0.0, self._image_limits)
+            area = (box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1])
+            visible = np.where(in_front & (area > 0),
+                               (clipped[:, 2] - clipped[:, 0]) * (clipped[:, 3] - clipped[:, 1])
+                               / area, 0.0)
+            pixels = np.stack([u[:, :NUM_KEYPOINTS], v[:, :NUM_KEYPOINTS]], axis=-1)
+            outside = ~((pixels[..., 0] >= 0) & (pixels[..., 0] < cam.width)
+                        & (pixels[..., 1] >= 0) & (pixels[..., 1] < cam.height))
+            pixels[outside] = np.nan
+            depth = np.where(depth > 0, depth, np.nan)
+            stature_px = cam.fy * state.stature / depth
+            scale = person_scale_px(state.stature, depth, cam.fx)
+
+        # Vehicle-frame angles of the torso centres, seen from the camera.
+        forward = rel[:, 0] * c + rel[:, 1] * s
+        rightward = rel[:, 1] * c - rel[:, 0] * s
+        horizontal = np.hypot(forward, rightward)
+        bearing = np.arctan2(rightward, forward)
+        elevation = np.arctan2(-rel[:, 2], horizontal)
+        range_m = np.hypot(horizontal, rel[:, 2])
+
+        # The camera seen from the diver, in its body frame (x left, z forward).
+        hc, hs = np.cos(state.heading), np.sin(state.heading)
+        view = np.arctan2(rel[:, 1] * hc - rel[:, 0] * hs, -(rel[:, 0] * hc + rel[:, 1] * hs))
+        return SimScene(camera=cam, labels=state.labels, pixels=pixels, box=box,
+                        visible_fraction=visible, in_front=in_front,
+                        range_m=range_m, depth_m=depth, bearing=bearing, elevation=elevation,
+                        view_angle=view, stature_px=stature_px, scale_px=scale,
+                        vehicle_pose=(north, east, down, yaw), camera_position=position)
+
+    def capture(self, t: float, vehicle_pose) -> Frame:
+        """One frame at time ``t`` from ``vehicle_pose = (north, east, down, yaw)``."""
+        scene = self.scene(t, vehicle_pose)
+        frame = Frame(timestamp=float(t), width=self.intrinsics.width,
+                      height=self.intrinsics.height, image=None, scene=scene,
+                      index=self.frames_captured_)
+        self.frames_captured_ += 1
+        self.last_capture_time_ = float(t)
+        return frame
+
+
+class SimPoseBackend:
+    """Pose backend for :class:`SimCamera` frames (``name = 'sim'``).
+
+    Deterministic: a frame's detections depend only on ``seed``, the frame's
+    index and timestamp, and its scene.
+
+    Args:
+        observation: the estimator error model (noise and failures).
+        seed: random seed.
+        visibility_m: underwater visibility; divers farther away are not seen.
+        min_box_height_px: smaller people are not detected at all.
+        min_visible_fraction: share of a person's box that must be in the
+            image for a detection.
+        min_pose_height_px: people shorter than this in the image give a box
+            only (too small for a pose).
+        pose_max_range_m: beyond this range turbidity blurs the limbs: box
+            only (the paper's pose data were taken at 1–6 m).
+        frontal_limit_deg: up to this view angle the pose is frontal; beyond,
+            the far side of the body is increasingly self-occluded.
+        back_view_deg: from this view angle on (seen from behind) box only.
+        occlusion_miss_rate: chance a far-side keypoint is missed at
+            ``back_view_deg`` (rising linearly from 0 at ``frontal_limit_deg``).
+        min_pose_keypoints: a pose with fewer reported keypoints is dropped
+            to a box.
+        box_noise: SD of each box edge, as a fraction of the box height.
+        reveal_labels: put the true diver label in ``track_id`` and the
+            ground truth in ``extras['truth']`` (evaluation and logs only;
+            decisions must not use them).
+    """
+
+    name = "sim"
+
+    def __init__(self, observation: ObservationModel | None = None, *, seed: int = 0,
+                 visibility_m: float = 12.0, min_box_height_px: float = 20.0,
+                 min_visible_fraction: float = 0.4, min_pose_height_px: float = 200.0,
+                 pose_max_range_m: float = 6.0, frontal_limit_deg: float = 45.0,
+                 back_view_deg: float = 110.0, occlusion_miss_rate: float = 0.9,
+                 min_pose_keypoints: int = 8, box_noise: float = 0.02,
+                 reveal_labels: bool = True):
+        self.observation = ObservationModel() if observation is None else observation
+        self.seed = int(seed)
+        self.visibility_m = visibility_m
+        self.min_box_height_px = min_box_height_px
+        self.min_visible_fraction = min_visible_fraction
+        self.min_pose_height_px = min_pose_height_px
+        self.pose_max_range_m = pose_max_range_m
+        self.frontal_limit_deg = frontal_limit_deg
+        self.back_view_deg = back_view_deg
+        self.occlusion_miss_rate = occlusion_miss_rate
+        self.min_pose_keypoints = min_pose_keypoints
+        self.box_noise = box_noise
+        self.reveal_labels = reveal_labels
+        if not 0 <= frontal_limit_deg < back_view_deg <= 180:
+            raise InputError(f"need 0 <= frontal_limit_deg < back_view_deg <= 180, got "
+                             f"{frontal_limit_deg!r} and {back_view_deg!r}", "SimPoseBackend")
+
+    def _rng(self, frame: Frame) -> np.random.Generator:
+        stamp = int(np.float64(frame.timestamp).view(np.uint64))
+        return np.random.default_rng([self.seed, int(frame.index) & 0xFFFFFFFF,
+                                      stamp & 0xFFFFFFFF, stamp >> 32])
+
+    def detect(self, frame: Frame) -> list[PersonDetection]:
+        """Detections of the divers in ``frame`` (ordered left to right)."""
+        scene = frame.scene
+        if not isinstance(scene, SimScene):
+            raise InputError("has no simulated scene (the 'sim' pose backend only reads frames "
+                             "from drivers.sim.camera.SimCamera)", f"frame {frame.index}")
+        rng = self._rng(frame)
+        cam = scene.camera
+        n = len(scene.labels)
+        if n == 0:
+            return []
+        box = scene.box
+        with np.errstate(invalid="ignore"):
+            box_h = np.clip(box[:, 3], 0, cam.height) - np.clip(box[:, 1], 0, cam.height)
+            seen = (scene.in_front & (scene.range_m <= self.visibility_m)
+                    & (scene.visible_fraction >= self.min_visible_fraction)
+                    & (box_h >= self.min_box_height_px))
+            view = np.abs(scene.view_angle)
+            posed = (seen & (scene.stature_px >= self.min_pose_height_px)
+                     & (scene.range_m <= self.pose_max_range_m)
+                     & (view < math.radians(self.back_view_deg)))
+        if not seen.any():
+            return []
+
+        keypoints = np.full((n, NUM_KEYPOINTS, 3), np.nan)
+        rows = np.flatnonzero(posed)
+        if len(rows):
+            kps = self.observation.observe(scene.pixels[rows], scene.scale_px[rows], rng)
+            # Self-occlusion of the far side of a turned body (and the face
+            # once it looks away).
+            lo, hi = math.radians(self.frontal_limit_deg), math.radians(self.back_view_deg)
+            turn = np.clip((view[rows] - lo) / (hi - lo), 0.0, 1.0)
+            far = np.where((scene.view_angle[rows] > 0)[:, None], _RIGHT, _LEFT)
+            far |= _FACE & (view[rows] > math.pi / 2)[:, None]
+            hidden = far & (rng.random(far.shape) < (self.occlusion_miss_rate * turn)[:, None])
+            hidden |= _FACE & (view[rows] > math.pi / 2)[:, None]
+            kps[hidden] = (np.nan, np.nan, 0.0)
+            keypoints[rows] = kps
+        reported = np.isfinite(keypoints[..., 0]).sum(axis=1)
+        posed &= reported >= self.min_pose_keypoints
+
+        noisy = box + rng.normal(0.0, 1.0, box.shape) * (self.box_noise * (box[:, 3] - box[:, 1]))[:, None]
+        noisy = np.stack([np.clip(np.minimum(noisy[:, 0], noisy[:, 2]), 0, cam.width),
+                          np.clip(np.minimum(noisy[:, 1], noisy[:, 3]), 0, cam.height),
+                          np.clip(np.maximum(noisy[:, 0], noisy[:, 2]), 0, cam.width),
+                          np.clip(np.maximum(noisy[:, 1], noisy[:, 3]), 0, cam.height)], axis=1)
+        # Confidence falls with range (turbidity) and with how much is cut off.
+        score = np.clip(0.95 - 0.5 * (scene.range_m / self.visibility_m) ** 2, 0.3, 0.95) \
+            * (0.5 + 0.5 * scene.visible_fraction)
+
+        out = []
+        for i in sorted(np.flatnonzero(seen), key=lambda i: noisy[i, 0]):
+            extras = {}
+            if self.reveal_labels:
+                extras["truth"] = {"label": scene.labels[i], "range_m": float(scene.range_m[i]),
+                                   "bearing": float(scene.bearing[i]),
+                                   "elevation": float(scene.elevation[i]),
+                                   "view_angle": float(scene.view_angle[i])}
+            out.append(PersonDetection(
+                box=tuple(float(v) for v in noisy[i]), score=float(score[i]),
+                keypoints=keypoints[i].copy() if posed[i] else None,
+                timestamp=float(frame.timestamp), image_size=(cam.width, cam.height),
+                track_id=scene.labels[i] if self.reveal_labels else None, extras=extras))
+        return out
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+__all__ = ["CameraMount", "SimCamera", "SimPoseBackend", "SimScene"]
