@@ -22,7 +22,9 @@ Two regimes, as in the paper: at close range the pose gives the distance
 (shoulder width and torso length against anthropometric priors; either alone
 is enough, so a missing shoulder does not lose the estimate); at long range,
 or when a detection carries no usable keypoints, the bounding-box height
-against the visible body height does.
+against the visible body height does (a box cut by the image's top or
+bottom edge is shorter than the body, so its distance reads long; close
+enough for that, the pose takes over).
 
 ``distance`` is the range from the camera to the diver's torso centre.
 """
@@ -383,6 +385,8 @@ class DRPEstimator:
         current = self.latest(now)
         if current is None:
             self.estimate_ = None
+        elif detections and max(float(d.timestamp) for d in detections) < current.timestamp:
+            return current                      # an older frame than the estimate: ignore it
         meas = self.measure(detections)
         candidates = meas.usable.copy()
         world_bearing = wrap_angle(meas.bearing + yaw)

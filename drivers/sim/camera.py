@@ -176,6 +176,19 @@ class SimCamera:
         last = self.last_capture_time_
         return last is None or t - last >= self.period - 1e-9
 
+    def due_times(self, now: float, max_frames: int | None = None) -> np.ndarray:
+        """Frame times on the camera's clock grid (``k / rate_hz``) after the
+        last capture, up to ``now``: what a loop ticking slower than the camera
+        should capture to keep its rate. Never captured yet: the latest grid
+        time only. At most ``max_frames`` (default one second's worth), the
+        most recent ones."""
+        limit = int(math.ceil(self.rate_hz)) if max_frames is None else int(max_frames)
+        newest = math.floor(float(now) * self.rate_hz + 1e-9)
+        last = self.last_capture_time_
+        oldest = newest if last is None else math.floor(last * self.rate_hz + 1e-9) + 1
+        oldest = max(oldest, newest - limit + 1)
+        return np.arange(oldest, newest + 1) / self.rate_hz
+
     def drp_estimator(self, **params) -> DRPEstimator:
         """A :class:`~perception.drp.DRPEstimator` for this camera's
         intrinsics and mounting pitch (``params`` override its defaults)."""

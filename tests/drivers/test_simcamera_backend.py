@@ -63,6 +63,10 @@ def test_frame_fields_and_rate(average_body):
     assert isinstance(f0, Frame) and isinstance(f0.scene, SimScene)
     assert (f0.width, f0.height, f0.image) == (1920, 1080, None)
     assert (f0.index, f1.index, f1.timestamp) == (0, 1, pytest.approx(1 / 30))
+    # A 20 Hz loop asking which 30 Hz frames are due since the last capture.
+    np.testing.assert_allclose(cam.due_times(0.1), [2 / 30, 3 / 30])
+    np.testing.assert_allclose(SimCamera(cam.world).due_times(0.25), [7 / 30])
+    assert len(cam.due_times(100.0)) == 30
 
 
 def test_shoulder_width_in_pixels_matches_pinhole(average_body):

@@ -184,6 +184,13 @@ def test_smoothing_damps_jumps_by_time_constant():
     assert drp.distance == pytest.approx(3.0 + gain * 1.0, rel=0.02)
 
 
+def test_older_frames_do_not_overwrite_newer_estimates():
+    est = estimator()
+    est.update([diver(3.0, t=1.0)], 1.0)
+    drp = est.update([diver(5.0, t=0.5)], 1.1)
+    assert drp.timestamp == 1.0 and drp.distance == pytest.approx(3.0, rel=0.03)
+
+
 def test_low_score_detections_ignored():
     det = diver(3.0)
     det.score = 0.1
