@@ -256,6 +256,7 @@ class SimulatedAutopilot:
         self.failsafe_pilot_input = False
         self.failsafe_gcs = False
         self.gcs_heartbeat_at: float | None = None
+        self._stop_requested = False
 
         now = clock.now()
         self._boot_time = now
@@ -337,7 +338,7 @@ class SimulatedAutopilot:
         start = last = self.clock.now()
         next_step = start + period
         fd = self.fileno
-        while duration is None or self.clock.now() - start < duration:
+        while (duration is None or self.clock.now() - start < duration) and not self._stop_requested:
             while True:
                 remaining = next_step - self.clock.now()
                 if remaining <= 0:
@@ -352,6 +353,11 @@ class SimulatedAutopilot:
             next_step += period
             if next_step < now:  # fell behind: skip rather than burst
                 next_step = now + period
+        self._stop_requested = False
+
+    def stop(self) -> None:
+        """Ask :meth:`run_realtime` (running in another thread) to return after its current step."""
+        self._stop_requested = True
 
     def receive(self) -> int:
         """Read and handle every message already received; returns how many."""
@@ -759,5 +765,7 @@ class SimulatedAutopilot:
             remaining = max(0.0, 1.0 - self._battery_used_ah / self.params.battery_capacity_ah)
             voltage_mv = int(round((13.6 + 3.2 * remaining) * 1000))  # 4S Li-ion, 16.8 V full
             current_ca = int(round(self._battery_current_a * 100))
-            self._tx(mav.sys_status_encode(sensors, sensors, sensors, 150, voltage_mv, current_ca,
+            # Health also flags what is absent but not failing (no fence → no breach), as ArduPilot does.
+            health = sensors | mavlink.MAV_SYS_STATUS_GEOFENCE
+            self._tx(mav.sys_status_encode(sensors, sensors, health, 150, voltage_mv, current_ca,
                                            int(round(remaining * 100)), 0, 0, 0, 0, 0, 0))
