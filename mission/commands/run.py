@@ -1,0 +1,61 @@
+"""``diverid run FILE``: run a mission (exit 0: target identified, 1: not, 2: bad input)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from pathlib import Path
+
+NAME = "run"
+HELP = ("Run a mission file. Exit code 0 when it concludes with the target identified, 1 when "
+        "it ends without (including a failsafe abort), 2 for invalid input, 130 on Ctrl-C.")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("file", help="the mission YAML file")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE",
+                        help="override a value, e.g. parameters.F=20 or "
+                             "parameters.target=diver_C (repeatable)")
+    parser.add_argument("--log", metavar="FILE",
+                        help="mission log (JSON Lines); default runs/<mission>-<time>.jsonl")
+    parser.add_argument("--quiet", action="store_true", help="no status line and no summary")
+
+
+def _sigterm_as_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..engine import Engine, check_parts
+    from ..log import MissionLog, format_summary
+    from ..spec import load_mission
+    from ..status import StatusLine
+    from ..wiring import build_parts
+
+    spec = load_mission(args.file, args.overrides)
+    parts = build_parts(spec)
+    log_path = Path(args.log) if args.log else \
+        Path("runs") / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}.jsonl"
+    status = StatusLine(enabled=False if args.quiet else None)
+    try:
+        check_parts(spec, parts.models, parts.trainer)
+        engine = Engine(spec, vehicle=parts.vehicle, perception=parts.perception,
+                        clock=parts.clock, models=parts.models, trainer=parts.trainer,
+                        log=MissionLog(log_path), on_tick=status.update)
+        previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
+        try:
+            result = engine.run()
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+            status.close()
+    finally:
+        parts.close()
+    if not args.quiet:
+        print(format_summary(engine.summary()))
+        print(f"log: {log_path}")
+    if result.interrupted:
+        return 130
+    return 0 if result.success else 1

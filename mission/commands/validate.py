@@ -1,0 +1,34 @@
+"""``diverid validate FILE``: check a mission file, listing every problem."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from perception.errors import InputErrors
+
+NAME = "validate"
+HELP = "Check a mission YAML file and list every problem (exit 0 when valid, 2 otherwise)."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("file", help="the mission YAML file")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="override a value, e.g. parameters.F=20 "
+                        "(repeatable)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..spec import load_mission
+
+    try:
+        spec = load_mission(args.file, args.overrides)
+    except InputErrors as exc:
+        for error in exc.errors:
+            print(error, file=sys.stderr)
+        count = len(exc.errors)
+        print(f"{args.file}: {count} error{'s' if count != 1 else ''}", file=sys.stderr)
+        return 2
+    print(f"{args.file}: OK — {spec.framework} mission {spec.name!r}, {len(spec.states)} "
+          f"states, initial {spec.initial}")
+    return 0

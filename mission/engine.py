@@ -1,0 +1,379 @@
+"""The mission engine: a ``transitions`` state machine ticked from a clock.
+
+One machine state per YAML state; the triggers are the outcomes and the
+YAML's ``transitions`` are the machine's transitions, so the machine is
+exactly the mission file. Each tick (at ``parameters.tick_rate`` on the
+injected clock)::
+
+    scheduled events and API requests → vehicle.update() → perception.update(now)
+    → ctx.drp → state.step(ctx, dt) (or its timeout) → vehicle.send_setpoint(ctx.setpoint)
+    → the outcome, if any, fires the machine (exit → log → enter)
+
+There are no threads and no timers: on a :class:`~drivers.clock.SimClock` a
+whole mission runs as fast as the CPU allows and is a pure function of the
+YAML and the seed. Failsafe: an exception in a state, a lost vehicle link,
+a user interrupt or ``parameters.max_duration`` end the mission with the
+outcome ``aborted`` — neutral setpoint, the reason recorded, the log
+flushed and closed.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import traceback
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from transitions import Machine
+
+from drivers.clock import Clock
+from drivers.vehicle import NEUTRAL, LinkLostError, Vehicle
+from perception.errors import InputError
+
+from .context import MissionContext, MissionResult, TransitionRecord
+from .log import MissionLog
+from .ports import IdentityModels, ModelTrainer, PerceptionPort
+from .spec import MissionSpec
+from .states.base import State
+
+
+def check_parts(spec: MissionSpec, models: IdentityModels | None,
+                trainer: ModelTrainer | None) -> None:
+    """Check before anything moves that the parts can run the mission.
+
+    Raises:
+        InputError: offline without models or with a target (or a scheduled
+            target) the models do not know; online without a trainer.
+    """
+    p = spec.parameters
+    if spec.framework == "offline":
+        if models is None:
+            raise InputError("found no identity models, expected the offline models of "
+                             f"{p.model}", spec.where("parameters.model"))
+        labels = sorted(models.labels)
+        for where, target in [("parameters.target", p.target)] + [
+                (f"events[{i}].set.target", e.set.target)
+                for i, e in enumerate(spec.events) if e.set.target]:
+            if target not in labels:
+                raise InputError(f"found {target!r}, expected one of the divers the models "
+                                 f"know: {', '.join(labels)}", spec.where(where))
+    elif trainer is None:
+        raise InputError("found no model trainer, expected one for an online mission",
+                         spec.where("perception.backend"))
+
+
+class _MachineModel:
+    """The object ``transitions`` drives; kept apart from the engine so that
+    outcome names never collide with engine attributes."""
+
+
+class Engine:
+    """Runs a validated mission.
+
+    Args:
+        spec: from :func:`mission.spec.load_mission`.
+        vehicle, perception, clock: the ports (see :mod:`mission.wiring`).
+        models: identity models (offline: required; online: None until
+            MODEL_TRAINING).
+        trainer: trains the online models (online framework).
+        log: where the mission log goes (default: in memory only).
+        on_tick: called after every tick with the context (status line,
+            test probes, a simulator in lock-step).
+
+    Raises:
+        InputError: the mission cannot run with these parts (offline without
+            models, a target the models do not know) — before anything moves.
+    """
+
+    def __init__(self, spec: MissionSpec, *, vehicle: Vehicle, perception: PerceptionPort,
+                 clock: Clock, models: IdentityModels | None = None,
+                 trainer: ModelTrainer | None = None, log: MissionLog | None = None,
+                 on_tick: Callable[[MissionContext], None] | None = None):
+        self.spec = spec
+        self.clock = clock
+        self.on_tick = on_tick
+        self.log = log or MissionLog()
+        params = spec.parameters
+        self.ctx = MissionContext(spec=spec, clock=clock, vehicle=vehicle, perception=perception,
+                                  log=self.log, params=params,
+                                  rng=np.random.default_rng(params.seed), models=models,
+                                  trainer=trainer)
+        check_parts(spec, models, trainer)
+        self.states: dict[str, State] = {name: s.cls(name, s.params)
+                                         for name, s in spec.states.items()}
+        from .states.identification import IdentificationState
+        # States whose transitions carry the identity just decided.
+        self._identifying = {n for n, s in self.states.items()
+                             if isinstance(s, IdentificationState)}
+        self._model = _MachineModel()
+        self.machine = Machine(
+            model=self._model,
+            states=[{"name": name, "on_enter": [self._enter_callback(name)],
+                     "on_exit": [self._exit_callback(name)]} for name in spec.states],
+            transitions=[{"trigger": outcome, "source": name, "dest": dest}
+                         for name, s in spec.states.items()
+                         for outcome, dest in s.transitions.items()],
+            initial=spec.initial, auto_transitions=False, ignore_invalid_triggers=False)
+        self.period = 1.0 / params.tick_rate
+        self._events = sorted(spec.events, key=lambda e: e.at)
+        self._requests: deque[tuple[str, Any]] = deque()
+        self._lock = threading.Lock()
+        self._time_in_state: dict[str, float] = {}
+        self._last_tick: float | None = None
+        self._next_sample = 0.0
+        self._started = False
+        self._finished = False
+
+    # ------------------------------------------------------------------ API
+    @property
+    def state(self) -> str:
+        """The current state's name."""
+        return self._model.state
+
+    @property
+    def result(self) -> MissionResult | None:
+        return self.ctx.result
+
+    @property
+    def finished(self) -> bool:
+        return self._finished
+
+    def set_target(self, label: str) -> None:
+        """Change the target (thread-safe); applied at the next tick.
+
+        Raises:
+            ValueError: trained models exist and do not know ``label``.
+        """
+        models = self.ctx.models
+        if models is not None and label != "random" and label not in models.labels:
+            raise ValueError(f"target {label!r} is not one of the models' divers "
+                             f"({', '.join(sorted(models.labels))})")
+        with self._lock:
+            self._requests.append(("target", label))
+
+    def abort(self, reason: str) -> None:
+        """Ask the mission to stop at the next tick with a safe outcome (thread-safe)."""
+        with self._lock:
+            self._requests.append(("abort", reason))
+
+    def run(self) -> MissionResult:
+        """Run the mission to its end; always returns a result (never raises
+        for failures of the mission itself)."""
+        try:
+            self.start()
+            next_tick = self.clock.now()
+            while self.tick():
+                next_tick += self.period
+                now = self.clock.now()
+                if next_tick < now - self.period:
+                    next_tick = now  # fell behind (slow step on a real clock): no burst
+                self.clock.sleep_until(next_tick)
+        except KeyboardInterrupt:
+            self._abort("interrupted by the user", interrupted=True)
+        except LinkLostError as exc:
+            self._abort(f"vehicle link lost: {exc}" if str(exc) else "vehicle link lost")
+        except Exception as exc:  # the failsafe: any failure of a state or port
+            self._abort(f"{type(exc).__name__} in state {self.state}: {exc}", exc=exc)
+        finally:
+            self._close()
+        return self.ctx.result
+
+    def start(self) -> None:
+        """Connect the vehicle, log the start and enter the initial state."""
+        ctx = self.ctx
+        ctx.start_time = ctx.now = self.clock.now()
+        ctx.state = self.spec.initial
+        p = ctx.params
+        self.log.record("start", 0.0, mission=self.spec.name, framework=self.spec.framework,
+                        source=self.spec.source, seed=p.seed, target=p.target, F=p.F,
+                        divers=p.divers, model=p.model, initial=self.spec.initial)
+        self._started = True
+        ctx.vehicle.connect(timeout=self.spec.vehicle.connect_timeout)
+        if self.spec.framework == "offline":
+            ctx.set_target(p.target, source="mission file")
+        elif p.target not in (None, "random"):
+            ctx.target_request = p.target
+        self._enter(self.spec.initial)
+
+    def tick(self) -> bool:
+        """One engine tick; False once the mission has ended."""
+        if self._finished:
+            return False
+        ctx = self.ctx
+        now = self.clock.now()
+        dt = self.period if self._last_tick is None else max(now - self._last_tick, 1e-9)
+        self._last_tick = ctx.now = now
+        if self._apply_requests():
+            return False
+        if ctx.elapsed >= ctx.params.max_duration:
+            self._abort(f"the mission exceeded parameters.max_duration "
+                        f"({ctx.params.max_duration:g} s) in state {self.state}")
+            return False
+        ctx.telemetry = ctx.vehicle.update()
+        ctx.perception.update(now)
+        ctx.drp = ctx.perception.drp(now)
+        name = self.state
+        state = self.states[name]
+        outcome = state.step(ctx, dt)
+        timeout = self.spec.states[name].timeout
+        if outcome is None and timeout is not None and ctx.time_in_state >= timeout.after:
+            outcome = timeout.outcome
+        ctx.vehicle.send_setpoint(ctx.setpoint)
+        self._sample()
+        if outcome is not None:
+            self._outcome(name, outcome)
+        if self.on_tick is not None:
+            self.on_tick(ctx)
+        return not self._finished
+
+    # ------------------------------------------------------------------ internals
+    def _enter_callback(self, name: str) -> Callable:
+        return lambda *_: self._enter(name)
+
+    def _exit_callback(self, name: str) -> Callable:
+        return lambda *_: self.states[name].exit(self.ctx)
+
+    def _enter(self, name: str) -> None:
+        ctx = self.ctx
+        ctx.state = name
+        ctx.state_entered = ctx.now
+        ctx.setpoint = NEUTRAL
+        self.states[name].enter(ctx)
+
+    def _outcome(self, name: str, outcome: str) -> None:
+        spec = self.spec.states[name]
+        if outcome not in spec.outcomes(self.spec.framework) and outcome not in spec.transitions:
+            raise RuntimeError(f"state {name} raised the outcome {outcome!r}, which its class "
+                               f"{spec.class_name} does not declare "
+                               f"({', '.join(spec.cls.outcomes)})")
+        ctx = self.ctx
+        self._account(name)
+        if spec.terminal:
+            self._conclude(name, outcome)
+            return
+        dest = spec.transitions[outcome]
+        ctx.history.append(TransitionRecord(ctx.elapsed, name, dest, outcome))
+        drp = ctx.drp
+        decision = ctx.decisions[-1] if ctx.decisions and name in self._identifying else None
+        self.log.record("transition", ctx.elapsed, **{"from": name, "to": dest},
+                        outcome=outcome,
+                        distance=drp.distance if drp is not None else None,
+                        identity=decision.label if decision else None,
+                        confidence=decision.confidence if decision else None,
+                        target=ctx.target, checked=len(ctx.divers_checked),
+                        track=drp.track if drp is not None else None)
+        getattr(self._model, "trigger")(outcome)
+
+    def _account(self, name: str) -> None:
+        ctx = self.ctx
+        self._time_in_state[name] = self._time_in_state.get(name, 0.0) + ctx.time_in_state
+
+    def _conclude(self, name: str, outcome: str) -> None:
+        ctx = self.ctx
+        ctx.history.append(TransitionRecord(ctx.elapsed, name, "", outcome))
+        if ctx.identified is not None and outcome == "success":
+            d = ctx.identified
+            reason = f"target {d.label} identified (confidence {d.confidence:.2f})"
+        elif ctx.history[:-1]:
+            last = ctx.history[-2]
+            reason = f"concluded after {last.source}: {last.outcome}"
+            if last.outcome == "all_checked":
+                reason += (f" ({len(ctx.divers_checked)} of {ctx.params.divers} divers checked, "
+                           f"none was {ctx.target})")
+        else:
+            reason = f"concluded in {name}"
+        ctx.result = MissionResult(outcome, reason, name, ctx.elapsed, ctx.target, ctx.identified)
+        self.log.record("conclusion", ctx.elapsed, state=name, outcome=outcome, reason=reason,
+                        target=ctx.target)
+        self._finished = True
+
+    def _apply_requests(self) -> bool:
+        """Due scheduled events and API requests; True when one aborted the mission."""
+        ctx = self.ctx
+        while self._events and self._events[0].at <= ctx.elapsed:
+            event = self._events.pop(0)
+            self.log.record("event", ctx.elapsed, at=event.at, set=event.set.changes(),
+                            state=self.state)
+            ctx.change_parameters(event.set.changes(), source=f"event at {event.at:g} s")
+        while True:
+            with self._lock:
+                if not self._requests:
+                    return False
+                kind, value = self._requests.popleft()
+            if kind == "target":
+                ctx.set_target(value, source="api")
+            else:
+                self._abort(f"aborted on request: {value}")
+                return True
+
+    def _sample(self) -> None:
+        ctx = self.ctx
+        rate = ctx.params.log_rate
+        if rate <= 0 or ctx.elapsed + 1e-9 < self._next_sample:
+            return
+        self._next_sample = ctx.elapsed + 1.0 / rate
+        tel, drp, sp = ctx.telemetry, ctx.drp, ctx.setpoint
+        self.log.record(
+            "sample", ctx.elapsed, state=self.state,
+            heading=tel.yaw if tel else None,
+            position=list(tel.position) if tel and tel.position is not None else None,
+            depth=tel.depth if tel else None,
+            distance=drp.distance if drp else None, bearing=drp.bearing if drp else None,
+            elevation=drp.elevation if drp else None, track=drp.track if drp else None,
+            setpoint=[sp.surge, sp.sway, sp.heave, sp.yaw])
+
+    def _abort(self, reason: str, exc: BaseException | None = None,
+               interrupted: bool = False) -> None:
+        ctx = self.ctx
+        if self._finished and ctx.result is not None:
+            return
+        ctx.setpoint = NEUTRAL
+        neutral_error = None
+        try:
+            ctx.vehicle.neutral()
+        except Exception as error:  # a dead link cannot take the command; record it
+            neutral_error = f"{type(error).__name__}: {error}"
+        state = self._model.state if hasattr(self._model, "state") else ""
+        if self._started and state:
+            self._account(state)
+        ctx.result = MissionResult("aborted", reason, state, ctx.elapsed, ctx.target,
+                                   ctx.identified, interrupted)
+        self.log.record("abort", ctx.elapsed, state=state, reason=reason,
+                        neutral_failed=neutral_error,
+                        traceback="".join(traceback.format_exception(exc)) if exc else None)
+        self._finished = True
+
+    def _close(self) -> None:
+        """Write the summary and close the log (also after an abort)."""
+        if self.ctx.result is None:
+            self._abort("the mission stopped before a conclusion")
+        self.log.record("summary", self.ctx.elapsed, **self.summary())
+        self.log.close()
+
+    def summary(self) -> dict:
+        """Outcome, time in each state, divers checked, identity decisions."""
+        ctx = self.ctx
+        result = ctx.result
+        return {
+            "mission": self.spec.name, "framework": self.spec.framework,
+            "outcome": result.outcome if result else None,
+            "reason": result.reason if result else None,
+            "target": ctx.target, "identified": ctx.identified.label if ctx.identified else None,
+            "duration": ctx.elapsed,
+            "time_in_state": dict(self._time_in_state),
+            "states": [self.spec.initial] + [h.dest for h in ctx.history if h.dest],
+            "divers_checked": len(ctx.divers_checked),
+            "checked": [{"name": c.name, "time": c.time, "heading_deg": math.degrees(c.heading),
+                         "position": c.position, "label": c.label} for c in ctx.divers_checked],
+            "decisions": [{"time": d.time, "diver": d.diver, "label": d.label,
+                           "confidence": d.confidence, "target": d.target,
+                           "is_target": d.is_target, "track": d.track}
+                          for d in ctx.decisions],
+        }
+
+    def state_sequence(self) -> list[str]:
+        """The states visited, in order (the initial state first)."""
+        return [self.spec.initial] + [h.dest for h in self.ctx.history if h.dest]

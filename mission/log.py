@@ -1,0 +1,104 @@
+"""The structured mission log: JSON Lines, one record per event, flushed as it happens.
+
+Records (``event`` field): ``start``, ``transition`` (time, from, to,
+outcome, distance, identity, confidence), ``target`` (a target assigned or
+changed), ``event`` (a scheduled change), ``note``, ``sample`` (vehicle and
+DRP at ``parameters.log_rate``), ``abort`` and, last, ``summary`` (outcome,
+time in each state, divers checked, identity decisions).
+
+Times are mission seconds (since the mission started on its clock); there
+is no wall-clock time in the log, so a simulated mission's log is a pure
+function of its YAML and seed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+
+def _clean(value: Any) -> Any:
+    """JSON-ready: finite floats rounded to 6 decimals, NaN/inf → null, numpy → Python."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        return round(value, 6) if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_clean(v) for v in value]
+    return value
+
+
+class MissionLog:
+    """Writes records to a JSON Lines file (if given) and keeps them in memory.
+
+    Args:
+        path: the ``.jsonl`` file, created with its directory; None keeps
+            the records in memory only.
+    """
+
+    def __init__(self, path: str | Path | None = None):
+        self.path = Path(path) if path is not None else None
+        self.records: list[dict] = []
+        self._file: IO[str] | None = None
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = self.path.open("w", encoding="utf-8")
+
+    def record(self, event: str, t: float, **fields: Any) -> dict:
+        """Append one record and flush it to disk."""
+        record = _clean({"event": event, "t": t, **fields})
+        self.records.append(record)
+        if self._file is not None:
+            self._file.write(json.dumps(record, separators=(",", ":")) + "\n")
+            self._file.flush()
+        return record
+
+    def of(self, event: str) -> list[dict]:
+        """The records of one kind, in order."""
+        return [r for r in self.records if r["event"] == event]
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def __enter__(self) -> "MissionLog":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def read_log(path: str | Path) -> list[dict]:
+    """The records of a mission log file."""
+    with Path(path).open(encoding="utf-8") as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def format_summary(summary: dict) -> str:
+    """The summary record as a few human-readable lines."""
+    lines = [f"mission {summary.get('mission')}: {summary['outcome']} — {summary['reason']} "
+             f"({summary['duration']:.1f} s)"]
+    times = summary.get("time_in_state") or {}
+    if times:
+        lines.append("time in states: " + ", ".join(f"{k} {v:.1f} s" for k, v in times.items()))
+    lines.append(f"divers checked: {summary.get('divers_checked', 0)}")
+    decisions = summary.get("decisions") or []
+    for d in decisions:
+        confidence = d.get("confidence")
+        conf = f"{confidence:.2f}" if confidence is not None else "-"
+        verdict = "TARGET" if d.get("is_target") else "not the target"
+        lines.append(f"  {d['diver']}: identified as {d.get('label') or 'unknown'} "
+                     f"(confidence {conf}, target {d.get('target')}): {verdict}")
+    if not decisions:
+        lines.append("identity decisions: none")
+    return "\n".join(lines)

@@ -1,0 +1,103 @@
+"""The interfaces the mission states talk to.
+
+Tests hand the engine fakes of these (see :mod:`mission.scripted`), a robot
+hands it hardware; :mod:`mission.wiring` builds the right ones from the
+mission file. The vehicle is :class:`drivers.vehicle.Vehicle`.
+
+Field names mirror :mod:`perception` (``perception.drp.DRP``) so adapting
+the real implementations is a matter of copying attributes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from drivers.vehicle import Vehicle
+
+__all__ = ["DRP", "Identification", "PerceptionPort", "IdentityModels", "ModelTrainer",
+           "Vehicle", "ADR_DIM"]
+
+#: Length of one ADR feature vector (paper §III-A-2).
+ADR_DIM = 45
+
+
+@dataclass(frozen=True)
+class DRP:
+    """Diver-relative position of the diver currently tracked.
+
+    Attributes:
+        distance: range from the camera to the diver, metres.
+        bearing: horizontal angle from the vehicle's forward axis, radians,
+            positive to the right.
+        elevation: vertical angle above the vehicle's horizontal plane,
+            radians, positive up.
+        age: seconds since the frame this estimate comes from.
+        source: ``'pose'`` (from keypoints, close range) or ``'bbox'``
+            (from the person box, long range).
+        timestamp: clock time of that frame.
+        track: identifier of the perception track; it changes when another
+            diver is tracked. Simulators may put the true diver here, for
+            evaluation only — the mission's decisions never use it.
+    """
+
+    distance: float
+    bearing: float
+    elevation: float
+    age: float = 0.0
+    source: str = "pose"
+    timestamp: float = math.nan
+    track: str | None = None
+
+
+@dataclass(frozen=True)
+class Identification:
+    """The models' answer for one batch of F × 45 ADRs.
+
+    Attributes:
+        label: the diver recognised, or None when the models reject the batch
+            (open set: none of the known divers).
+        confidence: in [0, 1], the models' confidence in ``label`` (or in
+            their best guess when rejected).
+        probabilities: label → probability over the known divers.
+    """
+
+    label: str | None
+    confidence: float
+    probabilities: dict[str, float] = field(default_factory=dict)
+
+
+class PerceptionPort(Protocol):
+    """Camera → pose → DRP and filtered ADRs, as the mission sees it."""
+
+    def update(self, now: float) -> None:
+        """Pull the frames due by ``now``: detections, DRP, filtered poses' ADRs."""
+
+    def drp(self, now: float) -> DRP | None:
+        """The latest DRP of the tracked diver, with its age; None when stale or none."""
+
+    def take_features(self) -> np.ndarray:
+        """``(k, 45)`` ADRs of the filtered poses gathered since the last call."""
+
+    def clear_features(self) -> None:
+        """Drop the ADRs gathered so far."""
+
+
+class IdentityModels(Protocol):
+    """Trained models that name a diver from a batch of ADRs."""
+
+    labels: list[str]
+
+    def identify(self, adrs: np.ndarray) -> Identification:
+        """Identify the diver of an ``(F, 45)`` batch."""
+
+
+class ModelTrainer(Protocol):
+    """Trains identity models during the mission (online framework)."""
+
+    def train_online(self, features_by_diver: dict[str, np.ndarray]) -> IdentityModels:
+        """Train on ``{robot's name for a diver: (F, 45) ADRs}``; the models'
+        labels are those names."""

@@ -1,0 +1,33 @@
+"""The JSON Schema (draft 2020-12) of mission files, from the format's own declaration."""
+
+from __future__ import annotations
+
+from .fields import Section
+from .spec import DOCUMENT, resolve_state_class
+
+SCHEMA_ID = "https://github.com/diverid/diverid/mission.schema.json"
+
+
+def mission_schema() -> dict:
+    """The schema editors use to complete and check mission YAML files.
+
+    The built-in state classes' parameters are checked through
+    ``if class == X then params`` clauses; custom classes (import paths)
+    accept any params mapping here (``diverid validate`` checks them).
+    """
+    from .states import BUILTIN_STATES
+
+    schema = DOCUMENT.json_schema()
+    state_schema = schema["properties"]["states"]["additionalProperties"]
+    clauses = []
+    for short in BUILTIN_STATES:
+        cls, _ = resolve_state_class(short)
+        params = Section(cls.Params, what=f"the parameters of {short}").json_schema()
+        then: dict = {"properties": {"params": params}}
+        if getattr(cls, "terminal", False):
+            then["not"] = {"anyOf": [{"required": ["transitions"]}, {"required": ["timeout"]}]}
+        clauses.append({"if": {"properties": {"class": {"const": short}}, "required": ["class"]},
+                        "then": then})
+    state_schema["allOf"] = clauses
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": SCHEMA_ID,
+            "title": "diverid mission", **schema}

@@ -1,0 +1,931 @@
+"""The mission file: its format, loading and validation.
+
+A mission YAML names the mission and its framework, sets parameters, the
+vehicle, perception and control sections, optional scheduled events, and
+the states — each a class, its params, an optional timeout and where each
+of its outcomes leads::
+
+    mission: find-diver-B
+    framework: offline
+    parameters: {F: 50, approach_distance: 2.0, divers: 3, target: diver_B}
+    states:
+      INIT:   {class: Init, transitions: {ready: SEARCH}}
+      SEARCH: {class: Search, timeout: {after: 120, outcome: timeout},
+               transitions: {found: APPROACH, timeout: CONCLUSION}}
+      ...
+      CONCLUSION: {class: Conclusion}
+
+:func:`load_mission` validates *everything* before anything moves and
+raises one :class:`~perception.errors.InputErrors` listing every problem as
+``file:line:column: key.path: found X, expected Y``. ``--set key=value``
+overrides (:func:`apply_overrides`) are merged into the YAML tree first and
+validated the same way; their errors are located at the ``--set``.
+
+Every default here is the one place that parameter is defined (the paper's
+numbers come from :mod:`perception.params`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import os
+import re
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from yaml.error import Mark
+from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
+
+from perception.errors import InputError, InputErrors
+from perception.params import IdentifyParams
+
+from .fields import (INVALID, Bool, Checker, Float, Int, ListOf, MapOf, Nullable, RawNode,
+                     Section, Str, construct_scalar, describe_node, join_path, param)
+
+FRAMEWORKS = ("offline", "online")
+
+#: The paper's ten models (Table II): training set (All-class or Diver),
+#: embedding (NN or none) and classifier.
+MODEL_NAMES = ("All_KNN", "Diver_KNN", "All_SVM", "Diver_SVM", "All_NN_KNN", "Diver_NN_KNN",
+               "All_NN_SVM", "Diver_NN_SVM", "All_NN", "Diver_NN")
+#: The models that can be trained during a mission (Table II, "Online" column).
+ONLINE_MODEL_NAMES = ("Diver_KNN", "Diver_SVM", "All_NN_KNN", "Diver_NN_KNN", "All_NN_SVM",
+                      "Diver_NN_SVM")
+
+#: ArduSub flight modes by name.
+ARDUSUB_MODES = ("STABILIZE", "ACRO", "ALT_HOLD", "AUTO", "GUIDED", "CIRCLE", "SURFACE",
+                 "POSHOLD", "MANUAL", "MOTOR_DETECT", "SURFTRAK")
+
+LABEL_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]*"
+STATE_NAME_PATTERN = r"[A-Za-z][A-Za-z0-9_]*"
+OUTCOME_PATTERN = r"[a-z][a-z0-9_]*"
+CLASS_PATTERN = r"[A-Za-z_][A-Za-z0-9_]*|[A-Za-z_][\w.]*:[A-Za-z_]\w*"
+#: Outcome names the state machine library uses itself on its model.
+RESERVED_OUTCOMES = ("state", "trigger")
+RESERVED_OUTCOME_PREFIXES = ("may_", "is_", "to_")
+#: Parameters a scheduled event or the engine API may change mid-mission.
+CHANGEABLE_PARAMETERS = ("target", "approach_distance", "approach_tolerance", "hold_time",
+                         "reject_threshold")
+
+
+def online_diver_names(count: int) -> list[str]:
+    """The robot's own names for the divers it meets online: diver_A, diver_B, ..."""
+    return [f"diver_{chr(ord('A') + i)}" for i in range(count)]
+
+
+def _vehicle_drivers() -> tuple[str, ...]:
+    from . import wiring
+    return wiring.vehicle_driver_names()
+
+
+def _perception_backends() -> tuple[str, ...]:
+    from . import wiring
+    return wiring.perception_backend_names()
+
+
+# --------------------------------------------------------------------------- sections
+
+@dataclass(frozen=True)
+class Parameters:
+    """What the mission is about: how much data, how close, which diver, which models."""
+
+    F: int = param(Int(minimum=1), IdentifyParams.frames,
+                   "Filtered poses (45 ADRs each) collected per diver before deciding "
+                   "(paper §III-B).")
+    approach_distance: float = param(Float(exclusive_minimum=0, unit="m"), 2.0,
+                                     "Distance to hold from the diver during data collection.")
+    approach_tolerance: float = param(Float(exclusive_minimum=0, unit="m"), 0.3,
+                                      "The distance is held while within this of approach_distance.")
+    hold_time: float = param(Float(minimum=0, unit="s"), 2.0,
+                             "How long the distance must be held before collecting.")
+    divers: int = param(Int(minimum=1, maximum=26), 3,
+                        "Number of divers in the scene; the robot knows it a priori (paper §IV-C).")
+    target: str | None = param(Nullable(Str(pattern=LABEL_PATTERN, what="a diver label")), None,
+                               "Offline: the target's label in the models (required). Online: "
+                               "'random' (default) or one of diver_A, diver_B, ... in the order "
+                               "the robot meets them.")
+    model: str = param(Str(choices=MODEL_NAMES), "All_NN_SVM",
+                       "Which of the paper's models identifies the divers.")
+    models_dir: str = param(Str(what="a directory path"), "models",
+                            "Directory of trained models; relative paths are relative to the "
+                            "mission file.")
+    reject_threshold: float = param(Float(0, 1), IdentifyParams.reject_threshold,
+                                    "A diver is the target only when identified with at least "
+                                    "this confidence.")
+    tick_rate: float = param(Float(exclusive_minimum=0, maximum=1000, unit="Hz"), 20.0,
+                             "Rate of the engine's tick loop (states step, setpoints sent).")
+    seed: int = param(Int(minimum=0), 0, "Seed of every random choice (random target, simulated "
+                      "world): same seed, same mission.")
+    max_duration: float = param(Float(exclusive_minimum=0, unit="s"), 900.0,
+                                "Failsafe: the mission aborts (neutral setpoint) after this long.")
+    log_rate: float = param(Float(minimum=0, unit="Hz"), 2.0,
+                            "Rate of vehicle/DRP samples in the mission log (0: transitions only).")
+    clock: str = param(Str(choices=("auto", "simulated", "real")), "auto",
+                       "Time source: 'simulated' runs as fast as the CPU allows; 'auto' is "
+                       "simulated for the scripted vehicle, real otherwise.")
+
+
+@dataclass(frozen=True)
+class VehicleSpec:
+    """The vehicle driver and its link."""
+
+    driver: str = param(Str(choices=_vehicle_drivers), "mavlink",
+                        "mavlink (ArduSub over MAVLink) or scripted (the kinematic test world).")
+    connection: str = param(Str(what="a pymavlink connection string"), "udpin:0.0.0.0:14550",
+                            "Where the vehicle's MAVLink is: udpin:/udpout:/tcp:/serial device.")
+    gcs_system_id: int = param(Int(1, 255), 255,
+                               "Our MAVLink system id; ArduSub accepts pilot input only from "
+                               "its GCS id.")
+    control_rate: float = param(Float(exclusive_minimum=0, maximum=400, unit="Hz"), 20.0,
+                                "Rate at which setpoints are streamed to the vehicle.")
+    link_timeout: float = param(Float(exclusive_minimum=0, unit="s"), 3.0,
+                                "The link is lost after this long without a vehicle heartbeat.")
+    connect_timeout: float = param(Float(exclusive_minimum=0, unit="s"), 10.0,
+                                   "How long to wait for the vehicle's first heartbeat.")
+
+
+@dataclass(frozen=True)
+class PerceptionSpec:
+    """Camera, pose backend and the diver-relative position (DRP) estimator."""
+
+    backend: str = param(Str(choices=_perception_backends), "sim",
+                         "Pose backend: sim, mediapipe, onnx, or scripted (test world).")
+    camera: str = param(Str(what="a camera device, video file or 'sim'"), "sim",
+                        "Frame source.")
+    camera_rate: float = param(Float(exclusive_minimum=0, maximum=240, unit="Hz"), 15.0,
+                               "Frames per second processed.")
+    drp_stale_after: float = param(Float(exclusive_minimum=0, unit="s"), 1.0,
+                                   "The DRP is stale (diver lost) this long after the last "
+                                   "sighting.")
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """One PID loop (simple-pid); the output is a normalised thrust demand."""
+
+    kp: float = param(Float(minimum=0), 0.5, "Proportional gain.")
+    ki: float = param(Float(minimum=0), 0.0, "Integral gain.")
+    kd: float = param(Float(minimum=0), 0.0, "Derivative gain (on measurement).")
+    limit: float = param(Float(exclusive_minimum=0, maximum=1), 0.5,
+                         "Output clamp: the demand stays in [-limit, limit].")
+
+
+@dataclass(frozen=True)
+class SearchControl:
+    """The SEARCH yaw pattern."""
+
+    pattern: str = param(Str(choices=("spin", "sweep")), "spin",
+                         "spin: turn at a constant rate; sweep: turn back and forth.")
+    yaw_rate: float = param(Float(-1, 1), 0.3,
+                            "Normalised yaw demand while searching (positive: clockwise).")
+    sweep_deg: float = param(Float(exclusive_minimum=0, maximum=360, unit="deg"), 120.0,
+                             "Width of the sweep, centred on the heading SEARCH started at.")
+
+
+@dataclass(frozen=True)
+class AngleYawControl:
+    """ANGLE_YAW: turning away from the diver just checked."""
+
+    angle_deg: float = param(Float(-360, 360, unit="deg"), 60.0,
+                             "Turn by this much (positive: clockwise), measured on the heading.")
+    yaw_rate: float = param(Float(exclusive_minimum=0, maximum=1), 0.4,
+                            "Normalised yaw demand while turning.")
+
+
+@dataclass(frozen=True)
+class ControlSpec:
+    """Controller gains, limits and rates."""
+
+    surge: PidGains = param(Section(PidGains), PidGains(kp=0.4, ki=0.0, kd=0.2, limit=0.5),
+                            "Surge on the distance error (m): forward when too far.")
+    yaw: PidGains = param(Section(PidGains), PidGains(kp=1.0, ki=0.0, kd=0.1, limit=0.5),
+                          "Yaw on the diver's bearing (rad): turn towards the diver.")
+    heave: PidGains = param(Section(PidGains), PidGains(kp=0.8, ki=0.0, kd=0.0, limit=0.4),
+                            "Heave on the diver's elevation (rad): rise when the diver is above.")
+    search: SearchControl = param(Section(SearchControl), SearchControl(), "SEARCH pattern.")
+    angle_yaw: AngleYawControl = param(Section(AngleYawControl), AngleYawControl(),
+                                       "ANGLE_YAW turn.")
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A span of mission time."""
+
+    start: float = param(Float(minimum=0, unit="s"), doc="From this mission time.")
+    end: float = param(Float(exclusive_minimum=0, unit="s"), doc="Until this mission time.")
+
+
+@dataclass(frozen=True)
+class DiverSpec:
+    """A diver in the water (ground truth: the mission never reads it)."""
+
+    label: str = param(Str(pattern=LABEL_PATTERN, what="a diver label"),
+                       doc="The diver's true identity.")
+    bearing_deg: float = param(Float(-360, 360, unit="deg"),
+                               doc="Direction from the vehicle's start, clockwise from north.")
+    distance: float = param(Float(exclusive_minimum=0, unit="m"),
+                            doc="Distance from the vehicle's start.")
+    depth: float = param(Float(unit="m"), 0.0,
+                         doc="Depth relative to the vehicle's start (positive: deeper).")
+    appears_as: str | None = param(Nullable(Str(pattern=LABEL_PATTERN, what="a diver label")),
+                                   None, "Whose body measurements this diver shows (a "
+                                   "look-alike); default: its own.")
+    hidden: tuple[Interval, ...] = param(ListOf(Section(Interval)), (),
+                                         "Times when the diver cannot be seen (turbidity, "
+                                         "occlusion).")
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """The scripted test world (perception.backend: scripted, vehicle.driver: scripted)."""
+
+    divers: tuple[DiverSpec, ...] | None = param(
+        Nullable(ListOf(Section(DiverSpec))), None,
+        "The divers; default: parameters.divers divers around the start, placed from the seed.")
+    known: tuple[str, ...] | None = param(
+        Nullable(ListOf(Str(pattern=LABEL_PATTERN, what="a diver label"), min_items=1)), None,
+        "Labels the pre-trained (offline) models know; default: the divers'.")
+    fov_deg: float = param(Float(exclusive_minimum=0, maximum=180, unit="deg"), 80.0,
+                           "Horizontal field of view of the camera.")
+    max_range: float = param(Float(exclusive_minimum=0, unit="m"), 12.0,
+                             "Farther divers are not detected.")
+    pose_range: float = param(Float(exclusive_minimum=0, unit="m"), 6.0,
+                              "Closer divers give a pose (and ADRs); farther ones only a box.")
+    feature_noise: float = param(Float(minimum=0), 0.02,
+                                 "Standard deviation of the ADR noise around a diver's centroid.")
+    filter_pass: float = param(Float(0, 1), 0.8,
+                               "Fraction of the poses that pass the anthropometric filter.")
+    drp_noise: float = param(Float(minimum=0), 0.02,
+                             "Relative standard deviation of the DRP distance.")
+    max_speed: float = param(Float(exclusive_minimum=0, unit="m/s"), 1.0,
+                             "Speed at full surge (and sway) demand.")
+    max_yaw_rate_deg: float = param(Float(exclusive_minimum=0, unit="deg/s"), 60.0,
+                                    "Yaw rate at full yaw demand.")
+    max_heave: float = param(Float(exclusive_minimum=0, unit="m/s"), 0.5,
+                             "Vertical speed at full heave demand.")
+    link_lost_at: float | None = param(Nullable(Float(minimum=0, unit="s")), None,
+                                       "Mission time at which the vehicle link drops "
+                                       "(failsafe tests).")
+
+
+@dataclass(frozen=True)
+class EventChanges:
+    """Parameters an event changes (only those given)."""
+
+    target: str | None = param(Nullable(Str(pattern=LABEL_PATTERN, what="a diver label")), None,
+                               "New target (a label, or 'random' online).")
+    approach_distance: float | None = param(Nullable(Float(exclusive_minimum=0, unit="m")), None)
+    approach_tolerance: float | None = param(Nullable(Float(exclusive_minimum=0, unit="m")), None)
+    hold_time: float | None = param(Nullable(Float(minimum=0, unit="s")), None)
+    reject_threshold: float | None = param(Nullable(Float(0, 1)), None)
+
+    def changes(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if getattr(self, f.name) is not None}
+
+
+@dataclass(frozen=True)
+class EventSpec:
+    """A scheduled change, e.g. a new target given to the robot mid-mission."""
+
+    at: float = param(Float(minimum=0, unit="s"), doc="Mission time of the change.")
+    set: EventChanges = param(Section(EventChanges), doc="Parameters to change.")
+
+
+@dataclass(frozen=True)
+class TimeoutSpec:
+    """Raise ``outcome`` when the state has run for ``after`` seconds."""
+
+    after: float = param(Float(exclusive_minimum=0, unit="s"), doc="Seconds in the state.")
+    outcome: str = param(Str(pattern=OUTCOME_PATTERN, what="an outcome name"),
+                         doc="The outcome raised (map it under transitions).")
+
+
+@dataclass(frozen=True)
+class _StateSection:
+    """One state of the machine."""
+
+    class_: str = param(Str(pattern=CLASS_PATTERN,
+                            what="a built-in state class or package.module:Class"),
+                        doc="Built-in short name (Init, Search, Approach, DataCollection, "
+                            "AngleYaw, ModelTraining, Identification, Conclusion) or an import "
+                            "path package.module:Class.")
+    params: Any = param(RawNode(what="a mapping of the class's parameters"), None,
+                        "Parameters of the state class.")
+    timeout: TimeoutSpec | None = param(Nullable(Section(TimeoutSpec)), None,
+                                        "Raise an outcome after some time in the state.")
+    transitions: dict[str, str] | None = param(
+        Nullable(MapOf(Str(pattern=OUTCOME_PATTERN, what="an outcome name"),
+                       Str(pattern=STATE_NAME_PATTERN, what="a state name"))), None,
+        "outcome: NEXT_STATE for every outcome the state can raise.")
+    description: str | None = param(Nullable(Str()), None, "What the state is for.")
+
+
+def _state_section() -> Section:
+    # "class" is a Python keyword: the YAML key ``class`` is the attribute ``class_``.
+    return Section(_StateSection, what="a state: {class, params, timeout, transitions}",
+                   keys={"class": "class_"})
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Document:
+    """A diverid mission: its framework, parameters, sections and states."""
+
+    version: int = param(Int(1, 1), 1, "Format version.")
+    mission: str = param(Str(what="a mission name"), doc="Name of the mission.")
+    framework: str = param(Str(choices=FRAMEWORKS),
+                           doc="offline (pre-trained models) or online (trained during the "
+                               "mission).")
+    description: str | None = param(Nullable(Str()), None, "What the mission does.")
+    parameters: Parameters = param(Section(Parameters), Parameters(), Parameters.__doc__)
+    vehicle: VehicleSpec = param(Section(VehicleSpec), VehicleSpec(), VehicleSpec.__doc__)
+    perception: PerceptionSpec = param(Section(PerceptionSpec), PerceptionSpec(),
+                                       PerceptionSpec.__doc__)
+    control: ControlSpec = param(Section(ControlSpec), ControlSpec(), ControlSpec.__doc__)
+    world: WorldSpec = param(Section(WorldSpec), WorldSpec(), WorldSpec.__doc__)
+    events: tuple[EventSpec, ...] = param(ListOf(Section(EventSpec)), (),
+                                          "Scheduled parameter changes.")
+    initial: str | None = param(Nullable(Str(pattern=STATE_NAME_PATTERN, what="a state name")),
+                                None, "The first state; default: the first one listed.")
+    states: dict[str, _StateSection] = param(
+        MapOf(Str(pattern=STATE_NAME_PATTERN, what="a state name (letters, digits, _)"),
+              _state_section()),
+        doc="The states, by name.")
+
+
+DOCUMENT = Section(_Document, what="a mission: a mapping with mission, framework and states")
+
+
+# --------------------------------------------------------------------------- the result
+
+@dataclass(frozen=True)
+class StateSpec:
+    """A validated state: its class (resolved), params, timeout and transitions."""
+
+    name: str
+    cls: type
+    class_name: str
+    params: Any
+    timeout: TimeoutSpec | None
+    transitions: dict[str, str]
+    description: str | None = None
+
+    @property
+    def terminal(self) -> bool:
+        return bool(getattr(self.cls, "terminal", False))
+
+    def outcomes(self, framework: str) -> tuple[str, ...]:
+        """The outcomes the state can raise in this framework (with its timeout's)."""
+        names = list(self.cls.outcomes_for(framework))
+        if self.timeout is not None and self.timeout.outcome not in names:
+            names.append(self.timeout.outcome)
+        return tuple(names)
+
+
+@dataclass(frozen=True)
+class MissionSpec:
+    """A validated mission file, ready for :class:`mission.engine.Engine`."""
+
+    name: str
+    framework: str
+    description: str | None
+    parameters: Parameters
+    vehicle: VehicleSpec
+    perception: PerceptionSpec
+    control: ControlSpec
+    world: WorldSpec
+    events: tuple[EventSpec, ...]
+    initial: str
+    states: dict[str, StateSpec]
+    source: str = "<mission>"
+    base_dir: Path = Path(".")
+    #: key path → ``file:line:column`` (or ``--set ...``) of its value.
+    locations: dict[str, str] = dataclasses.field(default_factory=dict, repr=False,
+                                                  compare=False)
+
+    def where(self, path: str) -> str:
+        """``location: key.path`` for messages about a value after loading."""
+        return f"{self.locations.get(path, self.source)}: {path}"
+
+    @property
+    def models_path(self) -> Path:
+        """``parameters.models_dir`` resolved against the mission file's directory."""
+        path = Path(self.parameters.models_dir).expanduser()
+        return path if path.is_absolute() else self.base_dir / path
+
+    @property
+    def terminal_states(self) -> list[str]:
+        return [name for name, s in self.states.items() if s.terminal]
+
+
+# --------------------------------------------------------------------------- model check
+
+#: ``(models_dir, model, framework) -> None`` when usable, else
+#: ``(what was found, what was expected)``. Swappable: the model format is
+#: owned by :mod:`perception`.
+ModelCheck = Callable[[Path, str, str], "tuple[str, str] | None"]
+
+
+def manifest_model_check(models_dir: Path, model: str, framework: str) -> tuple[str, str] | None:
+    """Default check: the models directory exists and holds ``manifest.json``.
+
+    Offline missions need every model there; online missions need it only
+    for the pre-trained embedding of the ``*_NN_*`` models.
+    """
+    if framework == "online" and "_NN_" not in model:
+        return None
+    expected = (f"a directory of trained models with manifest.json (for {model}; train them "
+                "with `diverid train`)")
+    if not models_dir.is_dir():
+        return f"{os.path.normpath(models_dir)!r}, which is not a directory", expected
+    if not (models_dir / "manifest.json").is_file():
+        return f"{os.path.normpath(models_dir)!r} without manifest.json", expected
+    return None
+
+
+_USE_WIRING = object()
+
+
+# --------------------------------------------------------------------------- overrides
+
+_OVERRIDE = re.compile(r"\s*([A-Za-z_][\w]*(?:\.[A-Za-z_][\w]*|\[\d+\])*)\s*=(.*)", re.S)
+_PATH_TOKEN = re.compile(r"\.?([A-Za-z_]\w*)|\[(\d+)\]")
+
+
+def _mark(origin: str) -> Mark:
+    return Mark(origin, 0, 0, 0, None, None)
+
+
+def _register(node: Node, origin: str, origins: dict[int, str]) -> None:
+    """Locate every node of an override subtree at its ``--set``."""
+    origins[id(node)] = origin
+    if isinstance(node, MappingNode):
+        for k, v in node.value:
+            _register(k, origin, origins)
+            _register(v, origin, origins)
+    elif isinstance(node, SequenceNode):
+        for v in node.value:
+            _register(v, origin, origins)
+
+
+def _is_null(node: Node) -> bool:
+    return isinstance(node, ScalarNode) and node.tag == "tag:yaml.org,2002:null"
+
+
+def apply_overrides(root: Node | None, overrides: Sequence[str],
+                    origins: dict[int, str], errors: list[InputError]) -> Node | None:
+    """Merge ``key.path=value`` overrides into a composed YAML tree.
+
+    The value is read as YAML (``20`` is an int, ``[a, b]`` a list). Keys
+    missing on the way are created, so ``--set world.fov_deg=60`` works
+    without a ``world:`` section; the merged tree is then validated like
+    the file.
+    """
+    for text in overrides:
+        origin = f"--set {text}"
+        match = _OVERRIDE.fullmatch(text)
+        if match is None:
+            errors.append(InputError(f"found {text!r}, expected key.path=value "
+                                     "(e.g. parameters.F=20)", origin))
+            continue
+        path_text, value_text = match.group(1), match.group(2)
+        tokens = [int(i) if i else k for k, i in _PATH_TOKEN.findall(path_text)]
+        try:
+            value = yaml.compose(value_text) if value_text.strip() else None
+        except yaml.YAMLError as exc:
+            problem = getattr(exc, "problem", None) or str(exc)
+            errors.append(InputError(f"found a value that is not valid YAML ({problem}), "
+                                     "expected a YAML scalar, list or mapping", origin))
+            continue
+        if value is None:
+            value = ScalarNode("tag:yaml.org,2002:null", "", start_mark=_mark(origin))
+        _register(value, origin, origins)
+        if root is None or _is_null(root):
+            root = MappingNode("tag:yaml.org,2002:map", [], start_mark=_mark(origin))
+            origins[id(root)] = origin
+        node, walked = root, ""
+        for i, token in enumerate(tokens):
+            last = i == len(tokens) - 1
+            if isinstance(token, int):
+                if not isinstance(node, SequenceNode) or token >= len(node.value):
+                    size = len(node.value) if isinstance(node, SequenceNode) else 0
+                    errors.append(InputError(
+                        f"found {describe_node(node) if not isinstance(node, SequenceNode) else f'a list of {size}'}"
+                        f", expected a list with an item [{token}]", f"{origin}: {walked}"))
+                    break
+                if last:
+                    node.value[token] = value
+                else:
+                    node = node.value[token]
+                walked = join_path(walked, token)
+                continue
+            if not isinstance(node, MappingNode):
+                errors.append(InputError(f"found {describe_node(node, True)}, expected a "
+                                         f"mapping to set {token!r} in", f"{origin}: {walked}"))
+                break
+            entry = next((j for j, (k, _) in enumerate(node.value)
+                          if isinstance(k, ScalarNode) and k.value == token), None)
+            walked = join_path(walked, token)
+            if last:
+                if entry is None:
+                    key = ScalarNode("tag:yaml.org,2002:str", token, start_mark=_mark(origin))
+                    origins[id(key)] = origin
+                    node.value.append((key, value))
+                else:
+                    node.value[entry] = (node.value[entry][0], value)
+            else:
+                if entry is None or _is_null(node.value[entry][1]):
+                    child = MappingNode("tag:yaml.org,2002:map", [], start_mark=_mark(origin))
+                    origins[id(child)] = origin
+                    key = (node.value[entry][0] if entry is not None else
+                           ScalarNode("tag:yaml.org,2002:str", token, start_mark=_mark(origin)))
+                    origins.setdefault(id(key), origin)
+                    if entry is None:
+                        node.value.append((key, child))
+                    else:
+                        node.value[entry] = (key, child)
+                    node = child
+                else:
+                    node = node.value[entry][1]
+    return root
+
+
+# --------------------------------------------------------------------------- loading
+
+def _find(node: Node | None, *keys: str | int, key_node: bool = False) -> Node | None:
+    """The node at ``keys`` (or, with ``key_node``, the key node of the last one)."""
+    found_key = None
+    for key in keys:
+        if isinstance(key, int) and isinstance(node, SequenceNode) and key < len(node.value):
+            node, found_key = node.value[key], None
+        elif isinstance(key, str) and isinstance(node, MappingNode):
+            hit = next(((k, v) for k, v in node.value
+                        if isinstance(k, ScalarNode) and k.value == key), None)
+            if hit is None:
+                return None
+            found_key, node = hit
+        else:
+            return None
+    return found_key if key_node else node
+
+
+def _locations(root: Node, ck: Checker) -> dict[str, str]:
+    """Where every value of the tree is, by key path."""
+    found: dict[str, str] = {}
+    stack: list[tuple[str, Node]] = [("", root)]
+    while stack:
+        path, node = stack.pop()
+        if path:
+            found[path] = ck.where(node)
+        if isinstance(node, MappingNode):
+            stack.extend((join_path(path, k.value), v) for k, v in node.value
+                         if isinstance(k, ScalarNode))
+        elif isinstance(node, SequenceNode):
+            stack.extend((join_path(path, i), v) for i, v in enumerate(node.value))
+    return found
+
+
+def resolve_state_class(name: str) -> tuple[type | None, str | None]:
+    """``(class, None)`` for a built-in short name or ``package.module:Class``,
+    else ``(None, what is wrong)``."""
+    import importlib
+
+    from .states import BUILTIN_STATES
+    from .states.base import State
+
+    if ":" not in name:
+        path = BUILTIN_STATES.get(name)
+        if path is None:
+            close = difflib.get_close_matches(name, list(BUILTIN_STATES), n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            return None, ("a built-in state class (" + ", ".join(BUILTIN_STATES)
+                          + ") or package.module:Class" + hint)
+        name = path
+    module_name, _, attr = name.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as exc:  # any import failure is the user's module's problem
+        return None, f"an importable module (importing {module_name} failed: {exc})"
+    cls = getattr(module, attr, None)
+    if cls is None:
+        return None, f"a class {attr} in module {module_name}"
+    if not (isinstance(cls, type) and issubclass(cls, State)):
+        return None, f"a subclass of mission.states.base.State ({name} is not)"
+    bad = [o for o in cls.outcomes if not re.fullmatch(OUTCOME_PATTERN, o) or _reserved(o)]
+    if bad:
+        return None, f"a state class whose outcomes are valid names ({name} declares {bad})"
+    return cls, None
+
+
+def _reserved(outcome: str) -> bool:
+    return outcome in RESERVED_OUTCOMES or outcome.startswith(RESERVED_OUTCOME_PREFIXES)
+
+
+def load_mission(path: str | Path, overrides: Sequence[str] = (), *,
+                 model_check: ModelCheck | None | object = _USE_WIRING) -> MissionSpec:
+    """Read, override and validate a mission file.
+
+    Args:
+        path: the YAML file.
+        overrides: ``key.path=value`` strings (``--set``).
+        model_check: checks the models directory of the mission; default:
+            the one :mod:`mission.wiring` registers for the perception
+            backend (none for ``scripted``). None skips the check.
+
+    Raises:
+        InputErrors: every problem found, each with file:line:column.
+    """
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputErrors([InputError("found no such file, expected a mission YAML file",
+                                      source)]) from None
+    except IsADirectoryError:
+        raise InputErrors([InputError("found a directory, expected a mission YAML file",
+                                      source)]) from None
+    except UnicodeDecodeError as exc:
+        raise InputErrors([InputError(f"found bytes that are not UTF-8 text (at byte "
+                                      f"{exc.start}), expected a YAML text file",
+                                      source)]) from None
+    except OSError as exc:
+        raise InputErrors([InputError(f"found an unreadable file ({exc.strerror}), expected a "
+                                      "readable mission YAML file", source)]) from None
+    return load_mission_text(text, source=source, base_dir=path.parent, overrides=overrides,
+                             model_check=model_check)
+
+
+def load_mission_text(text: str, *, source: str = "<mission>", base_dir: Path | str = ".",
+                      overrides: Sequence[str] = (),
+                      model_check: ModelCheck | None | object = _USE_WIRING) -> MissionSpec:
+    """:func:`load_mission` on YAML text (``source`` names it in errors)."""
+    try:
+        root = yaml.compose(text)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
+        problem = exc.problem or "unreadable YAML"
+        if exc.context:
+            problem = f"{exc.context}, {problem}"
+        raise InputErrors([InputError(f"found invalid YAML ({problem}), expected well-formed "
+                                      "YAML", where)]) from None
+    except yaml.YAMLError as exc:
+        raise InputErrors([InputError(f"found invalid YAML ({exc}), expected well-formed YAML",
+                                      source)]) from None
+    origins: dict[int, str] = {}
+    errors: list[InputError] = []
+    root = apply_overrides(root, overrides, origins, errors)
+    ck = Checker(source, origins)
+    ck.errors.extend(errors)
+    if root is None or _is_null(root):
+        ck.error(None, "", "an empty document",
+                 "a mission: a mapping with mission, framework and states")
+        raise InputErrors(ck.errors)
+    doc = DOCUMENT.check(root, "", ck)
+    spec = _build(doc, root, ck, source, Path(base_dir), model_check) \
+        if doc is not INVALID else _partial_checks(root, ck)
+    if ck.errors:
+        raise InputErrors(sorted(ck.errors, key=ck.sort_key))
+    return spec
+
+
+def _partial_checks(root: Node, ck: Checker) -> None:
+    """When the document has errors, still check the states' classes and graph
+    so that every error is reported in one run."""
+    states = _find(root, "states")
+    if not isinstance(states, MappingNode):
+        return None
+    framework_node = _find(root, "framework")
+    framework = construct_scalar(framework_node) if isinstance(framework_node, ScalarNode) else None
+    if framework not in FRAMEWORKS:
+        framework = "offline"
+    sections: dict[str, _StateSection] = {}
+    quiet = Checker(ck.source, ck.origins)  # the document check already reported these
+    for key, _k, value in ((k.value, k, v) for k, v in states.value if isinstance(k, ScalarNode)):
+        section = _state_section().check(value, join_path("states", key), quiet)
+        if section is not INVALID:
+            sections[key] = section
+    if sections:
+        initial_node = _find(root, "initial")
+        initial = (construct_scalar(initial_node) if isinstance(initial_node, ScalarNode)
+                   else None) or next(iter(sections))
+        _check_states(sections, framework, initial if isinstance(initial, str) else None,
+                      root, ck, all_names=[k.value for k, _ in states.value
+                                           if isinstance(k, ScalarNode)])
+    return None
+
+
+def _check_states(sections: dict[str, _StateSection], framework: str, initial: str | None,
+                  root: Node, ck: Checker, all_names: list[str] | None = None
+                  ) -> dict[str, StateSpec]:
+    """Resolve classes and params, check outcomes, targets and the graph."""
+    names = all_names or list(sections)
+    resolved: dict[str, StateSpec] = {}
+    for name, section in sections.items():
+        path = join_path("states", name)
+        cls, problem = resolve_state_class(section.class_)
+        if cls is None:
+            ck.error(_find(root, "states", name, "class"), join_path(path, "class"),
+                     repr(section.class_), problem)
+            continue
+        params_node = section.params
+        if params_node is None:
+            state_node = _find(root, "states", name)
+            params_node = MappingNode("tag:yaml.org,2002:map", [],
+                                      start_mark=state_node.start_mark if state_node else None)
+            if state_node is not None and id(state_node) in ck.origins:
+                ck.origins[id(params_node)] = ck.origins[id(state_node)]
+        params = Section(cls.Params, what=f"the parameters of {section.class_}").check(
+            params_node, join_path(path, "params"), ck)
+        transitions = dict(section.transitions or {})
+        timeout = section.timeout
+        spec = StateSpec(name, cls, section.class_, params, timeout, transitions,
+                         section.description)
+        if spec.terminal:
+            if transitions:
+                ck.error(_find(root, "states", name, "transitions", key_node=True),
+                         join_path(path, "transitions"),
+                         "transitions on a terminal state",
+                         f"none: the outcomes of {section.class_} "
+                         f"({', '.join(cls.outcomes)}) end the mission")
+            if timeout is not None:
+                ck.error(_find(root, "states", name, "timeout", key_node=True),
+                         join_path(path, "timeout"), "a timeout on a terminal state",
+                         "none: a terminal state ends the mission at once")
+        else:
+            if timeout is not None and _reserved(timeout.outcome):
+                ck.error(_find(root, "states", name, "timeout", "outcome"),
+                         join_path(path, "timeout.outcome"), repr(timeout.outcome),
+                         "an outcome name other than state, trigger, may_*, is_*, to_*")
+            allowed = set(cls.outcomes) | ({timeout.outcome} if timeout else set())
+            for outcome, dest in transitions.items():
+                where = join_path(join_path(path, "transitions"), outcome)
+                if outcome not in allowed:
+                    close = difflib.get_close_matches(outcome, sorted(allowed), n=1)
+                    hint = f" (did you mean {close[0]}?)" if close else ""
+                    ck.error(_find(root, "states", name, "transitions", outcome, key_node=True),
+                             where, f"the outcome {outcome!r}, which {section.class_} never "
+                             "raises", "one of " + ", ".join(sorted(allowed)) + hint)
+                if dest not in names:
+                    close = difflib.get_close_matches(dest, names, n=1)
+                    hint = f" (did you mean {close[0]}?)" if close else ""
+                    ck.error(_find(root, "states", name, "transitions", outcome), where,
+                             f"a transition to {dest!r}, a state that does not exist",
+                             "one of the states " + ", ".join(names) + hint)
+            for outcome in spec.outcomes(framework):
+                if outcome not in transitions:
+                    node = (_find(root, "states", name, "transitions")
+                            or _find(root, "states", name, key_node=True))
+                    ck.error(node, join_path(join_path(path, "transitions"), outcome),
+                             f"no transition for the outcome {outcome!r} of {section.class_}",
+                             f"{outcome}: NEXT_STATE (the {framework} framework can raise it)")
+        resolved[name] = spec
+    if initial is not None and initial not in names:
+        close = difflib.get_close_matches(initial, names, n=1)
+        hint = f" (did you mean {close[0]}?)" if close else ""
+        ck.error(_find(root, "initial"), "initial", repr(initial),
+                 "one of the states " + ", ".join(names) + hint)
+        return resolved
+    if initial is not None:
+        # With unresolved classes, terminals are unknown: judge reachability only.
+        _check_graph(resolved, sections, initial, root, ck,
+                     complete=len(resolved) == len(names))
+    return resolved
+
+
+def _check_graph(states: dict[str, StateSpec], sections: dict[str, _StateSection],
+                 initial: str, root: Node, ck: Checker, complete: bool) -> None:
+    terminals = {n for n, s in states.items() if s.terminal}
+    edges = {n: {d for d in (s.transitions or {}).values() if d in sections}
+             for n, s in sections.items()}
+    if initial not in edges:
+        return
+    if any(d not in sections for s in sections.values() for d in (s.transitions or {}).values()):
+        return  # a transition to a missing state is reported; the rest would only cascade
+    if complete and not terminals:
+        ck.error(_find(root, "states", key_node=True), "states", "no terminal state",
+                 "a state of class Conclusion (or another terminal class) to end the mission")
+        return
+    reachable, queue = {initial}, deque([initial])
+    while queue:
+        for dest in edges[queue.popleft()]:
+            if dest not in reachable:
+                reachable.add(dest)
+                queue.append(dest)
+    for name in sections:
+        if name not in reachable:
+            ck.error(_find(root, "states", name, key_node=True), join_path("states", name),
+                     f"a state that no transition from {initial} leads to",
+                     f"every state reachable from the initial state {initial}")
+    if not complete or not terminals:
+        return
+    reverse: dict[str, set[str]] = {n: set() for n in states}
+    for src, dests in edges.items():
+        for dest in dests:
+            reverse[dest].add(src)
+    ends, queue = set(terminals), deque(terminals)
+    while queue:
+        for src in reverse[queue.popleft()]:
+            if src not in ends:
+                ends.add(src)
+                queue.append(src)
+    for name in states:
+        if name in reachable and name not in ends:
+            ck.error(_find(root, "states", name, key_node=True), join_path("states", name),
+                     "no path from this state to a terminal state",
+                     "every state to lead to " + " or ".join(sorted(terminals)))
+
+
+def _build(doc: _Document, root: Node, ck: Checker, source: str, base_dir: Path,
+           model_check: ModelCheck | None | object) -> MissionSpec | None:
+    initial = doc.initial or (next(iter(doc.states)) if doc.states else None)
+    if not doc.states:
+        ck.error(_find(root, "states"), "states", "no states",
+                 "at least an initial state and a terminal state")
+    states = _check_states(doc.states, doc.framework, initial, root, ck)
+    p = doc.parameters
+    if p.approach_tolerance >= p.approach_distance:
+        ck.error(_find(root, "parameters", "approach_tolerance") or _find(root, "parameters"),
+                 "parameters.approach_tolerance", f"{p.approach_tolerance:g}",
+                 f"less than parameters.approach_distance ({p.approach_distance:g} m)")
+    target_node = _find(root, "parameters", "target") or _find(root, "parameters") or root
+    if doc.framework == "offline":
+        if p.target is None or p.target == "random":
+            ck.error(target_node, "parameters.target",
+                     "no target" if p.target is None else "'random'",
+                     "the label of the target diver (offline missions pre-assign it)")
+    else:
+        names = online_diver_names(p.divers)
+        _check_online_target(p.target, names, target_node, "parameters.target", ck)
+        if p.model not in ONLINE_MODEL_NAMES:
+            ck.error(_find(root, "parameters", "model"), "parameters.model", repr(p.model),
+                     "a model trainable online: " + ", ".join(ONLINE_MODEL_NAMES))
+    for i, event in enumerate(doc.events):
+        changes = event.set.changes()
+        set_node = _find(root, "events", i, "set")
+        path = f"events[{i}].set"
+        if not changes:
+            ck.error(set_node, path, "no change",
+                     "at least one of " + ", ".join(CHANGEABLE_PARAMETERS))
+        if doc.framework == "online" and "target" in changes:
+            _check_online_target(changes["target"], online_diver_names(p.divers),
+                                 _find(root, "events", i, "set", "target"), path + ".target", ck)
+        if doc.framework == "offline" and changes.get("target") == "random":
+            ck.error(_find(root, "events", i, "set", "target"), path + ".target", "'random'",
+                     "a diver label (offline models know their divers)")
+        distance = changes.get("approach_distance", p.approach_distance)
+        tolerance = changes.get("approach_tolerance", p.approach_tolerance)
+        if tolerance >= distance:
+            ck.error(set_node, path, f"approach_tolerance {tolerance:g} m with "
+                     f"approach_distance {distance:g} m", "a tolerance less than the distance")
+    _check_world(doc.world, root, ck)
+    spec = MissionSpec(doc.mission, doc.framework, doc.description, p, doc.vehicle,
+                       doc.perception, doc.control, doc.world, doc.events, initial or "",
+                       states, source, base_dir, _locations(root, ck))
+    if model_check is _USE_WIRING:
+        from . import wiring
+        model_check = wiring.model_check_for(spec)
+    if model_check is not None:
+        problem = model_check(spec.models_path, p.model, doc.framework)
+        if problem is not None:
+            found, expected = problem
+            ck.error(_find(root, "parameters", "models_dir") or _find(root, "parameters")
+                     or root, "parameters.models_dir", found, expected)
+    return spec
+
+
+def _check_online_target(target: str | None, names: list[str], node: Node | None, path: str,
+                         ck: Checker) -> None:
+    if target is not None and target != "random" and target not in names:
+        ck.error(node, path, repr(target),
+                 "random or one of " + ", ".join(names) + " (the names the robot gives the "
+                 "divers in the order it meets them)")
+
+
+def _check_world(world: WorldSpec, root: Node, ck: Checker) -> None:
+    divers = world.divers or ()
+    labels = [d.label for d in divers]
+    for i, diver in enumerate(divers):
+        if labels.index(diver.label) != i:
+            ck.error(_find(root, "world", "divers", i, "label"), f"world.divers[{i}].label",
+                     f"{diver.label!r} a second time", "each diver's label once")
+        for j, span in enumerate(diver.hidden):
+            if span.end <= span.start:
+                ck.error(_find(root, "world", "divers", i, "hidden", j),
+                         f"world.divers[{i}].hidden[{j}]",
+                         f"end {span.end:g} s before start {span.start:g} s",
+                         "end after start")
+        known = set(world.known or labels)
+        if diver.appears_as is not None and diver.appears_as not in known | set(labels):
+            ck.error(_find(root, "world", "divers", i, "appears_as"),
+                     f"world.divers[{i}].appears_as", repr(diver.appears_as),
+                     "one of the divers' or known labels: " + ", ".join(sorted(known)))
+    if world.pose_range > world.max_range:
+        ck.error(_find(root, "world", "pose_range"), "world.pose_range",
+                 f"{world.pose_range:g} m", f"at most world.max_range ({world.max_range:g} m)")

@@ -1,0 +1,61 @@
+"""DATA_COLLECTION: gather F filtered poses' ADRs while keeping station."""
+
+from __future__ import annotations
+
+from drivers.vehicle import Setpoint
+
+from ..control import DiverFollower
+from ..spec import online_diver_names
+from .base import State
+
+
+class DataCollectionState(State):
+    """Keeps the preset distance with the APPROACH controller and gathers the
+    45 ADRs of ``parameters.F`` filtered poses from perception.
+
+    Outcomes:
+        collected: F poses gathered and models are ready: identify now.
+        next_diver: online, before training: this diver's F poses are stored
+            under the robot's name for it (diver_A, ...); more divers to go.
+        all_collected: online, before training: F poses of every one of the
+            ``parameters.divers`` divers are stored: train now.
+        lost: the DRP went stale (the partial collection is dropped).
+    """
+
+    outcomes = ("collected", "next_diver", "all_collected", "lost")
+
+    @classmethod
+    def outcomes_for(cls, framework: str) -> tuple[str, ...]:
+        if framework == "offline":
+            return ("collected", "lost")
+        return cls.outcomes
+
+    def __init__(self, name, params=None):
+        super().__init__(name, params)
+        self._follower: DiverFollower | None = None
+
+    def enter(self, ctx) -> None:
+        self._follower = DiverFollower(ctx.spec.control, ctx.clock.now)
+        ctx.perception.clear_features()
+        ctx.reset_collection()
+
+    def step(self, ctx, dt: float) -> str | None:
+        drp = ctx.drp
+        if drp is None:
+            ctx.setpoint = Setpoint()
+            return "lost"
+        ctx.setpoint = self._follower.setpoint(drp, ctx.params.approach_distance, dt)
+        batch = ctx.perception.take_features()
+        if len(batch):
+            ctx.collecting.append(batch)
+        frames = ctx.params.F
+        if ctx.collected_count() < frames:
+            return None
+        if not ctx.training_phase:
+            return "collected"
+        name = online_diver_names(len(ctx.features_by_diver) + 1)[-1]
+        ctx.features_by_diver[name] = ctx.collected_features()[:frames]
+        ctx.record_checked(name, label=name)
+        ctx.note(f"collected {frames} poses of {name}", diver=name,
+                 track=drp.track)
+        return "all_collected" if len(ctx.features_by_diver) >= ctx.params.divers else "next_diver"

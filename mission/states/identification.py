@@ -1,0 +1,44 @@
+"""IDENTIFICATION: is the diver just collected the target?"""
+
+from __future__ import annotations
+
+from ..context import IdentityDecision
+from .base import State
+
+
+class IdentificationState(State):
+    """Runs the models on the F × 45 ADRs just collected.
+
+    Outcomes:
+        target_found: identified as the target with at least
+            ``parameters.reject_threshold`` confidence.
+        not_target: another diver (or rejected as unknown); more to check.
+        all_checked: not the target, and ``parameters.divers`` divers have
+            now been checked without a match.
+    """
+
+    outcomes = ("target_found", "not_target", "all_checked")
+
+    def step(self, ctx, dt: float) -> str | None:
+        if ctx.models is None:
+            raise RuntimeError(f"{self.name} has no trained models: in an online mission, "
+                               "route DataCollection's all_collected to ModelTraining first")
+        adrs = ctx.collected_features()[:ctx.params.F]
+        result = ctx.models.identify(adrs)
+        is_target = (result.label is not None and result.label == ctx.target
+                     and result.confidence >= ctx.params.reject_threshold)
+        diver = f"#{len(ctx.divers_checked) + 1}"
+        track = ctx.drp.track if ctx.drp is not None else None
+        decision = IdentityDecision(ctx.elapsed, diver, result.label, float(result.confidence),
+                                    ctx.target, is_target, dict(result.probabilities), track)
+        ctx.decisions.append(decision)
+        ctx.record_checked(diver, label=result.label)
+        ctx.log.record("identity", ctx.elapsed, diver=diver, label=result.label,
+                       confidence=result.confidence, target=ctx.target, is_target=is_target,
+                       frames=len(adrs), track=track)
+        if is_target:
+            ctx.identified = decision
+            return "target_found"
+        if len(ctx.divers_checked) >= ctx.params.divers:
+            return "all_checked"
+        return "not_target"
