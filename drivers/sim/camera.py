@@ -350,7 +350,6 @@ class SimPoseBackend:
         if not isinstance(scene, SimScene):
             raise InputError("has no simulated scene (the 'sim' pose backend only reads frames "
                              "from drivers.sim.camera.SimCamera)", f"frame {frame.index}")
-        rng = self._rng(frame)
         cam = scene.camera
         n = len(scene.labels)
         if n == 0:
@@ -367,6 +366,7 @@ class SimPoseBackend:
                      & (view < math.radians(self.back_view_deg)))
         if not seen.any():
             return []
+        rng = self._rng(frame)
 
         keypoints = np.full((n, NUM_KEYPOINTS, 3), np.nan)
         rows = np.flatnonzero(posed)
