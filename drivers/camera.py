@@ -109,8 +109,9 @@ def as_bgr(image: np.ndarray | None) -> np.ndarray | None:
     return None
 
 
-def _natural_key(path: Path) -> list:
-    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", path.name)]
+def _natural_key(name: str) -> list:
+    # re.split with a group alternates text and digit runs, so keys compare safely.
+    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", name)]
 
 
 class ImageFolderSource:

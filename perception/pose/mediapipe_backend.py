@@ -52,9 +52,18 @@ BLAZEPOSE_TO_COCO = np.array([0, 2, 5, 7, 8, 11, 12, 13, 14, 15, 16, 23, 24, 25,
 _LANDMARK_MODELS = {0: "pose_landmark_lite.tflite", 1: "pose_landmark_full.tflite",
                     2: "pose_landmark_heavy.tflite"}
 
-# mediapipe 0.10.x calls a protobuf API that protobuf 4.25 flags as deprecated
-# on every result; the call works, the warning is noise for our users.
-warnings.filterwarnings("ignore", message=r"SymbolDatabase\.GetPrototype\(\) is deprecated")
+_DEPRECATION_NOISE = r"SymbolDatabase\.GetPrototype\(\) is deprecated"
+
+
+def _process(graph, data):
+    """Run a MediaPipe graph on one input.
+
+    mediapipe 0.10.x calls a protobuf API that protobuf 4.25 flags as
+    deprecated on every result; the call works, the warning is noise.
+    """
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=_DEPRECATION_NOISE)
+        return graph.process(data)
 
 
 def import_mediapipe():
@@ -94,7 +103,7 @@ def _start(factory, warm_up_input):
     first run is when TFLite creates its delegates and logs about it."""
     with _native_logs_silenced():
         graph = factory()
-        graph.process(warm_up_input)
+        _process(graph, warm_up_input)
     return graph
 
 
@@ -198,7 +207,7 @@ class MediaPipePersonDetector:
     def detect_rgb(self, rgb: np.ndarray, width: int, height: int) -> np.ndarray:
         """Like :meth:`detect` for an RGB image already prepared at any scale,
         returning boxes in a ``width`` x ``height`` frame."""
-        result = self._graph.process({"image": rgb})
+        result = _process(self._graph, {"image": rgb})
         detections = result.detections or []
         boxes = np.zeros((len(detections), 5))
         for i, det in enumerate(detections):
@@ -339,7 +348,7 @@ class MediaPipePoseBackend:
     @staticmethod
     def _landmarks(pose, rgb: np.ndarray) -> np.ndarray | None:
         """``(33, 3)`` normalised x, y and visibility, or None when nobody is found."""
-        result = pose.process(rgb)
+        result = _process(pose, rgb)
         if result.pose_landmarks is None:
             return None
         return np.array([(lm.x, lm.y, lm.visibility) for lm in result.pose_landmarks.landmark])
