@@ -201,7 +201,7 @@ class AngleYawControl:
 class ControlSpec:
     """Controller gains, limits and rates."""
 
-    surge: PidGains = param(Section(PidGains), PidGains(kp=0.4, ki=0.0, kd=0.2, limit=0.5),
+    surge: PidGains = param(Section(PidGains), PidGains(kp=0.4, ki=0.0, kd=0.0, limit=0.5),
                             "Surge on the distance error (m): forward when too far.")
     yaw: PidGains = param(Section(PidGains), PidGains(kp=1.0, ki=0.0, kd=0.1, limit=0.5),
                           "Yaw on the diver's bearing (rad): turn towards the diver.")
@@ -926,6 +926,3 @@ def _check_world(world: WorldSpec, root: Node, ck: Checker) -> None:
             ck.error(_find(root, "world", "divers", i, "appears_as"),
                      f"world.divers[{i}].appears_as", repr(diver.appears_as),
                      "one of the divers' or known labels: " + ", ".join(sorted(known)))
-    if world.pose_range > world.max_range:
-        ck.error(_find(root, "world", "pose_range"), "world.pose_range",
-                 f"{world.pose_range:g} m", f"at most world.max_range ({world.max_range:g} m)")

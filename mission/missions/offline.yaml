@@ -41,7 +41,7 @@ perception:
   drp_stale_after: 1.0
 
 control:
-  surge: {kp: 0.4, ki: 0.0, kd: 0.2, limit: 0.5}   # on distance error (m)
+  surge: {kp: 0.4, ki: 0.0, kd: 0.0, limit: 0.5}   # on distance error (m)
   yaw:   {kp: 1.0, ki: 0.0, kd: 0.1, limit: 0.5}   # on bearing (rad)
   heave: {kp: 0.8, ki: 0.0, kd: 0.0, limit: 0.4}   # on elevation (rad)
   search: {pattern: spin, yaw_rate: 0.3}

@@ -37,7 +37,7 @@ perception:
   drp_stale_after: 1.0
 
 control:
-  surge: {kp: 0.4, ki: 0.0, kd: 0.2, limit: 0.5}
+  surge: {kp: 0.4, ki: 0.0, kd: 0.0, limit: 0.5}
   yaw:   {kp: 1.0, ki: 0.0, kd: 0.1, limit: 0.5}
   heave: {kp: 0.8, ki: 0.0, kd: 0.0, limit: 0.4}
   search: {pattern: spin, yaw_rate: 0.3}
