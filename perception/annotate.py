@@ -186,17 +186,32 @@ class FrameAnnotator:
             :class:`perception.filtering.PoseFilter` with the paper's params);
             False to draw without verdicts.
         drp_estimator: a :class:`perception.drp.DRPEstimator` updated with
-            every frame (None: no DRP drawn).
+            every frame (None: no DRP drawn, unless ``horizontal_fov_deg``).
+        horizontal_fov_deg: without an estimator, build one for a pinhole
+            camera of this horizontal field of view and the frames' size
+            (rebuilt when the size changes, e.g. in a mixed image folder).
     """
 
-    def __init__(self, pose_filter=None, drp_estimator=None):
+    def __init__(self, pose_filter=None, drp_estimator=None, *, horizontal_fov_deg: float | None = None):
         if pose_filter is None:
             from .filtering import PoseFilter
             pose_filter = PoseFilter()
         self.pose_filter = pose_filter or None
         self.drp_estimator = drp_estimator
+        self.horizontal_fov_deg = horizontal_fov_deg
+        self._drp_size: tuple[int, int] | None = None
         self.last_verdicts: list[PoseVerdict | None] = []
         self.last_drp = None
+
+    def _estimator_for(self, frame: Frame):
+        if self.horizontal_fov_deg is not None and (frame.width, frame.height) != self._drp_size:
+            from .camera import PinholeCamera
+            from .drp import DRPEstimator
+
+            self._drp_size = (frame.width, frame.height)
+            camera = PinholeCamera.from_fov(frame.width, frame.height, self.horizontal_fov_deg)
+            self.drp_estimator = DRPEstimator.from_camera(camera)
+        return self.drp_estimator
 
     def annotate(self, frame: Frame, detections: Sequence[PersonDetection], *,
                  verdicts: Sequence[PoseVerdict | None] | None = None, mission: tuple | None = None,
@@ -222,8 +237,9 @@ class FrameAnnotator:
         self.last_verdicts = list(verdicts)
         for detection, verdict in zip(detections, verdicts):
             draw_person(out, detection, verdict)
-        if self.drp_estimator is not None:
-            self.last_drp = self.drp_estimator.update(list(detections), frame.timestamp)
+        estimator = self._estimator_for(frame)
+        if estimator is not None:
+            self.last_drp = estimator.update(list(detections), frame.timestamp)
             draw_drp(out, self.last_drp)
         if mission is not None:
             draw_mission_overlay(out, *mission)

@@ -30,8 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     from perception.annotate import AnnotatedWriter, FrameAnnotator, filter_verdicts
-    from perception.camera import CAMERA_PRESETS, PinholeCamera
-    from perception.drp import DRPEstimator
+    from perception.camera import CAMERA_PRESETS
     from perception.errors import InputError
     from perception.filtering import PoseFilter
 
@@ -41,18 +40,12 @@ def run(args) -> int:
     source = open_source_from_args(args)
     backend = writer = None
     pose_filter = PoseFilter()
-    annotator = FrameAnnotator(pose_filter=pose_filter)
+    annotator = FrameAnnotator(pose_filter=pose_filter, horizontal_fov_deg=None if args.no_drp else hfov)
     frames_with_person = persons = kept = 0
     try:
         backend = make_backend_from_args(args, source)
         writer = AnnotatedWriter(args.out, fps=source.fps)
-        camera_size = None
         for frame in progress(source, args):
-            if not args.no_drp and (frame.width, frame.height) != camera_size:
-                # Intrinsics follow the image size (folders may mix sizes).
-                camera_size = (frame.width, frame.height)
-                camera = PinholeCamera.from_fov(frame.width, frame.height, hfov)
-                annotator.drp_estimator = DRPEstimator.from_camera(camera)
             detections = backend.detect(frame)
             verdicts = filter_verdicts(detections, pose_filter)
             with_pose = [v for v in verdicts if v is not None]

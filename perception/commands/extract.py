@@ -133,6 +133,28 @@ def progress(source, args):
                 disable=True if args.no_progress else None, file=sys.stderr)
 
 
+def check_appendable(path: Path) -> None:
+    """Before hours of processing, not after: an existing non-empty ``path``
+    must start with the keypoint dataset header (appends go there)."""
+    import csv
+
+    from perception.datasets import HEADER
+    from perception.errors import InputError
+
+    if path.is_dir():
+        raise InputError("is a folder (expected a CSV file name)", str(path))
+    if not path.exists() or path.stat().st_size == 0:
+        return
+    try:
+        with path.open(newline="", encoding="utf-8") as fh:
+            header = tuple(h.strip() for h in next(csv.reader(fh), []))
+    except UnicodeDecodeError:
+        header = ()
+    if header[:len(HEADER)] != HEADER:
+        raise InputError("cannot append: the file's header is not the keypoint dataset format (expected it "
+                         f"to start with {','.join(HEADER[:8])},...; choose a new --out file)", str(path))
+
+
 def largest(detections):
     """The detection with the largest box among those with keypoints (or None)."""
     with_pose = [d for d in detections if d.keypoints is not None]
@@ -180,13 +202,7 @@ def run(args) -> int:
         if not str(getattr(args, name)).strip():
             raise InputError("is empty (expected a label)", f"--{name}")
     out = Path(args.out)
-    if out.is_dir():
-        raise InputError("is a folder (expected a CSV file name)", str(out))
-    if out.exists() and out.stat().st_size > 0:
-        # Check the header before hours of processing, not after.
-        write_keypoint_csv(out, KeypointDataset(np.zeros((0, 17, 3)), np.array([], str), np.array([], str),
-                                                np.array([], str), np.array([], int), np.array([], float),
-                                                np.array([], float)), append=True)
+    check_appendable(out)
     source = open_source_from_args(args)
     backend = None
     writer = None
@@ -211,7 +227,11 @@ def run(args) -> int:
         annotator = None
         if args.annotate:
             writer = AnnotatedWriter(args.annotate, fps=source.fps)
-            annotator = FrameAnnotator(pose_filter=pose_filter, drp_estimator=None)
+            from perception.camera import CAMERA_PRESETS
+
+            # The DRP needs intrinsics: the robot camera preset's field of view.
+            annotator = FrameAnnotator(pose_filter=pose_filter,
+                                       horizontal_fov_deg=CAMERA_PRESETS["1080p"].horizontal_fov_deg)
         for frame in progress(source, args):
             detections = backend.detect(frame)
             summary.persons_found += sum(d.keypoints is not None for d in detections)

@@ -1,0 +1,160 @@
+"""Annotation: skeletons, filter verdicts, DRP and mission overlays, video/PNG output."""
+
+import cv2
+import numpy as np
+import pytest
+
+from perception.annotate import (KEPT_COLOR, REJECTED_COLOR, AnnotatedWriter, FrameAnnotator, PoseVerdict,
+                                 draw_drp, draw_mission_overlay, draw_person, draw_skeleton, filter_verdicts)
+from perception.drp import DRP, DRPEstimator
+from perception.errors import InputError
+from perception.filtering import PoseFilter
+from perception.keypoints import KP, empty_keypoints
+from perception.pose.base import Frame, PersonDetection
+
+GOOD_POSE = {
+    "nose": (100, 60), "left_eye": (105, 55), "right_eye": (95, 55), "left_ear": (110, 58),
+    "right_ear": (90, 58), "left_shoulder": (120, 100), "right_shoulder": (80, 100),
+    "left_elbow": (125, 145), "right_elbow": (75, 145), "left_wrist": (127, 182),
+    "right_wrist": (73, 182), "left_hip": (112, 180), "right_hip": (88, 180),
+    "left_knee": (110, 250), "right_knee": (90, 250), "left_ankle": (110, 320), "right_ankle": (90, 320),
+}
+
+
+def pose(shift=(0, 0), scale=1.0, drop=()):
+    kps = empty_keypoints(1)[0]
+    for name, (x, y) in GOOD_POSE.items():
+        if name not in drop:
+            kps[KP[name]] = (x * scale + shift[0], y * scale + shift[1], 0.9)
+    return kps
+
+
+def detection(kps, t=0.0, size=(320, 360)):
+    seen = np.isfinite(kps[:, 0])
+    if seen.any():
+        box = (*kps[seen, :2].min(axis=0) - 10, *kps[seen, :2].max(axis=0) + 10)
+    else:
+        box = (10.0, 10.0, 60.0, 150.0)
+    return PersonDetection(tuple(float(v) for v in box), 0.9, kps, t, size)
+
+
+def blank(size=(320, 360)):
+    return np.full((size[1], size[0], 3), 40, np.uint8)
+
+
+def count_color(image, color):
+    return int(np.all(image == np.array(color, np.uint8), axis=2).sum())
+
+
+def test_filter_verdicts_name_the_first_failed_rule():
+    upside_down = pose()
+    upside_down[:, 1] = 400 - upside_down[:, 1]
+    dets = [detection(pose()), detection(pose(drop=("left_knee",))), detection(upside_down),
+            PersonDetection((0, 0, 5, 9), 0.4, None, 0.0, (320, 360))]
+    verdicts = filter_verdicts(dets, PoseFilter())
+    assert verdicts[0] == PoseVerdict(True, None)
+    assert verdicts[1] == PoseVerdict(False, "missing_keypoint")
+    assert verdicts[2] == PoseVerdict(False, "hips_below_shoulders")
+    assert verdicts[3] is None
+    assert verdicts[1].label == "rejected: missing_keypoint" and verdicts[0].label == "kept"
+    assert filter_verdicts([], PoseFilter()) == []
+
+
+def test_draw_skeleton_skips_missing_keypoints():
+    img = blank()
+    draw_skeleton(img, pose(drop=("left_knee", "left_ankle")), color=(0, 255, 0), thickness=2)
+    assert count_color(img, (0, 255, 0)) > 200
+    # Nothing is drawn where the missing left leg would be (x ≈ 110, y 200–320).
+    assert count_color(img[262:330, 104:117], (0, 255, 0)) == 0
+    assert count_color(img[262:330, 84:97], (0, 255, 0)) > 0  # the right leg is there
+
+
+def test_draw_person_colours_by_verdict():
+    kept, rejected = blank(), blank()
+    draw_person(kept, detection(pose()), PoseVerdict(True))
+    draw_person(rejected, detection(pose()), PoseVerdict(False, "thighs_similar"))
+    assert count_color(kept, KEPT_COLOR) > 100 and count_color(kept, REJECTED_COLOR) == 0
+    assert count_color(rejected, REJECTED_COLOR) > 100 and count_color(rejected, KEPT_COLOR) == 0
+    box_only = blank()
+    draw_person(box_only, PersonDetection((20, 20, 80, 200), 0.5, None, 0.0, (320, 360)))
+    assert (box_only != 40).any()
+
+
+def test_draw_drp_and_mission_overlay_write_text():
+    img = blank((640, 360))
+    det = detection(pose())
+    draw_drp(img, DRP(3.2, 0.1, -0.05, "pose", 1.0, 0.0, 1, 0.1, det))
+    assert (img[-40:] != 40).any()
+    img2 = blank((640, 360))
+    draw_drp(img2, None)
+    assert (img2[-40:] != 40).any()
+    img3 = blank((640, 360))
+    out = draw_mission_overlay(img3, "APPROACH", "alice", 0.87)
+    assert out is img3 and (img3[:60, :300] != 40).any() and (img3[200:, :] == 40).all()
+    draw_mission_overlay(blank(), None, None, None)
+
+
+def test_frame_annotator_runs_filter_and_drp():
+    estimator = DRPEstimator.from_camera(type("Cam", (), dict(fx=300.0, fy=300.0, cx=160.0, cy=180.0,
+                                                              width=320, height=360))())
+    annotator = FrameAnnotator(drp_estimator=estimator)
+    image = blank()
+    frame = Frame(0.5, 320, 360, image, index=7)
+    out = annotator.annotate(frame, [detection(pose(), t=0.5)], mission=("SEARCH", None, None))
+    assert out is not image and (image == 40).all()      # the frame is untouched
+    assert annotator.last_verdicts == [PoseVerdict(True)]
+    assert annotator.last_drp is not None and annotator.last_drp.source == "pose"
+    assert count_color(out, KEPT_COLOR) > 100
+    buffer = np.empty_like(image)
+    assert annotator.annotate(frame, [], out=buffer) is buffer
+    with pytest.raises(ValueError):
+        annotator.annotate(Frame(0.0, 4, 4), [])
+
+
+def test_writer_png_folder(tmp_path):
+    with AnnotatedWriter(tmp_path / "frames") as writer:
+        writer.write(blank(), index=3)
+        writer.write(blank())
+    assert sorted(p.name for p in (tmp_path / "frames").iterdir()) == ["frame_000001.png", "frame_000003.png"]
+    assert writer.written == 2 and not writer.is_video
+
+
+@pytest.mark.parametrize("name", ["out.mp4", "out.avi"])
+def test_writer_video(tmp_path, name):
+    writer = AnnotatedWriter(tmp_path / "sub" / name, fps=15)
+    for i in range(5):
+        writer.write(np.full((120, 160, 3), 40 * i, np.uint8))
+    writer.write(np.zeros((60, 80, 3), np.uint8))  # another size: resized
+    writer.close()
+    cap = cv2.VideoCapture(str(tmp_path / "sub" / name))
+    assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(15)
+    frames = []
+    while True:
+        ok, f = cap.read()
+        if not ok:
+            break
+        frames.append(f)
+    assert len(frames) == 6 and frames[0].shape == (120, 160, 3)
+    assert abs(frames[3].mean() - 120) < 10
+
+
+def test_writer_input_errors(tmp_path):
+    existing = tmp_path / "notes.txt"
+    existing.write_text("x")
+    with pytest.raises(InputError, match="not a video name"):
+        AnnotatedWriter(existing)
+    (tmp_path / "dir.mp4").mkdir()
+    with pytest.raises(InputError, match="is a folder"):
+        AnnotatedWriter(tmp_path / "dir.mp4")
+
+
+def test_frame_annotator_builds_a_drp_estimator_per_frame_size():
+    annotator = FrameAnnotator(horizontal_fov_deg=75.0)
+    annotator.annotate(Frame(0.0, 320, 360, blank(), index=0), [detection(pose())])
+    first = annotator.drp_estimator
+    assert first is not None and first.width == 320 and first.fx == pytest.approx(160 / np.tan(np.radians(37.5)))
+    assert annotator.last_drp is not None
+    annotator.annotate(Frame(0.1, 320, 360, blank(), index=1), [])
+    assert annotator.drp_estimator is first
+    annotator.annotate(Frame(0.2, 640, 360, blank((640, 360)), index=2), [])
+    assert annotator.drp_estimator is not first and annotator.drp_estimator.width == 640
