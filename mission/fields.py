@@ -14,6 +14,7 @@ Dataclass fields carry their kind, default and documentation through
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import difflib
 import math
@@ -115,19 +116,20 @@ def join_path(path: str, key: str | int) -> str:
     return f"{path}.{key}" if path else key
 
 
-class Kind:
+class Kind(abc.ABC):
     """A type of YAML value: checks a node, describes itself, emits JSON Schema."""
 
-    doc: str = ""
-
+    @abc.abstractmethod
     def check(self, node: Node, path: str, ck: Checker) -> Any:
-        raise TypeError(f"{type(self).__name__} must define check()")
+        """The value of ``node`` (errors recorded in ``ck``; INVALID if any)."""
 
+    @abc.abstractmethod
     def expected(self) -> str:
-        raise TypeError(f"{type(self).__name__} must define expected()")
+        """What a valid value is, for messages ("an integer >= 1")."""
 
+    @abc.abstractmethod
     def json_schema(self) -> dict:
-        raise TypeError(f"{type(self).__name__} must define json_schema()")
+        """The JSON Schema of a valid value."""
 
     def to_json(self, value: Any) -> Any:
         """A default value as JSON (dataclasses → dicts, tuples → lists)."""
@@ -140,6 +142,8 @@ class Kind:
 
 
 class _Scalar(Kind):
+    """A scalar node, constructed with YAML's safe typing, then checked."""
+
     def check(self, node: Node, path: str, ck: Checker) -> Any:
         if not isinstance(node, ScalarNode):
             ck.error(node, path, describe_node(node), self.expected())
@@ -151,8 +155,9 @@ class _Scalar(Kind):
             return INVALID
         return self.check_value(value, node, path, ck)
 
+    @abc.abstractmethod
     def check_value(self, value: Any, node: Node, path: str, ck: Checker) -> Any:
-        raise TypeError(f"{type(self).__name__} must define check_value()")
+        """Check a constructed Python value."""
 
 
 class Bool(_Scalar):

@@ -44,7 +44,7 @@ from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 from perception.errors import InputError, InputErrors
 from perception.params import IdentifyParams
 
-from .fields import (INVALID, Bool, Checker, Float, Int, ListOf, MapOf, Nullable, RawNode,
+from .fields import (INVALID, Checker, Float, Int, ListOf, MapOf, Nullable, RawNode,
                      Section, Str, construct_scalar, describe_node, join_path, param)
 
 FRAMEWORKS = ("offline", "online")
@@ -477,6 +477,47 @@ def _is_null(node: Node) -> bool:
     return isinstance(node, ScalarNode) and node.tag == "tag:yaml.org,2002:null"
 
 
+def _new_node(kind: type, origin: str, origins: dict[int, str], value: Any = None) -> Node:
+    tag = "tag:yaml.org,2002:map" if kind is MappingNode else "tag:yaml.org,2002:str"
+    node = kind(tag, [] if value is None else value, start_mark=_mark(origin))
+    origins[id(node)] = origin
+    return node
+
+
+def _set_path(root: Node, tokens: list[str | int], value: Node, origin: str,
+              origins: dict[int, str]) -> InputError | None:
+    """Put ``value`` at ``tokens`` in the tree, creating missing mappings."""
+    node, walked = root, ""
+    for i, token in enumerate(tokens):
+        last = i == len(tokens) - 1
+        if isinstance(token, int):
+            if not isinstance(node, SequenceNode) or token >= len(node.value):
+                found = (f"a list of {len(node.value)}" if isinstance(node, SequenceNode)
+                         else describe_node(node, True))
+                return InputError(f"found {found}, expected a list with an item [{token}]",
+                                  f"{origin}: {walked}")
+            if last:
+                node.value[token] = value
+            node, walked = node.value[token], join_path(walked, token)
+            continue
+        if not isinstance(node, MappingNode):
+            return InputError(f"found {describe_node(node, True)}, expected a mapping to set "
+                              f"{token!r} in", f"{origin}: {walked}")
+        walked = join_path(walked, token)
+        entry = next((j for j, (k, _) in enumerate(node.value)
+                      if isinstance(k, ScalarNode) and k.value == token), None)
+        if entry is None:
+            key = _new_node(ScalarNode, origin, origins, token)
+            node.value.append((key, value if last else _new_node(MappingNode, origin, origins)))
+            entry = len(node.value) - 1
+        elif last:
+            node.value[entry] = (node.value[entry][0], value)
+        elif _is_null(node.value[entry][1]):  # ``world:`` left empty in the file
+            node.value[entry] = (node.value[entry][0], _new_node(MappingNode, origin, origins))
+        node = node.value[entry][1]
+    return None
+
+
 def apply_overrides(root: Node | None, overrides: Sequence[str],
                     origins: dict[int, str], errors: list[InputError]) -> Node | None:
     """Merge ``key.path=value`` overrides into a composed YAML tree.
@@ -506,52 +547,10 @@ def apply_overrides(root: Node | None, overrides: Sequence[str],
             value = ScalarNode("tag:yaml.org,2002:null", "", start_mark=_mark(origin))
         _register(value, origin, origins)
         if root is None or _is_null(root):
-            root = MappingNode("tag:yaml.org,2002:map", [], start_mark=_mark(origin))
-            origins[id(root)] = origin
-        node, walked = root, ""
-        for i, token in enumerate(tokens):
-            last = i == len(tokens) - 1
-            if isinstance(token, int):
-                if not isinstance(node, SequenceNode) or token >= len(node.value):
-                    size = len(node.value) if isinstance(node, SequenceNode) else 0
-                    errors.append(InputError(
-                        f"found {describe_node(node) if not isinstance(node, SequenceNode) else f'a list of {size}'}"
-                        f", expected a list with an item [{token}]", f"{origin}: {walked}"))
-                    break
-                if last:
-                    node.value[token] = value
-                else:
-                    node = node.value[token]
-                walked = join_path(walked, token)
-                continue
-            if not isinstance(node, MappingNode):
-                errors.append(InputError(f"found {describe_node(node, True)}, expected a "
-                                         f"mapping to set {token!r} in", f"{origin}: {walked}"))
-                break
-            entry = next((j for j, (k, _) in enumerate(node.value)
-                          if isinstance(k, ScalarNode) and k.value == token), None)
-            walked = join_path(walked, token)
-            if last:
-                if entry is None:
-                    key = ScalarNode("tag:yaml.org,2002:str", token, start_mark=_mark(origin))
-                    origins[id(key)] = origin
-                    node.value.append((key, value))
-                else:
-                    node.value[entry] = (node.value[entry][0], value)
-            else:
-                if entry is None or _is_null(node.value[entry][1]):
-                    child = MappingNode("tag:yaml.org,2002:map", [], start_mark=_mark(origin))
-                    origins[id(child)] = origin
-                    key = (node.value[entry][0] if entry is not None else
-                           ScalarNode("tag:yaml.org,2002:str", token, start_mark=_mark(origin)))
-                    origins.setdefault(id(key), origin)
-                    if entry is None:
-                        node.value.append((key, child))
-                    else:
-                        node.value[entry] = (key, child)
-                    node = child
-                else:
-                    node = node.value[entry][1]
+            root = _new_node(MappingNode, origin, origins)
+        problem = _set_path(root, tokens, value, origin, origins)
+        if problem is not None:
+            errors.append(problem)
     return root
 
 
@@ -711,13 +710,13 @@ def _partial_checks(root: Node, ck: Checker) -> None:
         section = _state_section().check(value, join_path("states", key), quiet)
         if section is not INVALID:
             sections[key] = section
+    names = [k.value for k, _ in states.value if isinstance(k, ScalarNode)]
     if sections:
         initial_node = _find(root, "initial")
         initial = (construct_scalar(initial_node) if isinstance(initial_node, ScalarNode)
-                   else None) or next(iter(sections))
+                   else None) or names[0]
         _check_states(sections, framework, initial if isinstance(initial, str) else None,
-                      root, ck, all_names=[k.value for k, _ in states.value
-                                           if isinstance(k, ScalarNode)])
+                      root, ck, all_names=names)
     return None
 
 

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import re
 import signal
-import sys
 import time
 from pathlib import Path
 
@@ -37,8 +37,9 @@ def run(args: argparse.Namespace) -> int:
 
     spec = load_mission(args.file, args.overrides)
     parts = build_parts(spec)
+    stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", spec.name)
     log_path = Path(args.log) if args.log else \
-        Path("runs") / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}.jsonl"
+        Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}.jsonl"
     status = StatusLine(enabled=False if args.quiet else None)
     try:
         check_parts(spec, parts.models, parts.trainer)

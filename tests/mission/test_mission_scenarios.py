@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from drivers.vehicle import LinkLostError
@@ -93,9 +94,24 @@ def test_online_random_target_is_drawn_from_the_seed(run_mission):
     assert first.engine.ctx.target in ("diver_A", "diver_B", "diver_C")
     assert first.engine.ctx.target == second.engine.ctx.target
     assert first.result.outcome == "success"
-    targets = {run_mission("online", f"parameters.seed={s}").engine.ctx.target
-               for s in range(4)}
-    assert len(targets) > 1
+    assert first.log_path.read_bytes() == second.log_path.read_bytes()
+
+
+def test_random_target_depends_on_the_seed(mission_files):
+    from drivers.clock import SimClock
+    from mission.engine import Engine
+    from mission.scripted import CentroidModels, CentroidTrainer
+    from mission.spec import load_mission
+
+    chosen = set()
+    for seed in range(6):
+        spec = load_mission(mission_files["online"], [f"parameters.seed={seed}"])
+        engine = Engine(spec, vehicle=None, perception=None, clock=SimClock(),
+                        trainer=CentroidTrainer())
+        engine.ctx.models = CentroidModels(["diver_A", "diver_B", "diver_C"], np.zeros((3, 45)))
+        engine.ctx.set_target("random", source="test")
+        chosen.add(engine.ctx.target)
+    assert len(chosen) > 1
 
 
 def test_target_changed_by_a_scheduled_event(run_mission):
