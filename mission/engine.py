@@ -104,10 +104,6 @@ class Engine:
         check_parts(spec, models, trainer)
         self.states: dict[str, State] = {name: s.cls(name, s.params)
                                          for name, s in spec.states.items()}
-        from .states.identification import IdentificationState
-        # States whose transitions carry the identity just decided.
-        self._identifying = {n for n, s in self.states.items()
-                             if isinstance(s, IdentificationState)}
         self._model = _MachineModel()
         self.machine = Machine(
             model=self._model,
@@ -250,6 +246,9 @@ class Engine:
                                f"{spec.class_name} does not declare "
                                f"({', '.join(spec.cls.outcomes)})")
         ctx = self.ctx
+        # The identity decided in this visit of the state, if any.
+        decision = ctx.decisions[-1] if ctx.decisions and \
+            ctx.decisions[-1].time >= ctx.state_entered - ctx.start_time else None
         self._account(name)
         if spec.terminal:
             self._conclude(name, outcome)
@@ -257,7 +256,6 @@ class Engine:
         dest = spec.transitions[outcome]
         ctx.history.append(TransitionRecord(ctx.elapsed, name, dest, outcome))
         drp = ctx.drp
-        decision = ctx.decisions[-1] if ctx.decisions and name in self._identifying else None
         self.log.record("transition", ctx.elapsed, **{"from": name, "to": dest},
                         outcome=outcome,
                         distance=drp.distance if drp is not None else None,
@@ -270,6 +268,7 @@ class Engine:
     def _account(self, name: str) -> None:
         ctx = self.ctx
         self._time_in_state[name] = self._time_in_state.get(name, 0.0) + ctx.time_in_state
+        ctx.state_entered = ctx.now  # counted once, even if leaving the state then fails
 
     def _conclude(self, name: str, outcome: str) -> None:
         ctx = self.ctx
