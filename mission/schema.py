@@ -23,7 +23,7 @@ def mission_schema() -> dict:
     for short in BUILTIN_STATES:
         cls, _ = resolve_state_class(short)
         params = Section(cls.Params, what=f"the parameters of {short}").json_schema()
-        then: dict = {"properties": {"params": params}}
+        then: dict = {"properties": {"params": {"anyOf": [params, {"type": "null"}]}}}
         if getattr(cls, "terminal", False):
             then["not"] = {"anyOf": [{"required": ["transitions"]}, {"required": ["timeout"]}]}
         clauses.append({"if": {"properties": {"class": {"const": short}}, "required": ["class"]},

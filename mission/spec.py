@@ -315,7 +315,7 @@ class _StateSection:
                         doc="Built-in short name (Init, Search, Approach, DataCollection, "
                             "AngleYaw, ModelTraining, Identification, Conclusion) or an import "
                             "path package.module:Class.")
-    params: Any = param(RawNode(what="a mapping of the class's parameters"), None,
+    params: Any = param(Nullable(RawNode(what="a mapping of the class's parameters")), None,
                         "Parameters of the state class.")
     timeout: TimeoutSpec | None = param(Nullable(Section(TimeoutSpec)), None,
                                         "Raise an outcome after some time in the state.")
@@ -589,10 +589,16 @@ def _locations(root: Node, ck: Checker) -> dict[str, str]:
     return found
 
 
-def resolve_state_class(name: str) -> tuple[type | None, str | None]:
+def resolve_state_class(name: str, search_dir: Path | None = None
+                        ) -> tuple[type | None, str | None]:
     """``(class, None)`` for a built-in short name or ``package.module:Class``,
-    else ``(None, what is wrong)``."""
+    else ``(None, what is wrong)``.
+
+    Modules are imported from ``sys.path`` and, first, from ``search_dir``
+    (the mission file's directory), so a ``my_states.py`` next to the file works.
+    """
     import importlib
+    import sys
 
     from .states import BUILTIN_STATES
     from .states.base import State
@@ -606,10 +612,17 @@ def resolve_state_class(name: str) -> tuple[type | None, str | None]:
                           + ") or package.module:Class" + hint)
         name = path
     module_name, _, attr = name.partition(":")
+    extra = str(search_dir.resolve()) if search_dir is not None else None
+    if extra is not None:
+        sys.path.insert(0, extra)
     try:
         module = importlib.import_module(module_name)
     except Exception as exc:  # any import failure is the user's module's problem
-        return None, f"an importable module (importing {module_name} failed: {exc})"
+        return None, (f"an importable module, next to the mission file or on PYTHONPATH "
+                      f"(importing {module_name} failed: {exc})")
+    finally:
+        if extra is not None:
+            sys.path.remove(extra)
     cls = getattr(module, attr, None)
     if cls is None:
         return None, f"a class {attr} in module {module_name}"
@@ -688,13 +701,13 @@ def load_mission_text(text: str, *, source: str = "<mission>", base_dir: Path | 
         raise InputErrors(ck.errors)
     doc = DOCUMENT.check(root, "", ck)
     spec = _build(doc, root, ck, source, Path(base_dir), model_check) \
-        if doc is not INVALID else _partial_checks(root, ck)
+        if doc is not INVALID else _partial_checks(root, ck, Path(base_dir))
     if ck.errors:
         raise InputErrors(sorted(ck.errors, key=ck.sort_key))
     return spec
 
 
-def _partial_checks(root: Node, ck: Checker) -> None:
+def _partial_checks(root: Node, ck: Checker, base_dir: Path) -> None:
     """When the document has errors, still check the states' classes and graph
     so that every error is reported in one run."""
     states = _find(root, "states")
@@ -716,19 +729,19 @@ def _partial_checks(root: Node, ck: Checker) -> None:
         initial = (construct_scalar(initial_node) if isinstance(initial_node, ScalarNode)
                    else None) or names[0]
         _check_states(sections, framework, initial if isinstance(initial, str) else None,
-                      root, ck, all_names=names)
+                      root, ck, base_dir, all_names=names)
     return None
 
 
 def _check_states(sections: dict[str, _StateSection], framework: str, initial: str | None,
-                  root: Node, ck: Checker, all_names: list[str] | None = None
-                  ) -> dict[str, StateSpec]:
+                  root: Node, ck: Checker, base_dir: Path | None,
+                  all_names: list[str] | None = None) -> dict[str, StateSpec]:
     """Resolve classes and params, check outcomes, targets and the graph."""
     names = all_names or list(sections)
     resolved: dict[str, StateSpec] = {}
     for name, section in sections.items():
         path = join_path("states", name)
-        cls, problem = resolve_state_class(section.class_)
+        cls, problem = resolve_state_class(section.class_, base_dir)
         if cls is None:
             ck.error(_find(root, "states", name, "class"), join_path(path, "class"),
                      repr(section.class_), problem)
@@ -847,7 +860,7 @@ def _build(doc: _Document, root: Node, ck: Checker, source: str, base_dir: Path,
     if not doc.states:
         ck.error(_find(root, "states"), "states", "no states",
                  "at least an initial state and a terminal state")
-    states = _check_states(doc.states, doc.framework, initial, root, ck)
+    states = _check_states(doc.states, doc.framework, initial, root, ck, base_dir)
     p = doc.parameters
     if p.approach_tolerance >= p.approach_distance:
         ck.error(_find(root, "parameters", "approach_tolerance") or _find(root, "parameters"),

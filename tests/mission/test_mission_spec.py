@@ -186,11 +186,42 @@ def test_unknown_state_class():
 def test_unknown_state_class_by_import_path():
     bad_module = one_error(MINIMAL.replace("class: Search", "class: no_such_pkg.states:Search"))
     assert "states.SEARCH.class: found 'no_such_pkg.states:Search', expected an importable " \
-           "module (importing no_such_pkg.states failed" in bad_module
+           "module, next to the mission file or on PYTHONPATH (importing no_such_pkg.states " \
+           "failed" in bad_module
     missing = one_error(MINIMAL.replace("class: Search", "class: mission.states.search:Nope"))
     assert "expected a class Nope in module mission.states.search" in missing
     not_a_state = one_error(MINIMAL.replace("class: Search", "class: mission.spec:MissionSpec"))
     assert "expected a subclass of mission.states.base.State" in not_a_state
+
+
+def test_custom_state_module_next_to_the_mission_file(tmp_path):
+    (tmp_path / "sidecar_states.py").write_text(
+        "from dataclasses import dataclass\n"
+        "from mission.fields import Float, param\n"
+        "from mission.states.base import State\n"
+        "class Wait(State):\n"
+        "    outcomes = ('waited',)\n"
+        "    @dataclass(frozen=True)\n"
+        "    class Params:\n"
+        "        seconds: float = param(Float(minimum=0))\n"
+        "    def step(self, ctx, dt):\n"
+        "        return 'waited' if ctx.time_in_state >= self.params.seconds else None\n")
+    mission = tmp_path / "m.yaml"
+    mission.write_text(MINIMAL.replace("{class: AngleYaw, transitions: {done: SEARCH}}",
+                                       "{class: 'sidecar_states:Wait', transitions: "
+                                       "{waited: SEARCH}}"))
+    with pytest.raises(InputErrors) as info:
+        load_mission(mission)  # the class's required parameter is missing
+    assert [str(e) for e in info.value.errors] == [
+        f"{mission}:14:9: states.TURN.params.seconds: found no such key, expected seconds: a "
+        "number >= 0"]
+    spec = load_mission(mission, ["states.TURN.params={seconds: 2}"])
+    assert spec.states["TURN"].params.seconds == 2.0
+
+
+def test_empty_params_are_no_params():
+    text = MINIMAL.replace("INIT: {class: Init,", "INIT: {class: Init, params: ,")
+    assert load_mission_text(text, model_check=None).states["INIT"].params.arm is True
 
 
 def test_state_params_are_checked_against_the_class():
