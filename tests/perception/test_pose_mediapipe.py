@@ -199,3 +199,16 @@ def test_colour_correction_recovers_a_person_hidden_by_a_cast(bus):
         found[correct] = 0 if not dets else int(np.isfinite(dets[0].keypoints[ID_INDICES, 0]).sum())
     assert found[True] == 10
     assert found[True] >= found[False]
+
+
+@needs_mediapipe
+def test_multi_person_mode_finds_people_with_the_detector(bus):
+    from perception.pose.mediapipe_backend import MediaPipePoseBackend
+
+    backend = MediaPipePoseBackend(static_image_mode=True, multi_person=True)
+    dets = backend.detect(frame_of(bus))
+    backend.close()
+    assert len(dets) >= 1
+    for det in dets:
+        assert det.keypoints.shape == (17, 3)
+        assert np.isfinite(det.keypoints[ID_INDICES, 0]).sum() >= 8

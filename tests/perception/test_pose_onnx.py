@@ -2,6 +2,10 @@
 real onnxruntime session on tiny models built here whose outputs are known
 functions of the input image."""
 
+import importlib.util
+from pathlib import Path
+
+import cv2
 import numpy as np
 import pytest
 
@@ -238,3 +242,19 @@ def test_frame_without_pixels_is_an_input_error(tmp_path):
     backend = make_backend(heatmap_model(tmp_path / "hm.onnx"))
     with pytest.raises(InputError, match="no pixels"):
         backend.detect(Frame(0.0, 10, 10, image=None))
+
+
+@pytest.mark.skipif(importlib.util.find_spec("mediapipe") is None, reason="mediapipe is not installed")
+def test_person_boxes_from_the_mediapipe_detector(tmp_path):
+    backend = OnnxPoseBackend(heatmap_model(tmp_path / "hm.onnx"), detector="mediapipe", color_correction=False)
+    assert backend.detect(frame_of(np.full((240, 320, 3), 90, np.uint8))) == []
+    # A person-shaped figure is not guaranteed to fool BlazePose's detector,
+    # so the real photo checks the boxes when it is there.
+    photo = Path(__file__).resolve().parents[1] / "data" / ".cache" / "bus.jpg"
+    if photo.exists():
+        dets = backend.detect(frame_of(cv2.imread(str(photo))))
+        assert len(dets) >= 1
+        x0, y0, x1, y1 = dets[0].box
+        assert 0 <= x0 < x1 <= 810 and 0 <= y0 < y1 <= 1080 and dets[0].score >= 0.5
+        assert dets[0].keypoints.shape == (17, 3)
+    backend.close()
