@@ -22,7 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .embedding import EmbeddingModel, check_features, encode_labels
+from .embedding import SMALL_BATCH, EmbeddingModel, check_features, encode_labels, single_blas_thread, \
+    torch_threads
 from .features import NUM_ADRS
 from .params import ClassifierParams
 
@@ -263,21 +264,38 @@ class SVMClassifier(_Head):
         c = len(self.classes_)
         start = np.concatenate([[0], np.cumsum(self.n_support_)])
         pairs = [(i, j) for i in range(c) for j in range(i + 1, c)]
-        coef = np.zeros((len(self.support_vectors_), len(pairs)))
-        for p, (i, j) in enumerate(pairs):  # libsvm's layout of one-vs-one coefficients
-            coef[start[i]:start[i + 1], p] = self.dual_coef_[j - 1, start[i]:start[i + 1]]
-            coef[start[j]:start[j + 1], p] = self.dual_coef_[i, start[j]:start[j + 1]]
-        self._coef = coef
+        pair_index = {pair: p for p, pair in enumerate(pairs)}
         self._pair_i = np.array([i for i, _ in pairs])
         self._pair_j = np.array([j for _, j in pairs])
-        self._sv_sq = np.einsum("ij,ij->i", self.support_vectors_, self.support_vectors_)
+        # libsvm's layout: the SVs of class i carry, in row r of dual_coef, their
+        # coefficient for the pair with class j = r (r < i) or j = r + 1 (r >= i).
+        # Grouping by class keeps the decision a dense (N, n_i) @ (n_i, C-1) per class.
+        self._blocks = []
+        for i in range(c):
+            cols = np.array([pair_index[(min(i, j), max(i, j))] for j in range(c) if j != i], dtype=int)
+            coef = np.ascontiguousarray(self.dual_coef_[:, start[i]:start[i + 1]].T, dtype=np.float32)
+            self._blocks.append((int(start[i]), int(start[i + 1]), coef, cols))
+        self._sv32 = np.ascontiguousarray(self.support_vectors_, dtype=np.float32)
+        self._sv_sq = np.einsum("ij,ij->i", self._sv32, self._sv32)
 
     def decision_function(self, X) -> np.ndarray:
-        """libsvm's one-vs-one decision values ``(N, C(C-1)/2)``, pairs (0,1), (0,2), …"""
-        X = check_features(X, self.n_features_in_)
-        d2 = np.einsum("ij,ij->i", X, X)[:, None] + self._sv_sq[None, :] - 2.0 * (X @ self.support_vectors_.T)
-        K = np.exp(-self.gamma_ * np.maximum(d2, 0.0))
-        return K @ self._coef + self.intercept_
+        """libsvm's one-vs-one decision values ``(N, C(C-1)/2)``, pairs (0,1), (0,2), …
+
+        The RBF kernel is evaluated in float32 (its exponentials dominate the
+        cost); decision values agree with scikit-learn's to ~1e-4.
+        """
+        X = check_features(X, self.n_features_in_).astype(np.float32)
+        K = X @ self._sv32.T
+        K *= np.float32(-2.0)
+        K += np.einsum("ij,ij->i", X, X)[:, None]
+        K += self._sv_sq[None, :]
+        np.maximum(K, 0.0, out=K)
+        K *= np.float32(-self.gamma_)
+        np.exp(K, out=K)
+        dec = np.tile(self.intercept_, (len(X), 1))
+        for lo, hi, coef, cols in self._blocks:
+            dec[:, cols] += K[:, lo:hi] @ coef
+        return dec
 
     def predict_proba(self, X) -> np.ndarray:
         dec = self.decision_function(X)
@@ -353,7 +371,7 @@ class SoftmaxNetClassifier(_Head):
         self.classes_, yi = _check_labels(y, len(X))
         self.n_features_in_ = X.shape[1]
         rng = np.random.default_rng(self.seed)
-        with torch.random.fork_rng(devices=[]):
+        with torch.random.fork_rng(devices=[]), torch_threads(1):
             torch.manual_seed(self.seed)
             net = nn.Sequential(nn.Linear(X.shape[1], self.hidden), nn.ReLU(),
                                 nn.Linear(self.hidden, len(self.classes_)))
@@ -445,7 +463,8 @@ class ADRClassifier:
 
     def predict_proba(self, X) -> np.ndarray:
         """``(N, C)`` class probabilities, columns in :attr:`classes_` order."""
-        return self.head.predict_proba(self.features(X))
+        with single_blas_thread(np.shape(X)[0] <= SMALL_BATCH if np.ndim(X) == 2 else True):
+            return self.head.predict_proba(self.features(X))
 
     def predict(self, X) -> np.ndarray:
         return self.classes_[np.argmax(self.predict_proba(X), axis=1)]

@@ -30,6 +30,68 @@ from .params import EmbeddingParams, TrainingSchedule
 _BN_EPS = 1e-5
 _CHUNK = 8192  # rows per numpy inference block (keeps activations in cache)
 _CENTROID_SAMPLE = 4000  # training rows used for the held-out check's centroids
+SMALL_BATCH = 1024
+"""Inference on at most this many rows runs BLAS on one thread: on a busy
+2-core machine OpenBLAS's worker threads spin-wait, and a 50-row forward pass
+measured 2.4 ms on one thread against 164 ms on two."""
+
+
+class single_blas_thread:
+    """Context manager: numpy's BLAS on one thread (no-op without threadpoolctl).
+
+    Switching costs ~2 µs, so it can wrap every small inference call.
+    """
+
+    _controllers = None
+
+    def __init__(self, active: bool = True):
+        self.active = active
+        self._saved: list[tuple[object, int]] = []
+
+    @classmethod
+    def _blas(cls):
+        if cls._controllers is None:
+            try:
+                from threadpoolctl import ThreadpoolController
+
+                cls._controllers = ThreadpoolController().select(user_api="blas").lib_controllers
+            except Exception:  # threadpoolctl missing or unable to inspect the BLAS: leave it alone
+                cls._controllers = []
+        return cls._controllers
+
+    def __enter__(self):
+        if self.active:
+            for c in self._blas():
+                if c.num_threads != 1:
+                    self._saved.append((c, c.num_threads))
+                    c.set_num_threads(1)
+        return self
+
+    def __exit__(self, *exc):
+        for c, n in self._saved:
+            c.set_num_threads(n)
+        self._saved.clear()
+        return False
+
+
+class torch_threads:
+    """Context manager: torch's intra-op thread count for a training run."""
+
+    def __init__(self, n: int):
+        self.n = n
+
+    def __enter__(self):
+        import torch
+
+        self._saved = torch.get_num_threads()
+        torch.set_num_threads(self.n)
+        return self
+
+    def __exit__(self, *exc):
+        import torch
+
+        torch.set_num_threads(self._saved)
+        return False
 
 
 def check_features(X, n_features: int, what: str = "features") -> np.ndarray:
@@ -241,7 +303,7 @@ class EmbeddingModel:
             mean, scale = np.zeros(p.input_dim), np.ones(p.input_dim)
         n_epochs = int(self.epochs if self.epochs is not None else sched.epochs)
 
-        with torch.random.fork_rng(devices=[]):
+        with torch.random.fork_rng(devices=[]), torch_threads(sched.threads):
             torch.manual_seed(self.seed)
             gen = torch.Generator().manual_seed(self.seed)
             net = _build_network(p)
@@ -358,8 +420,9 @@ class EmbeddingModel:
     def transform(self, X) -> np.ndarray:
         """Unit-length ``(N, 16)`` float32 embeddings of ADRs ``X`` ``(N, 45)``."""
         X = check_features(X, self.params.input_dim, "ADRs").astype(np.float32)
-        if len(X) <= _CHUNK:
-            return self._embed(X)
+        if len(X) <= SMALL_BATCH:
+            with single_blas_thread():
+                return self._embed(X)
         return np.concatenate([self._embed(X[i:i + _CHUNK]) for i in range(0, len(X), _CHUNK)])
 
     def _nearest_centroid(self, X) -> np.ndarray:

@@ -92,10 +92,14 @@ class FilterReport:
 
     @property
     def sole_rejections(self) -> dict[str, int]:
-        """Poses for which this rule is the only failing one."""
-        failed = ~self.passed
-        sole = failed.sum(axis=1) == 1
-        return {name: int((sole & failed[:, r]).sum()) for r, name in enumerate(self.rules)}
+        """Poses for which this rule is the only failing one (an incomplete
+        pose counts under ``missing_keypoint`` alone)."""
+        complete = self.passed[:, 0]
+        failed = ~self.passed[:, 1:]
+        sole = complete & (failed.sum(axis=1) == 1)
+        counts = {self.rules[0]: int((~complete).sum())}
+        counts.update({name: int((sole & failed[:, r]).sum()) for r, name in enumerate(self.rules[1:])})
+        return counts
 
     def summary(self) -> str:
         """A small table: kept count and per-rule rejections."""

@@ -13,7 +13,9 @@ Three ways to turn F per-frame ADR vectors into one decision
 
 ``diverid evaluate`` and ``benchmarks/bench_perception.py`` measure all three;
 the default (:attr:`perception.params.IdentifyParams.method`) is the best
-measured. Open-set rejection: when the confidence is below
+measured. For the mission, :meth:`Identifier.evidence` accumulates frames as
+they are collected (per-frame work done on arrival), so the decision itself
+takes microseconds even with the 0.7 M multiply-add embedding per frame. Open-set rejection: when the confidence is below
 ``IdentifyParams.reject_threshold`` the answer is "none of the known
 people" (``label=None``).
 """
@@ -110,7 +112,13 @@ class Identifier:
         adrs = check_features(adrs, NUM_ADRS, "ADRs")
         if len(adrs) == 0:
             raise ValueError("need at least one frame to identify")
-        scores = window_scores(self.model, adrs[None], self.method)[0]
+        return self._identification(window_scores(self.model, adrs[None], self.method)[0])
+
+    def evidence(self) -> "Evidence":
+        """An empty :class:`Evidence` to feed frames into as they are collected."""
+        return Evidence(self)
+
+    def _identification(self, scores: np.ndarray) -> Identification:
         best = int(np.argmax(scores))
         confidence = float(scores[best])
         label = self._labels[best]
@@ -129,3 +137,51 @@ class Identifier:
         best = np.argmax(scores, axis=1)
         confidence = scores[np.arange(len(scores)), best]
         return best, confidence, confidence >= self.params.reject_threshold
+
+
+class Evidence:
+    """Frames of one person accumulated during DATA COLLECTION.
+
+    :meth:`add` does the per-frame work (embedding, classification) as each
+    frame arrives, so the final :meth:`identify` only combines stored
+    scores — microseconds, whatever the model. Same decision as
+    :meth:`Identifier.identify` on all the added frames.
+    """
+
+    def __init__(self, identifier: Identifier):
+        self.identifier = identifier
+        self._parts: list[np.ndarray] = []
+        self._count = 0
+
+    def __len__(self) -> int:
+        """Frames added so far."""
+        return self._count
+
+    def add(self, adrs) -> None:
+        """Add one ``(45,)`` or several ``(n, 45)`` filtered frames."""
+        adrs = check_features(adrs, NUM_ADRS, "ADRs")
+        if self.identifier.method == "aggregate":
+            self._parts.append(adrs)  # aggregated at decision time
+        else:
+            proba = self.identifier.model.predict_proba(adrs)
+            if self.identifier.method == "vote":
+                proba = (np.argmax(proba, axis=1)[:, None] == np.arange(proba.shape[1])).astype(float)
+            self._parts.append(proba)
+        self._count += len(adrs)
+
+    def clear(self) -> None:
+        self._parts.clear()
+        self._count = 0
+
+    def identify(self) -> Identification:
+        """Decide from every frame added so far."""
+        if not self._count:
+            raise ValueError("no frames added yet")
+        if len(self._parts) > 1:
+            self._parts = [np.concatenate(self._parts)]
+        stacked = self._parts[0]
+        if self.identifier.method == "aggregate":
+            scores = self.identifier.model.predict_proba(np.median(stacked, axis=0)[None])[0]
+        else:
+            scores = stacked.mean(axis=0)
+        return self.identifier._identification(scores)

@@ -104,6 +104,10 @@ class TrainingSchedule:
     (0: never stop early)."""
     min_delta: float = 1e-3
     """Smallest held-out accuracy gain that counts as better."""
+    threads: int = 1
+    """torch CPU threads while training. One: on this project's shared 2-core
+    machine a step of the paper network took 120 ms on one thread and 590 ms
+    on two when the other core was busy (spin-waiting workers)."""
 
     @classmethod
     def paper(cls, embedding: EmbeddingParams = EmbeddingParams()) -> "TrainingSchedule":
@@ -111,7 +115,7 @@ class TrainingSchedule:
         return cls(name="paper", epochs=embedding.epochs, optimizer="sgd",
                    learning_rate=embedding.learning_rate, momentum=0.0,
                    batch_size=embedding.batch_size, mining="random", standardize=False,
-                   validation_fraction=0.0, patience=0)
+                   validation_fraction=0.0, patience=0, threads=1)
 
     @classmethod
     def fast(cls) -> "TrainingSchedule":
@@ -156,10 +160,14 @@ class IdentifyParams:
     reject_threshold: float = 0.5
     """Open-set rejection: below this confidence the answer is "none of the
     known divers"."""
-    method: str = "aggregate"
+    method: str = "mean_proba"
     """How the F frames become one decision: ``"vote"`` (majority of per-frame
     predictions), ``"mean_proba"`` (average of per-frame probabilities) or
-    ``"aggregate"`` (median ADR of the F frames, classified once)."""
+    ``"aggregate"`` (median ADR of the F frames, classified once). Measured on
+    the default synthetic set (``diverid evaluate``, mean over the 10 models
+    and F = 10…100): mean_proba 99.8 %, vote 99.2 %, aggregate 98.5 %
+    (aggregate hurts the KNN models: the median pose of a test session falls
+    between training neighbourhoods)."""
 
 
 @dataclass(frozen=True)

@@ -4,8 +4,10 @@ A deliberately simple model of a person standing upright and facing the
 camera: per-subject segment lengths (mm), per-frame arm/leg angles, a scale
 (pixels per mm, i.e. distance) and translation, and keypoint noise
 proportional to the person's size. Enough to make classes separable but not
-trivially so, and fast to generate. Load it from a test with
-:func:`load_fakes` (tests run with ``--import-mode=importlib``).
+trivially so, and fast to generate. Tests run with
+``--import-mode=importlib``, so they load this module by path::
+
+    spec = importlib.util.spec_from_file_location("learning_fakes", Path(__file__).with_name("learning_fakes.py"))
 """
 
 from __future__ import annotations

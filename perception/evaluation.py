@@ -1,0 +1,322 @@
+"""Evaluating a trained model set the way the paper reports it.
+
+- Table III: per-frame accuracy of the two embeddings (nearest class centroid)
+  and of every model, on the training set (stored at training time) and on
+  the test set.
+- Accuracy as a function of the number of frames per decision F (1, 10, 25,
+  50, 100): every test subject's filtered frames, in recording order, are cut
+  into consecutive non-overlapping windows of F frames; each window is one
+  decision. Measured for every decision method of :mod:`perception.identify`.
+- Open set: the Diver models never saw the swimmers; their windows should be
+  rejected ("none of the known divers"). Reported as the rejection rate at
+  the identification threshold, next to the rate at which known people are
+  wrongly rejected.
+
+:func:`evaluate` returns a JSON-ready dict; :func:`format_tables` prints it;
+:func:`save_plots` draws the t-SNE of the embeddings and accuracy vs F.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .classifiers import MODEL_SPECS
+from .datasets import KeypointDataset
+from .errors import InputError
+from .identify import METHODS
+from .models import ModelSet
+from .training import FeatureSet, extract_features
+
+FRAME_COUNTS: tuple[int, ...] = (1, 10, 25, 50, 100)
+
+
+def window_indices(features: FeatureSet, rows: np.ndarray, frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """Consecutive windows of ``frames`` rows per subject, in (session, frame) order.
+
+    Args:
+        rows: indices into ``features`` to draw from.
+
+    Returns:
+        ``(idx (W, frames) int, subject (W,) str)``; a subject's last partial
+        window is dropped.
+    """
+    windows, owners = [], []
+    for subject in np.unique(features.subject[rows]):
+        mine = rows[features.subject[rows] == subject]
+        order = mine[np.lexsort((features.frame[mine], features.session[mine]))]
+        n = len(order) // frames
+        if n:
+            windows.append(order[:n * frames].reshape(n, frames))
+            owners.append(np.full(n, subject))
+    if not windows:
+        return np.zeros((0, frames), dtype=int), np.zeros(0, dtype=str)
+    return np.concatenate(windows), np.concatenate(owners)
+
+
+def _scores(model, proba: np.ndarray, X: np.ndarray, idx: np.ndarray, method: str) -> np.ndarray:
+    """Window scores from precomputed per-frame probabilities (vote, mean) or features (aggregate)."""
+    if method == "aggregate":
+        return model.predict_proba(np.median(X[idx], axis=1))
+    if method == "mean_proba":
+        return proba[idx].mean(axis=1)
+    winners = np.argmax(proba[idx], axis=2)
+    return (winners[..., None] == np.arange(proba.shape[1])).mean(axis=1)
+
+
+def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
+             method: str | None = None) -> dict:
+    """Score every model of ``models`` on ``test``.
+
+    Args:
+        models: a trained :class:`ModelSet`.
+        test: labelled keypoints (its subjects must be known to the models).
+        frame_counts: the F values of the accuracy-vs-frames table.
+        method: decision method reported as ``vote_accuracy`` (default: the
+            models' ``params.identify.method``); all methods are measured.
+
+    Raises:
+        InputError: every pose filtered out, or test subjects none of the
+            models was trained on.
+    """
+    params = models.params
+    method = method or params.identify.method
+    if method not in METHODS:
+        raise InputError(f"unknown decision method {method!r} (expected one of {METHODS})", "--method")
+    feats = extract_features(test, params)
+    known_all = set(models.labels)
+    unknown = sorted(set(feats.subject) - known_all)
+    if unknown:
+        raise InputError(f"test subject(s) {unknown} are unknown to the models (trained on "
+                         f"{sorted(known_all)}); evaluate on the people the models were trained on",
+                         test.source)
+    all_rows = np.arange(len(feats))
+    id_frames = params.identify.frames
+    threshold = params.identify.reject_threshold
+    result = {"data": test.source, "decision_method": method, "frame_counts": list(frame_counts),
+              "identify_frames": id_frames, "reject_threshold": threshold,
+              "filter": feats.report.to_dict(), "embeddings": {}, "models": {}}
+    for set_name, emb in models.embeddings.items():
+        rows = np.isin(feats.subject, emb.classes_)
+        stored = models.info.get("embeddings", {}).get(set_name, {})
+        result["embeddings"][set_name] = {
+            "train_accuracy": stored.get("train_accuracy"),
+            "test_accuracy": emb.score(feats.adrs[rows], feats.subject[rows]) if rows.any() else None,
+            "test_frames": int(rows.sum())}
+    for name, model in models.models.items():
+        classes = model.classes_
+        known = np.isin(feats.subject, classes)
+        rows = all_rows[known]
+        entry = {"train_accuracy": models.info.get("models", {}).get(name, {}).get("train_accuracy"),
+                 "frame_accuracy": None, "vote_accuracy": {}, "method_accuracy": {m: {} for m in METHODS},
+                 "windows": {}, "subject_accuracy": {}, "test_frames": int(known.sum())}
+        result["models"][name] = entry
+        if not known.any():
+            continue
+        # per-frame probabilities once, for every row (known and unknown)
+        proba = model.predict_proba(feats.adrs)
+        truth = np.searchsorted(classes, feats.subject[rows])
+        entry["frame_accuracy"] = float(np.mean(np.argmax(proba[rows], axis=1) == truth))
+        for f in frame_counts:
+            idx, owner = window_indices(feats, rows, f)
+            entry["windows"][str(f)] = int(len(idx))
+            if not len(idx):
+                for m in METHODS:
+                    entry["method_accuracy"][m][str(f)] = None
+                continue
+            owner_idx = np.searchsorted(classes, owner)
+            for m in METHODS:
+                scores = _scores(model, proba, feats.adrs, idx, m)
+                correct = np.argmax(scores, axis=1) == owner_idx
+                entry["method_accuracy"][m][str(f)] = float(correct.mean())
+        entry["vote_accuracy"] = dict(entry["method_accuracy"][method])
+        # the mission's setting: F = identify.frames with the default method
+        idx, owner = window_indices(feats, rows, id_frames)
+        if len(idx):
+            scores = _scores(model, proba, feats.adrs, idx, method)
+            correct = np.argmax(scores, axis=1) == np.searchsorted(classes, owner)
+            entry["subject_accuracy"] = {s: float(correct[owner == s].mean()) for s in np.unique(owner)}
+            entry["known_rejection_rate"] = float(np.mean(scores.max(axis=1) < threshold))
+        subj = entry["subject_accuracy"]
+        entry["all_subjects_identified"] = bool(subj) and all(v == 1.0 for v in subj.values())
+        # open set: people this model was not trained on
+        others = all_rows[~known]
+        if len(others):
+            idx, owner = window_indices(feats, others, id_frames)
+            if len(idx):
+                conf = _scores(model, proba, feats.adrs, idx, method).max(axis=1)
+                entry["open_set"] = {"unknown_subjects": sorted(set(owner.tolist())),
+                                     "windows": int(len(idx)),
+                                     "rejection_rate": float(np.mean(conf < threshold))}
+    result["method_comparison"] = _method_comparison(result, frame_counts)
+    result["summary"] = _summary(result)
+    return result
+
+
+def _method_comparison(result: dict, frame_counts) -> dict:
+    """Mean accuracy of each decision method over models, per F and over F > 1."""
+    table = {}
+    for m in METHODS:
+        per_f = {}
+        for f in frame_counts:
+            vals = [e["method_accuracy"][m].get(str(f)) for e in result["models"].values()]
+            vals = [v for v in vals if v is not None]
+            per_f[str(f)] = float(np.mean(vals)) if vals else None
+        multi = [v for f, v in per_f.items() if int(f) > 1 and v is not None]
+        table[m] = {"by_frames": per_f, "mean_over_multi_frame": float(np.mean(multi)) if multi else None}
+    ranked = sorted((v["mean_over_multi_frame"] or 0.0, m) for m, v in table.items())
+    table["best"] = ranked[-1][1]
+    return table
+
+
+def _summary(result: dict) -> dict:
+    """Embedded (NN) vs raw-ADR models, mean per-frame and per-decision accuracy."""
+    groups = {"raw": [], "embedded": []}
+    for name, e in result["models"].items():
+        if e["frame_accuracy"] is None:
+            continue
+        groups["embedded" if MODEL_SPECS[name].embedded else "raw"].append(e)
+    out = {}
+    for g, entries in groups.items():
+        if not entries:
+            continue
+        decisions = [np.mean([v for v in e["vote_accuracy"].values() if v is not None]) for e in entries]
+        out[g] = {"mean_frame_accuracy": float(np.mean([e["frame_accuracy"] for e in entries])),
+                  "mean_decision_accuracy": float(np.mean(decisions))}
+    return out
+
+
+def _pct(value) -> str:
+    return "   -  " if value is None else f"{100 * value:6.2f}"
+
+
+def format_tables(result: dict) -> str:
+    """The paper-style tables as text."""
+    lines = [f"test data: {result['data']}",
+             f"filtered poses: kept {result['filter']['kept']} of {result['filter']['total']}", ""]
+    embs = result["embeddings"]
+    if embs:
+        names = list(embs)
+        lines.append("Embedding network (nearest-centroid accuracy, %)")
+        lines.append("  " + " " * 18 + "".join(f"{n:>10}" for n in names))
+        lines.append("  Training accuracy " + "".join(f"{_pct(embs[n]['train_accuracy']):>10}" for n in names))
+        lines.append("  Testing accuracy  " + "".join(f"{_pct(embs[n]['test_accuracy']):>10}" for n in names))
+        lines.append("")
+    fcs = [str(f) for f in result["frame_counts"]]
+    lines.append(f"Models: per-frame accuracy and accuracy of {result['decision_method']} decisions "
+                 "over F frames (%)")
+    header = f"  {'model':<13}{'train':>8}{'test':>8}" + "".join(f"{'F=' + f:>8}" for f in fcs)
+    lines += [header, "  " + "-" * (len(header) - 2)]
+    for name, e in result["models"].items():
+        lines.append(f"  {name:<13}{_pct(e['train_accuracy']):>8}{_pct(e['frame_accuracy']):>8}"
+                     + "".join(f"{_pct(e['vote_accuracy'].get(f)):>8}" for f in fcs))
+    lines.append("")
+    comp = result["method_comparison"]
+    lines.append("Decision methods: mean accuracy over models (%)")
+    lines.append(f"  {'method':<12}" + "".join(f"{'F=' + f:>8}" for f in fcs) + f"{'mean F>1':>10}")
+    for m in METHODS:
+        row = comp[m]
+        lines.append(f"  {m:<12}" + "".join(f"{_pct(row['by_frames'].get(f)):>8}" for f in fcs)
+                     + f"{_pct(row['mean_over_multi_frame']):>10}")
+    lines.append(f"  best measured: {comp['best']}")
+    lines.append("")
+    open_rows = [(n, e) for n, e in result["models"].items() if "open_set" in e]
+    if open_rows:
+        lines.append(f"Open set at F={result['identify_frames']}, threshold {result['reject_threshold']}: "
+                     "unknown people rejected / known people rejected (%)")
+        for name, e in open_rows:
+            lines.append(f"  {name:<13}{_pct(e['open_set']['rejection_rate']):>8}"
+                         f"{_pct(e.get('known_rejection_rate')):>8}   unknown: "
+                         + ", ".join(e["open_set"]["unknown_subjects"]))
+        lines.append("")
+    s = result["summary"]
+    if "raw" in s and "embedded" in s:
+        lines.append("Embedded (NN) vs raw-ADR models, mean accuracy (%): per frame "
+                     f"{_pct(s['embedded']['mean_frame_accuracy']).strip()} vs "
+                     f"{_pct(s['raw']['mean_frame_accuracy']).strip()}; per decision "
+                     f"{_pct(s['embedded']['mean_decision_accuracy']).strip()} vs "
+                     f"{_pct(s['raw']['mean_decision_accuracy']).strip()}")
+    ident = [n for n, e in result["models"].items() if e.get("all_subjects_identified")]
+    lines.append(f"Models identifying every test subject in every F={result['identify_frames']} window: "
+                 + (", ".join(ident) if ident else "none"))
+    return "\n".join(lines)
+
+
+def save_plots(result: dict, models: ModelSet, test: KeypointDataset, directory, *,
+               tsne_samples: int = 500, seed: int = 0) -> list[Path]:
+    """Write ``accuracy_vs_frames.png`` and ``tsne_embeddings.png`` to ``directory``.
+
+    The t-SNE panels show each embedding (columns) on training data (the
+    samples stored by the raw KNN model of the same set, when present) and
+    on test data (rows), ``tsne_samples`` points each, coloured by subject.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from sklearn.manifold import TSNE
+
+    directory = Path(directory)
+    if directory.exists() and not directory.is_dir():
+        raise InputError("exists and is not a directory (expected a plots directory)", str(directory))
+    directory.mkdir(parents=True, exist_ok=True)
+    written = []
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fcs = result["frame_counts"]
+    for name, e in result["models"].items():
+        ys = [e["vote_accuracy"].get(str(f)) for f in fcs]
+        pts = [(f, 100 * y) for f, y in zip(fcs, ys) if y is not None]
+        if pts:
+            ax.plot(*zip(*pts), marker="o", label=name, linestyle="--" if name.startswith("Diver") else "-")
+    ax.set_xlabel("frames per decision F")
+    ax.set_ylabel("accuracy (%)")
+    ax.set_title(f"Accuracy vs frames ({result['decision_method']})")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    path = directory / "accuracy_vs_frames.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    written.append(path)
+
+    feats = extract_features(test, models.params)
+    rng = np.random.default_rng(seed)
+    panels = []
+    for set_name, emb in models.embeddings.items():
+        knn = models.models.get(f"{set_name}_KNN")
+        if knn is not None:
+            X, labels = knn.head.X_, knn.classes_[knn.head.labels_]
+            panels.append(("train", set_name, emb, X, labels))
+        rows = np.isin(feats.subject, emb.classes_)
+        panels.append(("test", set_name, emb, feats.adrs[rows], feats.subject[rows]))
+    subjects = sorted({str(s) for *_, labels in panels for s in labels})
+    colours = {s: plt.cm.tab10(i % 10) for i, s in enumerate(subjects)}
+    splits = [s for s in ("train", "test") if any(p[0] == s for p in panels)]
+    sets = list(models.embeddings)
+    fig, axes = plt.subplots(len(splits), len(sets), figsize=(5 * len(sets), 4.5 * len(splits)), squeeze=False)
+    for split, set_name, emb, X, labels in panels:
+        ax = axes[splits.index(split)][sets.index(set_name)]
+        if len(X) > tsne_samples:
+            pick = rng.choice(len(X), tsne_samples, replace=False)
+            X, labels = X[pick], labels[pick]
+        if len(X) < 5:
+            ax.set_axis_off()
+            continue
+        Z = TSNE(n_components=2, perplexity=min(30.0, (len(X) - 1) / 3), init="pca",
+                 random_state=seed).fit_transform(emb.transform(X))
+        for s in np.unique(labels):
+            m = labels == s
+            ax.scatter(Z[m, 0], Z[m, 1], s=6, color=colours[str(s)], label=str(s))
+        ax.set_title(f"{set_name} embedding, {split} data")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    axes[0][-1].legend(fontsize=7, markerscale=2, loc="best")
+    fig.suptitle("t-SNE of the 16-d embeddings")
+    fig.tight_layout()
+    path = directory / "tsne_embeddings.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    written.append(path)
+    return written

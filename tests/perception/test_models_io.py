@@ -1,0 +1,214 @@
+"""Model directories: save/load round trips, corrupt or mismatched directories, on-line training."""
+
+import importlib.util
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from perception.classifiers import MODEL_NAMES, ONLINE_MODEL_NAMES
+from perception.errors import InputError
+from perception.identify import Identification
+from perception.models import MANIFEST, ModelSet
+from perception.params import EmbeddingParams, PaperParams
+from perception.training import extract_features, train_all, train_online_models
+
+_spec = importlib.util.spec_from_file_location("learning_fakes", Path(__file__).with_name("learning_fakes.py"))
+fakes = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(fakes)
+
+TINY = PaperParams(embedding=EmbeddingParams(hidden_dims=(32, 16)))
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    train, test = fakes.same_split(seed=2, n_per_train=60, n_per_test=60, noise=0.004)
+    models = train_all(train, TINY, epochs=3, progress=False)
+    directory = models.save(tmp_path_factory.mktemp("models") / "set")
+    return models, directory, extract_features(test, TINY)
+
+
+@pytest.fixture
+def copy(trained, tmp_path):
+    target = tmp_path / "copy"
+    shutil.copytree(trained[1], target)
+    return target
+
+
+def edit_manifest(directory, change):
+    path = directory / MANIFEST
+    manifest = json.loads(path.read_text())
+    change(manifest)
+    path.write_text(json.dumps(manifest))
+
+
+def test_all_ten_models_and_two_embeddings(trained):
+    models, directory, _ = trained
+    assert models.names == MODEL_NAMES
+    assert set(models.embeddings) == {"All", "Diver"}
+    assert models.labels == ("D0", "D1", "D2", "S0", "S1")
+    assert list(models["Diver_NN_SVM"].classes_) == ["D0", "D1", "D2"]
+    assert models["All_NN_KNN"].embedding is models.embeddings["All"]
+    assert models["Diver_NN"].embedding is models.embeddings["Diver"]
+    assert models["All_SVM"].embedding is None
+    files = sorted(p.name for p in directory.iterdir())
+    assert files == sorted([MANIFEST, "embedding_All.npz", "embedding_Diver.npz"] + [f"{n}.npz" for n in MODEL_NAMES])
+    assert models.info["filter"]["total"] == 300
+    assert 0.0 <= models.info["models"]["All_NN_SVM"]["train_accuracy"] <= 1.0
+
+
+def test_save_load_round_trip_is_exact(trained):
+    models, directory, test = trained
+    loaded = ModelSet.load(directory)
+    assert loaded.names == models.names
+    assert loaded.params == models.params
+    assert loaded.info["subjects"] == models.info["subjects"]
+    for name in MODEL_NAMES:
+        np.testing.assert_allclose(loaded[name].predict_proba(test.adrs), models[name].predict_proba(test.adrs),
+                                   rtol=1e-6, atol=1e-9)
+    for set_name in ("All", "Diver"):
+        np.testing.assert_array_equal(loaded.embeddings[set_name].transform(test.adrs),
+                                      models.embeddings[set_name].transform(test.adrs))
+
+
+def test_identifier_entry_point(trained):
+    models, directory, test = trained
+    ident = ModelSet.load(directory).identifier("All_NN_SVM")
+    assert ident.labels == ("D0", "D1", "D2", "S0", "S1")
+    out = ident.identify(test.adrs[test.subject == "D1"][:50])
+    assert isinstance(out, Identification)
+    assert out.best == "D1"
+    with pytest.raises(KeyError, match="no model"):
+        models.identifier("Best_Model")
+
+
+def test_missing_directory_and_manifest(tmp_path):
+    with pytest.raises(InputError, match="no such models directory") as err:
+        ModelSet.load(tmp_path / "nowhere")
+    assert "nowhere" in str(err.value)
+    with pytest.raises(InputError, match="missing manifest.json"):
+        ModelSet.load(tmp_path)
+
+
+def test_bad_json_manifest(copy):
+    (copy / MANIFEST).write_text("{not json")
+    with pytest.raises(InputError, match="not valid JSON") as err:
+        ModelSet.load(copy)
+    assert str(copy / MANIFEST) in str(err.value)
+
+
+def test_wrong_version_and_format(copy):
+    edit_manifest(copy, lambda m: m.update(version=99))
+    with pytest.raises(InputError, match="version 99"):
+        ModelSet.load(copy)
+    edit_manifest(copy, lambda m: m.update(format="something-else"))
+    with pytest.raises(InputError, match="'format'"):
+        ModelSet.load(copy)
+
+
+def test_unknown_model_name(copy):
+    edit_manifest(copy, lambda m: m["models"].update(Best_Model=m["models"]["All_KNN"]))
+    with pytest.raises(InputError, match="unknown model name 'Best_Model'"):
+        ModelSet.load(copy)
+
+
+def test_missing_model_file_is_named(copy):
+    (copy / "Diver_SVM.npz").unlink()
+    with pytest.raises(InputError, match="missing model file") as err:
+        ModelSet.load(copy)
+    assert "Diver_SVM.npz" in str(err.value)
+
+
+def test_truncated_file_is_corrupt(copy):
+    path = copy / "All_NN.npz"
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(InputError, match="corrupt model file") as err:
+        ModelSet.load(copy)
+    assert "All_NN.npz" in str(err.value)
+
+
+def test_pickled_objects_are_not_loaded(copy):
+    np.savez(copy / "All_KNN.npz", X=np.array([object()], dtype=object))
+    with pytest.raises(InputError) as err:
+        ModelSet.load(copy)
+    assert "All_KNN.npz" in str(err.value)
+
+
+def test_wrong_shapes_are_named(copy):
+    shutil.copy(copy / "All_SVM.npz", copy / "All_NN_SVM.npz")  # 45-d head where 16-d expected
+    with pytest.raises(InputError, match="takes 45 features") as err:
+        ModelSet.load(copy)
+    assert "All_NN_SVM.npz" in str(err.value)
+
+
+def test_array_missing_inside_file(copy):
+    with np.load(copy / "Diver_KNN.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files if k != "labels"}
+    np.savez(copy / "Diver_KNN.npz", **arrays)
+    with pytest.raises(InputError, match="missing array 'labels'"):
+        ModelSet.load(copy)
+
+
+def test_embedding_params_mismatch(copy):
+    edit_manifest(copy, lambda m: m["params"]["embedding"].update(hidden_dims=[64, 16]))
+    with pytest.raises(InputError, match="shape") as err:
+        ModelSet.load(copy)
+    assert "embedding_" in str(err.value)
+
+
+def test_unknown_params_field(copy):
+    edit_manifest(copy, lambda m: m["params"]["filter"].update(magic=1))
+    with pytest.raises(InputError, match="unknown field 'magic'"):
+        ModelSet.load(copy)
+
+
+def test_head_kind_or_embedding_mismatch(copy):
+    edit_manifest(copy, lambda m: m["models"]["All_NN_SVM"].update(embedding=None))
+    with pytest.raises(InputError, match="refers to embedding"):
+        ModelSet.load(copy)
+
+
+def test_file_name_outside_directory_refused(copy):
+    edit_manifest(copy, lambda m: m["models"]["All_KNN"].update(file="../All_KNN.npz"))
+    with pytest.raises(InputError, match="inside the directory"):
+        ModelSet.load(copy)
+
+
+def test_online_training_of_the_six_models(trained, tmp_path):
+    models, _, test = trained
+    divers = np.isin(test.subject, ["D0", "D1", "D2"])
+    online = train_online_models(test.adrs[divers], test.subject[divers], models)
+    assert online.names == ONLINE_MODEL_NAMES
+    assert online["All_NN_SVM"].embedding is models.embeddings["All"]
+    for name in online.names:
+        assert list(online[name].classes_) == ["D0", "D1", "D2"]
+    back = ModelSet.load(online.save(tmp_path / "online"))
+    np.testing.assert_allclose(back["Diver_NN_KNN"].predict_proba(test.adrs[:20]),
+                               online["Diver_NN_KNN"].predict_proba(test.adrs[:20]))
+    with pytest.raises(ValueError, match="at least 2"):
+        train_online_models(test.adrs[:30], ["D0"] * 30, models)
+    with pytest.raises(ValueError, match="NaN"):
+        train_online_models(np.full((30, 45), np.nan), ["D0", "D1"] * 15, models)
+
+
+def test_training_refuses_too_few_divers_or_poses():
+    one_diver = fakes.dataset(n_divers=1, n_swimmers=2, n_per=30)
+    with pytest.raises(InputError, match="1 diver"):
+        train_all(one_diver, TINY, epochs=1, progress=False)
+    few = fakes.dataset(n_divers=2, n_swimmers=1, n_per=30)
+    keep = (few.subject != "D1") | (few.frame < 4)
+    with pytest.raises(InputError, match="too few poses") as err:
+        train_all(few.select(keep), TINY, epochs=1, progress=False)
+    assert "D1: 4" in str(err.value)
+
+
+def test_every_pose_filtered_names_file_and_rules():
+    data = fakes.dataset(n_divers=2, n_swimmers=0, n_per=10)
+    data.keypoints[..., 1] *= -1.0  # upside down: hips above shoulders
+    data.source = "upside_down.csv"
+    with pytest.raises(InputError, match="every one of the 20 poses") as err:
+        train_all(data, TINY, epochs=1, progress=False)
+    assert "upside_down.csv" in str(err.value)
+    assert "hips_below_shoulders: 20" in str(err.value)
