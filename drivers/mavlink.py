@@ -73,6 +73,7 @@ DEFAULT_TELEMETRY_RATES_HZ: dict[str, float] = {
 MAV_COMP_ID_MISSIONPLANNER = 190
 _TIME_TOLERANCE_S = 1e-6  # float slack when comparing clock times on a grid
 _REAL_TIME_POLL_S = 0.01
+_EARLY_SLACK = 0.2
 
 
 class CommandError(RuntimeError):
@@ -202,7 +203,8 @@ class MavlinkVehicle:
         self.last_control_sent: tuple[int, int, int, int] | None = None
         """MANUAL_CONTROL ``(x, y, z, r)`` last sent."""
         self.last_control_sent_at = -math.inf
-        self._control_pending = False
+        self._last_control_was_keepalive = False
+        self._next_control_due = -math.inf
         self._setpoint_since_update = False
         self._last_heartbeat_sent_at = -math.inf
         self._vehicle_heartbeat_at: float | None = None
@@ -308,19 +310,22 @@ class MavlinkVehicle:
                             timeout, f"mode {key}")
 
     def send_setpoint(self, setpoint: Setpoint) -> None:
-        """Set the streamed demand; sent at once unless that would exceed the control rate.
+        """Set the streamed demand and send it at once, unless that would exceed the control rate.
 
-        While the link is lost the demand stays neutral.
+        Called faster than the control rate, the latest demand goes out with the
+        next call that is due (or with :meth:`update`'s keep-alive). A changed
+        demand right after a keep-alive is sent at once. While the link is lost
+        the demand stays neutral.
         """
-        self.demand = NEUTRAL if self._link_lost else setpoint.clipped()
+        demand = NEUTRAL if self._link_lost else setpoint.clipped()
+        changed = demand != self.demand
+        self.demand = demand
         self._setpoint_since_update = True
         if self.target_system is None:
             return
         now = self.clock.now()
-        if now - self.last_control_sent_at >= self.control_period_s - _TIME_TOLERANCE_S:
+        if self._control_due(now) or (changed and self._last_control_was_keepalive):
             self._send_control(now)
-        else:
-            self._control_pending = True
 
     def neutral(self) -> None:
         """Command zero thrust now (and keep streaming it)."""
@@ -331,9 +336,10 @@ class MavlinkVehicle:
     def update(self) -> Telemetry:
         """Process all pending messages and keep the streams alive; never blocks.
 
-        The MANUAL_CONTROL stream is filled in here only when no setpoint was
-        given since the previous call, so a mission that calls
-        :meth:`send_setpoint` every tick sets the stream itself.
+        The MANUAL_CONTROL stream is kept alive here (at the control rate, with
+        the current demand) only when no setpoint was given since the previous
+        call, so a mission that calls :meth:`send_setpoint` every tick sets the
+        stream itself, with no duplicates.
 
         Raises:
             LinkLostError: connected, and no vehicle heartbeat for ``link_timeout_s``
@@ -347,12 +353,8 @@ class MavlinkVehicle:
             self.demand = NEUTRAL
             self._send_control(now)
         self._send_heartbeat_if_due(now)
-        if self.target_system is not None:
-            since = now - self.last_control_sent_at
-            if self._control_pending and since >= self.control_period_s - _TIME_TOLERANCE_S:
-                self._send_control(now)
-            elif not self._setpoint_since_update and since >= self.control_period_s - _TIME_TOLERANCE_S:
-                self._send_control(now)
+        if self.target_system is not None and not self._setpoint_since_update and self._control_due(now):
+            self._send_control(now, keepalive=True)
         self._setpoint_since_update = False
         if self._link_lost:
             age = now - self._vehicle_heartbeat_at
@@ -466,14 +468,23 @@ class MavlinkVehicle:
                                       mavlink.MAV_STATE_ACTIVE)
         self._last_heartbeat_sent_at = now
 
-    def _send_control(self, now: float) -> None:
+    def _control_due(self, now: float) -> bool:
+        # Sends sit on a grid at the control rate; a call up to 20 % of a period
+        # early still counts, so a jittery loop at the control rate is not halved
+        # and a faster one is thinned to the control rate on average.
+        return now >= self._next_control_due - _EARLY_SLACK * self.control_period_s
+
+    def _send_control(self, now: float, keepalive: bool = False) -> None:
         if not self._can_send() or self.target_system is None:
             return
         x, y, z, r = setpoint_to_manual_control(self.demand)
         self._conn.mav.manual_control_send(self.target_system, x, y, z, r, 0)
         self.last_control_sent = (x, y, z, r)
         self.last_control_sent_at = now
-        self._control_pending = False
+        self._last_control_was_keepalive = keepalive
+        period = self.control_period_s
+        on_grid = self._next_control_due + period
+        self._next_control_due = on_grid if on_grid > now else now + period
 
     def _handle(self, msg, src: int) -> None:
         mtype = msg.get_type()

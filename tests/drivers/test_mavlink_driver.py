@@ -130,6 +130,17 @@ def test_setpoints_faster_than_the_control_rate_are_rate_limited():
         assert 38 <= len(inputs) <= 42
 
 
+def test_a_jittery_loop_at_the_control_rate_sends_every_setpoint(sim):
+    v = sim.vehicle
+    v.connect()
+    inputs = count_pilot_inputs(sim.autopilot)
+    for i in range(40):  # 20 Hz on average, each period 2 ms early or late
+        sim.tick(DT + (0.002 if i % 2 else -0.002))
+        v.update()
+        v.send_setpoint(Setpoint(surge=0.1 * (i % 3)))
+    assert len(inputs) in (40, 41)
+
+
 def test_telemetry_ages_grow_and_reset(sim):
     v = sim.vehicle
     v.connect()
