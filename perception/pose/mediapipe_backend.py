@@ -275,11 +275,12 @@ class MediaPipePoseBackend:
         self.box_margin = box_margin
         self.color_correction = resolve_color_correction(color_correction)
         pose = mediapipe.solutions.pose
-        self._pose = _start(lambda: pose.Pose(static_image_mode=static_image_mode,
-                                              model_complexity=model_complexity,
-                                              smooth_landmarks=smooth_landmarks,
-                                              min_detection_confidence=min_detection_confidence,
-                                              min_tracking_confidence=min_tracking_confidence), _BLANK)
+        # The whole-frame graph (tracking for video); multi-person mode uses crops instead.
+        self._pose = None if multi_person else _start(
+            lambda: pose.Pose(static_image_mode=static_image_mode, model_complexity=model_complexity,
+                              smooth_landmarks=smooth_landmarks,
+                              min_detection_confidence=min_detection_confidence,
+                              min_tracking_confidence=min_tracking_confidence), _BLANK)
         # Crops of different people are unrelated images: no tracking there.
         self._crop_pose = None
         self._crop_options = dict(static_image_mode=True, model_complexity=model_complexity,
@@ -334,7 +335,8 @@ class MediaPipePoseBackend:
 
     def reset(self) -> None:
         """Forget the current track (call between unrelated videos)."""
-        self._pose.reset()
+        if self._pose is not None:
+            self._pose.reset()
 
     def close(self) -> None:
         for graph in (self._pose, self._crop_pose):

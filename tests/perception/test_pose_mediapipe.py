@@ -179,6 +179,8 @@ def test_tracking_mode_follows_a_moving_person(bus):
         canvas[30:30 + person.shape[0], x:x + person.shape[1]] = person
         [det] = backend.detect(frame_of(canvas, i))
         hips.append(det.keypoints[[KP["left_hip"], KP["right_hip"]], 0].mean())
+    backend.reset()  # a new, unrelated video: the person is found again from scratch
+    assert len(backend.detect(frame_of(canvas, 0))) == 1
     backend.close()
     slope, offset = np.polyfit(np.arange(8), hips, 1)
     assert slope == pytest.approx(20, abs=2)
