@@ -155,12 +155,13 @@ def check_appendable(path: Path) -> None:
                          f"to start with {','.join(HEADER[:8])},...; choose a new --out file)", str(path))
 
 
-def largest(detections):
-    """The detection with the largest box among those with keypoints (or None)."""
-    with_pose = [d for d in detections if d.keypoints is not None]
+def largest(detections) -> int | None:
+    """Index of the detection with the largest box among those with keypoints (or None)."""
+    with_pose = [i for i, d in enumerate(detections) if d.keypoints is not None]
     if not with_pose:
         return None
-    return max(with_pose, key=lambda d: (d.box[2] - d.box[0]) * (d.box[3] - d.box[1]))
+    return max(with_pose, key=lambda i: (detections[i].box[2] - detections[i].box[0])
+               * (detections[i].box[3] - detections[i].box[1]))
 
 
 @dataclass
@@ -235,11 +236,11 @@ def run(args) -> int:
         for frame in progress(source, args):
             detections = backend.detect(frame)
             summary.persons_found += sum(d.keypoints is not None for d in detections)
-            subject = largest(detections)
+            chosen = largest(detections)
             verdicts = filter_verdicts(detections, pose_filter)
-            if subject is not None:
+            if chosen is not None:
+                subject, verdict = detections[chosen], verdicts[chosen]
                 summary.frames_with_person += 1
-                verdict = verdicts[detections.index(subject)]
                 if verdict.kept:
                     summary.poses_kept += 1
                 else:

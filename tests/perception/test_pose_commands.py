@@ -49,9 +49,9 @@ class ScriptedBackend:
     def detect(self, frame):
         level = float(frame.image[:8, :8].mean())
         size = (frame.width, frame.height)
-        if level > 150:
-            return [PersonDetection((60, 40, 140, 330), 0.9, pose(), frame.timestamp, size),
-                    PersonDetection((200, 10, 230, 80), 0.6, pose(shift=150, scale=0.2), frame.timestamp, size)]
+        if level > 150:  # the bystander comes first: the subject is picked by size, not order
+            return [PersonDetection((200, 10, 230, 80), 0.6, pose(shift=150, scale=0.2), frame.timestamp, size),
+                    PersonDetection((60, 40, 140, 330), 0.9, pose(), frame.timestamp, size)]
         if level > 60:
             return [PersonDetection((60, 40, 140, 330), 0.8, pose(drop=("left_knee",)), frame.timestamp, size)]
         return []
