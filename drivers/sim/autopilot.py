@@ -213,7 +213,8 @@ class SimulatedAutopilot:
             at the surface, heading north by default).
         rate_hz: loop rate of :meth:`run_realtime`.
         home: (latitude, longitude) in degrees of the local origin, for
-            GLOBAL_POSITION_INT.
+            GLOBAL_POSITION_INT (default: Minneapolis, where the paper's
+            trials were run).
         on_event: called with one human-readable line on arming, mode
             changes, failsafes and GCS contact.
     """
