@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import math
 import os
-import select
 from collections.abc import Callable, Mapping
 
 from .clock import Clock
@@ -114,6 +113,24 @@ def open_connection(url: str, *, source_system: int, source_component: int):
     if conn.WIRE_PROTOCOL_VERSION != "2.0":  # guarded by MAVLINK20 above
         raise RuntimeError("pymavlink did not load the MAVLink 2 dialect")
     return conn
+
+
+def read_messages(conn) -> list:
+    """Every complete MAVLink message already received on ``conn``; never blocks.
+
+    Reads raw bytes and parses them straight into messages, skipping
+    mavutil's per-message bookkeeping (which this package does not use) and
+    malformed data.
+    """
+    messages = []
+    mav = conn.mav
+    while True:
+        data = conn.recv(65535)
+        if not data:
+            return messages
+        parsed = mav.parse_buffer(data)
+        if parsed:
+            messages.extend(m for m in parsed if m.get_type() != "BAD_DATA")
 
 
 def setpoint_to_manual_control(setpoint: Setpoint) -> tuple[int, int, int, int]:
@@ -364,22 +381,12 @@ class MavlinkVehicle:
 
     def receive(self) -> int:
         """Read and handle every message already received; returns how many."""
-        count = 0
-        conn = self._conn
-        fd = self.fileno
-        while True:
-            msg = conn.recv_msg()
-            if msg is None:
-                if fd is None or not select.select([fd], [], [], 0)[0]:
-                    break
-                continue
-            if msg.get_type() == "BAD_DATA":
-                continue
-            count += 1
+        messages = read_messages(self._conn)
+        for msg in messages:
             src = msg.get_srcSystem()
             self.received_from[src] = self.received_from.get(src, 0) + 1
             self._handle(msg, src)
-        return count
+        return len(messages)
 
     def close(self) -> None:
         """Command neutral (if the vehicle is reachable) and close the connection."""

@@ -60,7 +60,7 @@ from dataclasses import dataclass
 from simple_pid import PID
 
 from ..clock import Clock, SimClock
-from ..mavlink import ARDUSUB_MODE_NAMES, ARDUSUB_MODES, mavlink, open_connection
+from ..mavlink import ARDUSUB_MODE_NAMES, ARDUSUB_MODES, mavlink, open_connection, read_messages
 from .dynamics import DynamicsParams, VehicleDynamics, VehicleState, Wrench, ZERO_WRENCH, wrap_angle
 
 FS_PILOT_INPUT_DISABLED, FS_PILOT_INPUT_WARN_ONLY, FS_PILOT_INPUT_DISARM = 0, 1, 2
@@ -362,22 +362,13 @@ class SimulatedAutopilot:
 
     def receive(self) -> int:
         """Read and handle every message already received; returns how many."""
-        count = 0
-        fd = self.fileno
-        while True:
-            msg = self._conn.recv_msg()
-            if msg is None:
-                if fd is None or not select.select([fd], [], [], 0)[0]:
-                    break
-                continue
-            if msg.get_type() == "BAD_DATA":
-                continue
-            count += 1
+        messages = read_messages(self._conn)
+        for msg in messages:
             src = msg.get_srcSystem()
             self.received_from[src] = self.received_from.get(src, 0) + 1
             if self.receive_enabled:
                 self._handle(msg, src)
-        return count
+        return len(messages)
 
     def close(self) -> None:
         self._conn.close()
