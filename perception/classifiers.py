@@ -285,16 +285,20 @@ class SVMClassifier(_Head):
         cost); decision values agree with scikit-learn's to ~1e-4.
         """
         X = check_features(X, self.n_features_in_).astype(np.float32)
-        K = X @ self._sv32.T
-        K *= np.float32(-2.0)
-        K += np.einsum("ij,ij->i", X, X)[:, None]
-        K += self._sv_sq[None, :]
-        np.maximum(K, 0.0, out=K)
-        K *= np.float32(-self.gamma_)
-        np.exp(K, out=K)
         dec = np.tile(self.intercept_, (len(X), 1))
-        for lo, hi, coef, cols in self._blocks:
-            dec[:, cols] += K[:, lo:hi] @ coef
+        block = max(1, 2 ** 22 // max(1, len(self._sv32)))  # ≈ 16 MB of kernel values at a time
+        for start in range(0, len(X), block):
+            q = X[start:start + block]
+            K = q @ self._sv32.T
+            K *= np.float32(-2.0)
+            K += np.einsum("ij,ij->i", q, q)[:, None]
+            K += self._sv_sq[None, :]
+            np.maximum(K, 0.0, out=K)
+            K *= np.float32(-self.gamma_)
+            np.exp(K, out=K)
+            out = dec[start:start + block]
+            for lo, hi, coef, cols in self._blocks:
+                out[:, cols] += K[:, lo:hi] @ coef
         return dec
 
     def predict_proba(self, X) -> np.ndarray:

@@ -256,6 +256,7 @@ def save_plots(result: dict, models: ModelSet, test: KeypointDataset, directory,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from sklearn.manifold import TSNE
+    from threadpoolctl import threadpool_limits
 
     directory = Path(directory)
     if directory.exists() and not directory.is_dir():
@@ -304,17 +305,19 @@ def save_plots(result: dict, models: ModelSet, test: KeypointDataset, directory,
         if len(X) < 5:
             ax.set_axis_off()
             continue
-        Z = TSNE(n_components=2, perplexity=min(30.0, (len(X) - 1) / 3), init="pca",
-                 random_state=seed).fit_transform(emb.transform(X))
+        with threadpool_limits(1):  # OpenMP workers spin-wait on a busy 2-core machine
+            Z = TSNE(n_components=2, perplexity=min(30.0, (len(X) - 1) / 3), init="pca",
+                     random_state=seed).fit_transform(emb.transform(X))
         for s in np.unique(labels):
             m = labels == s
             ax.scatter(Z[m, 0], Z[m, 1], s=6, color=colours[str(s)], label=str(s))
         ax.set_title(f"{set_name} embedding, {split} data")
         ax.set_xticks([])
         ax.set_yticks([])
-    axes[0][-1].legend(fontsize=7, markerscale=2, loc="best")
+    handles = [plt.Line2D([], [], marker="o", linestyle="", color=colours[s], label=s) for s in subjects]
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(subjects), 8), fontsize=8)
     fig.suptitle("t-SNE of the 16-d embeddings")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     path = directory / "tsne_embeddings.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -1,0 +1,190 @@
+"""Perception benchmark: throughput, latency, training times, decision methods.
+
+Prints, on the default synthetic dataset (``diverid synth`` defaults, or
+``--data DIR`` with train.csv/test.csv):
+
+1. filter + ADR + embed + classify throughput in batch (poses/s) per model
+   (target ≥ 50,000/s);
+2. one F = 50 identification call (target ≤ 1 ms), from ADRs and from
+   evidence accumulated frame by frame during collection;
+3. on-line training of the six on-line models on 3 divers × 100 frames
+   (target < 0.3 s);
+4. embedding training: time and epochs of the fast schedule to its best
+   held-out accuracy, and of the paper's schedule to reach that accuracy
+   (target < 60 s for the default);
+5. the decision-method comparison (vote, mean_proba, aggregate) over all
+   models and F.
+
+Usage::
+
+    python benchmarks/bench_perception.py [--data DIR] [--models DIR] [--paper-epochs N]
+
+``--models`` reuses a trained directory (skips section 4's full training);
+``--paper-epochs`` caps the paper schedule (its full 1,000 epochs take about
+an hour on two cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+
+def median_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return float(np.median(times))
+
+
+def load_data(args):
+    from perception.datasets import read_keypoint_csv
+    from perception.synth import SynthConfig, generate
+
+    if args.data:
+        return read_keypoint_csv(Path(args.data) / "train.csv"), read_keypoint_csv(Path(args.data) / "test.csv")
+    return generate(SynthConfig())
+
+
+def bench_embedding_schedules(feats, paper_epochs: int, seed: int) -> None:
+    from perception.embedding import EmbeddingModel, encode_labels, stratified_split
+    from perception.params import TrainingSchedule
+
+    print("\n4. Embedding training (All set; same 90/10 split, nearest-centroid accuracy on the held-out 10 %)")
+    _, yi = encode_labels(feats.subject)
+    tr, va = stratified_split(yi, 0.1, np.random.default_rng(seed))
+    X, y = feats.adrs, feats.subject
+    runs = {}
+    for name, schedule, epochs in (("fast", TrainingSchedule.fast(), None),
+                                   ("paper", TrainingSchedule.paper(), paper_epochs)):
+        curve = []
+        start = time.perf_counter()
+        model = EmbeddingModel(schedule=schedule, seed=seed, epochs=epochs,
+                               callback=lambda e, r: curve.append((e, time.perf_counter() - start,
+                                                                   r["val_accuracy"])))
+        model.fit(X[tr], y[tr], validation=(X[va], y[va]))
+        runs[name] = (curve, time.perf_counter() - start, model)
+    fast_curve, fast_total, fast_model = runs["fast"]
+    best_epoch, best_time, best_acc = max(fast_curve, key=lambda c: (c[2], -c[0]))
+    print(f"   fast : best held-out {best_acc:.4f} at epoch {best_epoch} ({best_time:.1f} s); "
+          f"stopped after {len(fast_curve)} epochs, {fast_total:.1f} s in all")
+    paper_curve, paper_total, _ = runs["paper"]
+    reached = next(((e, t, a) for e, t, a in paper_curve if a >= best_acc - 0.005), None)
+    paper_best = max(paper_curve, key=lambda c: c[2])
+    if reached:
+        print(f"   paper: reached {reached[2]:.4f} (within 0.5 pt of fast) at epoch {reached[0]} ({reached[1]:.1f} s)")
+    else:
+        print(f"   paper: not within 0.5 pt of {best_acc:.4f} after {len(paper_curve)} epochs "
+              f"({paper_total:.1f} s); best {paper_best[2]:.4f} at epoch {paper_best[0]}")
+    for e, t, a in paper_curve:
+        if e in (1, 10, 50, 100, 200, 500, 1000) or e == len(paper_curve):
+            print(f"          epoch {e:4d}: {a:.4f} ({t:.0f} s)")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", help="directory with train.csv and test.csv (default: generate the default set)")
+    parser.add_argument("--models", help="reuse a trained models directory instead of training one")
+    parser.add_argument("--paper-epochs", type=int, default=100,
+                        help="epochs of the paper schedule in section 4 (default 100; the paper used 1000)")
+    parser.add_argument("--skip-schedules", action="store_true", help="skip section 4")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")
+
+    from perception.classifiers import MODEL_NAMES
+    from perception.evaluation import evaluate
+    from perception.features import adr
+    from perception.filtering import PoseFilter
+    from perception.identify import METHODS
+    from perception.models import ModelSet
+    from perception.training import extract_features, train_all, train_online_models
+
+    train, test = load_data(args)
+    train_feats, test_feats = extract_features(train), extract_features(test)
+    print(f"data: train {len(train)} poses ({len(train_feats)} kept), test {len(test)} poses "
+          f"({len(test_feats)} kept), {len(train.subjects)} subjects")
+    if args.models:
+        models = ModelSet.load(args.models)
+        print(f"models: {args.models}")
+    else:
+        start = time.perf_counter()
+        models = train_all(train, seed=args.seed, progress=False)
+        info = models.info["embeddings"]
+        print(f"models: trained in {time.perf_counter() - start:.1f} s "
+              f"(embedding epochs All {info['All']['epochs']}, Diver {info['Diver']['epochs']})")
+
+    # 1. batch throughput --------------------------------------------------------------------
+    n = 50_000
+    kps = np.concatenate([test.keypoints] * int(np.ceil(n / len(test))))[:n]
+    pose_filter = PoseFilter(models.params.filter)
+    t_filter = median_time(lambda: adr(kps[pose_filter.mask(kps)]), 3)
+    kept = adr(kps[pose_filter.mask(kps)])
+    print(f"\n1. Batch throughput on {n} poses ({len(kept)} pass the filter), poses/s (target >= 50,000)")
+    print(f"   filter + ADR only: {n / t_filter:10.0f}")
+    for name in MODEL_NAMES:
+        model = models[name]
+        t = median_time(lambda: model.predict(adr(kps[pose_filter.mask(kps)])), 1)
+        print(f"   {name:<13} {n / t:10.0f}   (filter+ADR {t_filter / t:4.0%} of the time)")
+
+    # 2. identification latency ----------------------------------------------------------------
+    print("\n2. One F=50 identification call, median of 200 (target <= 1 ms)")
+    print(f"   {'model':<13}" + "".join(f"{m:>12}" for m in METHODS) + f"{'evidence':>12}")
+    frames = test_feats.adrs[test_feats.subject == test_feats.subject[0]][:50]
+    for name in MODEL_NAMES:
+        row = []
+        for m in METHODS:
+            ident = models.identifier(name, method=m)
+            ident.identify(frames)
+            row.append(median_time(lambda: ident.identify(frames), 200))
+        ident = models.identifier(name)
+        ev = ident.evidence()
+        ev.add(frames)
+        per_frame = median_time(lambda: ident.evidence().add(frames[:1]), 200)
+        decide = median_time(ev.identify, 200)
+        print(f"   {name:<13}" + "".join(f"{1e3 * v:10.3f}ms" for v in row)
+              + f"{1e3 * decide:10.3f}ms   (+{1e3 * per_frame:.3f} ms per frame at collection, "
+              f"{ident.method})")
+
+    # 3. on-line training ----------------------------------------------------------------------
+    divers = sorted(s for s, r in test_feats.roles.items() if r == "diver")[:3]
+    rows = np.concatenate([np.flatnonzero(test_feats.subject == d)[:100] for d in divers])
+    X, y = test_feats.adrs[rows], test_feats.subject[rows]
+    train_online_models(X, y, models)
+    t_online = median_time(lambda: train_online_models(X, y, models), 5)
+    print(f"\n3. On-line training of the six on-line models, {len(divers)} divers x 100 frames: "
+          f"{t_online:.3f} s (target < 0.3 s)")
+
+    # 4. embedding schedules -------------------------------------------------------------------
+    if not args.skip_schedules:
+        bench_embedding_schedules(train_feats, args.paper_epochs, args.seed)
+
+    # 5. decision methods ----------------------------------------------------------------------
+    result = evaluate(models, test)
+    comp = result["method_comparison"]
+    fcs = [str(f) for f in result["frame_counts"]]
+    print("\n5. Decision methods, mean accuracy over the models (%)")
+    print(f"   {'method':<12}" + "".join(f"{'F=' + f:>8}" for f in fcs) + f"{'mean F>1':>10}")
+    for m in METHODS:
+        by = comp[m]["by_frames"]
+        print(f"   {m:<12}" + "".join(f"{100 * by[f]:8.2f}" if by[f] is not None else "       -" for f in fcs)
+              + f"{100 * comp[m]['mean_over_multi_frame']:10.2f}")
+    print(f"   best: {comp['best']} (default: {models.params.identify.method})")
+    e = result["models"]["All_NN_SVM"]
+    print(f"   All_NN_SVM at F={result['identify_frames']}: {100 * e['vote_accuracy'].get(str(result['identify_frames']), float('nan')):.2f} %, "
+          f"every subject identified: {e['all_subjects_identified']}")
+    s = result["summary"]
+    print(f"   embedded vs raw models: per frame {100 * s['embedded']['mean_frame_accuracy']:.2f} vs "
+          f"{100 * s['raw']['mean_frame_accuracy']:.2f} %, per decision "
+          f"{100 * s['embedded']['mean_decision_accuracy']:.2f} vs {100 * s['raw']['mean_decision_accuracy']:.2f} %")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
