@@ -61,19 +61,22 @@ def moving_person_frames(photo, box, size, count=8):
 
 
 def frames_per_second(backend, frames, n, start_index=0):
-    """Frames per second over ``n`` frames and the share where a person was found."""
+    """Wall-clock frames per second over ``n`` frames, CPU milliseconds per
+    frame (all threads of this process) and the share where a person was found."""
     found = 0
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     for i in range(start_index, start_index + n):
         image = frames[i % len(frames)]
         found += bool(backend.detect(Frame(i / 30, image.shape[1], image.shape[0], image, index=i)))
-    elapsed = time.perf_counter() - start
-    return n / elapsed, found / n
+    elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    return n / elapsed, 1000 * cpu / n, found / n
 
 
 def bench_fps(photo, boxes, n, rounds):
     """Setups are timed in interleaved rounds (the machine is shared: load
-    drifts); the median and the best round are printed."""
+    drifts); the median and the best round are printed, and the CPU time per
+    frame, which other processes do not inflate (1000 / it is the rate one
+    free core would give)."""
     from perception.pose.mediapipe_backend import MediaPipePoseBackend
 
     setups = (("default (640 px input, colour on)", {}),
@@ -81,7 +84,7 @@ def bench_fps(photo, boxes, n, rounds):
               ("no colour correction", {"color_correction": False}))
     per_round = max(1, n // rounds)
     print(f"== mediapipe backend, tracking mode, {rounds} rounds x {per_round} frames ==")
-    print(f"{'resolution':>10}  {'setup':<34} {'median fps':>10} {'best fps':>9}  {'found':>6}")
+    print(f"{'resolution':>10}  {'setup':<34} {'median fps':>10} {'best fps':>9} {'CPU ms/frame':>13}  {'found':>6}")
     for label, size in (("720p", (1280, 720)), ("1080p", (1920, 1080))):
         frames = moving_person_frames(photo, boxes["black_coat"], size)
         backends = [MediaPipePoseBackend(**options) for _, options in setups]
@@ -93,9 +96,9 @@ def bench_fps(photo, boxes, n, rounds):
                 results[k].append(frames_per_second(backend, frames, per_round, 5 + r * per_round))
         for (setup, _), backend, res in zip(setups, backends, results):
             backend.close()
-            fps = [f for f, _ in res]
-            found = np.mean([f for _, f in res])
-            print(f"{label:>10}  {setup:<34} {np.median(fps):10.1f} {max(fps):9.1f}  {found:6.0%}")
+            fps, cpu, found = (np.array(col) for col in zip(*res))
+            print(f"{label:>10}  {setup:<34} {np.median(fps):10.1f} {fps.max():9.1f} {np.median(cpu):13.1f}"
+                  f"  {found.mean():6.0%}")
     print("target: 30 fps (camera rate); at least 20 fps at 720p")
 
 
