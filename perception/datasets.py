@@ -148,7 +148,7 @@ def write_keypoint_csv(path: str | os.PathLike, data: KeypointDataset, *, append
     missing = ~(np.isfinite(kps[..., 0]) & np.isfinite(kps[..., 1]))
     kps[missing] = (np.nan, np.nan, 0.0)
     kps[~np.isfinite(kps)] = np.nan
-    numbers = np.round(kps.reshape(len(kps), -1), 3).tolist()
+    numbers = np.round(kps.reshape(len(kps), 3 * NUM_KEYPOINTS), 3).tolist()
     number_format = ",".join(["%.10g"] * (3 * NUM_KEYPOINTS))
     sizes = np.round(np.stack([data.width, data.height], -1).astype(float), 3)
     sizes[~np.isfinite(sizes)] = np.nan

@@ -193,3 +193,14 @@ def test_in_memory_dataset_checks_shapes():
     with pytest.raises(ValueError, match="clashes"):
         KeypointDataset(data.keypoints, data.subject, data.role, data.session, data.frame,
                         data.width, data.height, extra={"frame": data.frame})
+
+
+def test_writing_no_rows_gives_a_header_only_file_that_appends(tmp_path):
+    from perception.keypoints import empty_keypoints
+    nothing = KeypointDataset(empty_keypoints(0), np.array([], str), np.array([], str),
+                              np.array([], str), np.array([], int), np.array([]), np.array([]))
+    path = tmp_path / "none.csv"
+    write_keypoint_csv(path, nothing)
+    assert path.read_text().splitlines() == [",".join(HEADER)]
+    write_keypoint_csv(path, nothing, append=True)
+    assert len(path.read_text().splitlines()) == 1
