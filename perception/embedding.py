@@ -291,10 +291,10 @@ class EmbeddingModel:
                 raise ValueError(f"validation subjects {sorted(unknown)} are not in the training set")
             yv = np.searchsorted(classes, yv_labels)
             Xt, yt = X, yi
-        elif sched.validation_fraction > 0:
+        elif sched.validation_fraction > 0 and np.bincount(yi).min() > 1:
             tr, va = stratified_split(yi, sched.validation_fraction, rng)
             Xt, yt, Xv, yv = X[tr], yi[tr], X[va], yi[va]
-        else:
+        else:  # nothing to hold out (or a class with a single sample): keep the last epoch
             Xt, yt, Xv, yv = X, yi, None, None
         if sched.standardize:
             mean, scale = Xt.mean(0), Xt.std(0)

@@ -49,7 +49,7 @@ def test_clean_pose_passes_every_rule():
 @pytest.mark.parametrize("kwargs, rule", [
     (dict(thigh=(160.0, 100.0)), "thighs_similar"),
     (dict(fore=(75.0, 110.0)), "forearms_similar"),
-    (dict(fore=(125.0, 125.0)), "upper_arm_longer_than_forearm"),
+    (dict(fore=(135.0, 135.0)), "upper_arm_longer_than_forearm"),
     (dict(upper=(116.0, 116.0), fore=(60.0, 60.0)), "upper_arm_longer_than_forearm"),
     (dict(thigh=(85.0, 85.0)), "torso_under_twice_thigh"),
     (dict(upper=(190.0, 190.0), fore=(150.0, 150.0)), "torso_longer_than_arm"),

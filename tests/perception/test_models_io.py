@@ -212,3 +212,22 @@ def test_every_pose_filtered_names_file_and_rules():
         train_all(data, TINY, epochs=1, progress=False)
     assert "upside_down.csv" in str(err.value)
     assert "hips_below_shoulders: 20" in str(err.value)
+
+
+def test_training_is_deterministic_for_a_seed(trained):
+    models, _, test = trained
+    train, _ = fakes.same_split(seed=2, n_per_train=60, n_per_test=60, noise=0.004)
+    again = train_all(train, TINY, epochs=3, progress=False)
+    for name in MODEL_NAMES:
+        np.testing.assert_array_equal(again[name].predict_proba(test.adrs), models[name].predict_proba(test.adrs))
+
+
+def test_missing_keypoints_are_filtered_before_any_model():
+    data = fakes.dataset(n_divers=2, n_swimmers=1, n_per=40, seed=5, noise=0.004)
+    data.keypoints[::4, 7] = (np.nan, np.nan, 0.0)  # a left elbow missing in every 4th pose
+    feats = extract_features(data, TINY)
+    assert feats.report.rejections["missing_keypoint"] == 30
+    assert len(feats) <= 90 and np.isfinite(feats.adrs).all()
+    models = train_all(data, TINY, epochs=1, progress=False)
+    assert models.info["filter"]["rejected_by_rule"]["missing_keypoint"] == 30
+    assert len(models["All_KNN"].head.X_) == len(feats)
