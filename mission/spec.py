@@ -44,7 +44,7 @@ from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 from perception.errors import InputError, InputErrors
 from perception.params import IdentifyParams
 
-from .fields import (INVALID, Checker, Float, Int, ListOf, MapOf, Nullable, RawNode,
+from .fields import (INVALID, Bool, Checker, Float, Int, ListOf, MapOf, Nullable, RawNode,
                      Section, Str, construct_scalar, describe_node, join_path, param)
 
 FRAMEWORKS = ("offline", "online")
@@ -238,11 +238,16 @@ class DiverSpec:
     hidden: tuple[Interval, ...] = param(ListOf(Section(Interval)), (),
                                          "Times when the diver cannot be seen (turbidity, "
                                          "occlusion).")
+    subject: int | None = param(Nullable(Int(minimum=1)), None,
+                                "Simulator: the ANSUR II subject whose body the diver has; default: "
+                                "the models' subject of its label (or of appears_as), else a "
+                                "person drawn from the seed.")
 
 
 @dataclass(frozen=True)
 class WorldSpec:
-    """The scripted test world (perception.backend: scripted, vehicle.driver: scripted)."""
+    """The scripted test world (perception.backend: scripted, vehicle.driver: scripted);
+    the simulator (perception.backend: sim) reads ``divers`` and ``link_lost_at``."""
 
     divers: tuple[DiverSpec, ...] | None = param(
         Nullable(ListOf(Section(DiverSpec))), None,
@@ -271,6 +276,55 @@ class WorldSpec:
     link_lost_at: float | None = param(Nullable(Float(minimum=0, unit="s")), None,
                                        "Mission time at which the vehicle link drops "
                                        "(failsafe tests).")
+
+
+@dataclass(frozen=True)
+class SimulatorSpec:
+    """The simulated water behind vehicle.driver: mavlink and perception.backend: sim.
+
+    Divers are real ANSUR II bodies: with ``bodies: models`` the people the
+    offline models were trained on (``subjects.json`` in the models
+    directory maps each label to its ANSUR II subject), with ``bodies: ansur``
+    other people drawn from the seed. Unless ``world.divers`` places them,
+    they stand around the vehicle's start at seeded bearings and distances,
+    facing it, so the robot has to search for them.
+    """
+
+    bodies: str | None = param(Nullable(Str(choices=("models", "ansur"))), None,
+                               "Who is in the water: 'models' (the divers the pre-trained models "
+                               "know) or 'ansur' (other ANSUR II people); default: models offline, "
+                               "ansur online.")
+    divers: tuple[str, ...] | None = param(
+        Nullable(ListOf(Str(pattern=LABEL_PATTERN, what="a diver label"), min_items=1)), None,
+        "Labels of the divers in the water (bodies: models: the models' labels); default: "
+        "parameters.divers of the models' divers, or ansur_<subject id> people.")
+    distance_min: float = param(Float(exclusive_minimum=0, unit="m"), 3.0,
+                                "Nearest a diver stands from the vehicle's start.")
+    distance_max: float = param(Float(exclusive_minimum=0, unit="m"), 6.0,
+                                "Farthest a diver stands from the vehicle's start.")
+    depth: float = param(Float(minimum=0, maximum=100, unit="m"), 2.5,
+                         "Depth of the vehicle at the start and of the divers' torso centres.")
+    depth_jitter: float = param(Float(minimum=0, unit="m"), 0.3,
+                                "The divers' depths vary by up to this much.")
+    facing_jitter_deg: float = param(Float(0, 90, unit="deg"), 15.0,
+                                     "Divers face the vehicle's start, give or take this much.")
+    motion: str = param(Str(choices=("natural", "still")), "natural",
+                        "natural: divers sway, bob and turn a little; still: postures only.")
+    face_vehicle: bool = param(Bool(), True,
+                               "Divers turn to face the vehicle once it comes within "
+                               "attention_range, as divers working with a robot do.")
+    attention_range: float = param(Float(exclusive_minimum=0, unit="m"), 8.0,
+                                   "How close the vehicle must be for a diver to turn to it.")
+    turn_rate_deg: float = param(Float(exclusive_minimum=0, maximum=360, unit="deg/s"), 20.0,
+                                 "How fast a diver turns to face the vehicle.")
+    camera: str = param(Str(choices=("1080p", "720p")), "1080p",
+                        "Camera preset of the vehicle's camera (perception.camera presets).")
+    camera_pitch_deg: float = param(Float(-90, 90, unit="deg"), 0.0,
+                                    "Tilt of the camera on the vehicle, positive up.")
+    visibility: float = param(Float(exclusive_minimum=0, unit="m"), 12.0,
+                              "Divers farther away are not seen at all.")
+    pose_max_range: float = param(Float(exclusive_minimum=0, unit="m"), 6.0,
+                                  "Beyond this range the pose estimator gives a person box only.")
 
 
 @dataclass(frozen=True)
@@ -348,6 +402,8 @@ class _Document:
                                        PerceptionSpec.__doc__)
     control: ControlSpec = param(Section(ControlSpec), ControlSpec(), ControlSpec.__doc__)
     world: WorldSpec = param(Section(WorldSpec), WorldSpec(), WorldSpec.__doc__)
+    simulator: SimulatorSpec = param(Section(SimulatorSpec), SimulatorSpec(),
+                                     SimulatorSpec.__doc__)
     events: tuple[EventSpec, ...] = param(ListOf(Section(EventSpec)), (),
                                           "Scheduled parameter changes.")
     initial: str | None = param(Nullable(Str(pattern=STATE_NAME_PATTERN, what="a state name")),
@@ -407,6 +463,7 @@ class MissionSpec:
     #: key path → ``file:line:column`` (or ``--set ...``) of its value.
     locations: dict[str, str] = dataclasses.field(default_factory=dict, repr=False,
                                                   compare=False)
+    simulator: SimulatorSpec = SimulatorSpec()
 
     def where(self, path: str) -> str:
         """``location: key.path`` for messages about a value after loading."""
@@ -897,9 +954,13 @@ def _build(doc: _Document, root: Node, ck: Checker, source: str, base_dir: Path,
             ck.error(set_node, path, f"approach_tolerance {tolerance:g} m with "
                      f"approach_distance {distance:g} m", "a tolerance less than the distance")
     _check_world(doc.world, root, ck)
+    if doc.simulator.distance_max < doc.simulator.distance_min:
+        ck.error(_find(root, "simulator", "distance_max") or _find(root, "simulator"),
+                 "simulator.distance_max", f"{doc.simulator.distance_max:g} m",
+                 f"at least simulator.distance_min ({doc.simulator.distance_min:g} m)")
     spec = MissionSpec(doc.mission, doc.framework, doc.description, p, doc.vehicle,
                        doc.perception, doc.control, doc.world, doc.events, initial or "",
-                       states, source, base_dir, _locations(root, ck))
+                       states, source, base_dir, _locations(root, ck), doc.simulator)
     if model_check is _USE_WIRING:
         from . import wiring
         model_check = wiring.model_check_for(spec)

@@ -194,3 +194,12 @@ def _scripted_trainer(spec: MissionSpec, clock: Clock, shared: dict) -> ModelTra
 register_vehicle("scripted", _scripted_vehicle)
 register_perception("scripted", _scripted_perception, models=_scripted_models,
                     trainer=_scripted_trainer, model_check=None)
+
+
+# --------------------------------------------------------------------------- integrations
+
+# The MAVLink driver and the simulator (mission.integration.sim); their
+# builders import pymavlink, torch and the simulator only when a mission uses them.
+from .integration import register as _register_integrations  # noqa: E402
+
+_register_integrations()

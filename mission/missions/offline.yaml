@@ -1,18 +1,25 @@
-# Offline framework (paper §III-B-1): the models are trained before the
-# mission and the target is pre-assigned. The robot searches, approaches the
-# first diver it sees, collects F filtered poses, identifies the diver and
-# either concludes or yaws away to the next diver — until every diver of the
-# scene has been checked.
+# Offline framework (paper §III-B-1): the models were trained before the
+# dive (models/, from the synthetic set) and the target is pre-assigned.
+# The robot searches, approaches the first diver it sees, collects F
+# filtered poses, identifies the diver and either concludes or yaws away to
+# the next diver — until every diver of the scene has been checked.
 #
+# It flies the simulated BlueROV2 (an in-process ArduSub simulator, over real
+# MAVLink on 127.0.0.1, in lock-step with the simulated clock) among three
+# divers: the ANSUR II people the models were trained on.
+#
+#   diverid run      mission/missions/offline.yaml                 # seconds, not minutes
+#   diverid run      mission/missions/offline.yaml --set parameters.target=diver_1
 #   diverid validate mission/missions/offline.yaml
 #   diverid graph    mission/missions/offline.yaml
-#   diverid run      mission/missions/offline.yaml --set parameters.target=diver_C
 #
+# On a robot: set parameters.clock to real and vehicle.connection to its
+# MAVLink (a BlueROV2 sends to udpin:0.0.0.0:14550), and pick a camera backend.
 # Copy this file and edit the parameters to make your own mission.
 version: 1
 mission: offline-three-divers
 framework: offline
-description: Find diver_B among three divers with the pre-trained All_NN_SVM models.
+description: Find diver_3 among three divers with the pre-trained All_NN_SVM models.
 
 parameters:
   F: 50                      # filtered poses (45 ADRs each) per diver
@@ -20,47 +27,52 @@ parameters:
   approach_tolerance: 0.3    # m
   hold_time: 2.0             # s the distance must be held before collecting
   divers: 3                  # divers in the scene (known a priori)
-  target: diver_B            # the models' label of the diver to find
+  target: diver_3            # the models' label of the diver to find
   model: All_NN_SVM
   models_dir: ../../models   # relative to this file
   reject_threshold: 0.5
-  tick_rate: 20.0            # Hz
+  tick_rate: 8.0             # Hz of the control loop
   seed: 7
+  clock: simulated           # real on a robot
+  max_duration: 300.0        # s, failsafe
+  log_rate: 5.0              # Hz of vehicle/DRP samples in the log (for diverid plot)
 
 vehicle:
-  driver: scripted           # mavlink for ArduSub (a BlueROV2 or the simulator)
-  connection: udpin:0.0.0.0:14550
+  driver: mavlink            # ArduSub: a BlueROV2, or the simulator
+  connection: udpin:0.0.0.0:14550   # with the real clock; the simulated one uses free loopback ports
   gcs_system_id: 255
-  control_rate: 20.0
+  control_rate: 8.0          # Hz of MANUAL_CONTROL (ArduSub's pilot failsafe: 3 s)
   link_timeout: 3.0
 
 perception:
-  backend: scripted          # sim | mediapipe | onnx | scripted
+  backend: sim               # sim | mediapipe | onnx | scripted
   camera: sim
-  camera_rate: 15.0
-  drp_stale_after: 1.0
+  camera_rate: 8.0           # Hz of pose estimates, as an AUV's onboard estimator gives
+  drp_stale_after: 1.0       # s
 
 control:
-  surge: {kp: 0.4, ki: 0.0, kd: 0.0, limit: 0.5}   # on distance error (m)
+  surge: {kp: 0.4, ki: 0.0, kd: 0.4, limit: 0.5}   # on distance error (m)
   yaw:   {kp: 1.0, ki: 0.0, kd: 0.1, limit: 0.5}   # on bearing (rad)
-  heave: {kp: 0.8, ki: 0.0, kd: 0.0, limit: 0.4}   # on elevation (rad)
+  heave: {kp: 5.0, ki: 0.0, kd: 0.0, limit: 0.8}   # on elevation (rad); ALT_HOLD ignores |heave| < 0.5
   search: {pattern: spin, yaw_rate: 0.3}
   angle_yaw: {angle_deg: 60, yaw_rate: 0.4}
 
-# The scripted world (only the scripted driver and backend read it).
-world:
-  divers:
-    - {label: diver_A, bearing_deg: 30, distance: 6.0}
-    - {label: diver_B, bearing_deg: 150, distance: 7.0}
-    - {label: diver_C, bearing_deg: 260, distance: 6.5}
+# The simulated water: the models' divers, placed around the start from the seed.
+simulator:
+  bodies: models             # the people the models were trained on (models/subjects.json)
+  divers: [diver_1, diver_2, diver_3]
+  distance_min: 3.0          # m from the vehicle's start
+  distance_max: 6.0          # all within sight of each other (visibility 12 m)
+  depth: 2.5                 # m, the vehicle's and the divers'
+  camera: 1080p
 
 # A new target can also be given during the mission, e.g.:
 # events:
-#   - {at: 30.0, set: {target: diver_C}}
+#   - {at: 30.0, set: {target: diver_1}}
 
 states:
   INIT:
-    class: Init
+    class: mission.integration.sim:SimInit   # Init; also logs where the simulated divers are
     params: {arm: true, mode: ALT_HOLD}
     transitions: {ready: SEARCH}
 
@@ -76,8 +88,8 @@ states:
 
   DATA_COLLECTION:
     class: DataCollection
-    timeout: {after: 60, outcome: timeout}
-    transitions: {collected: IDENTIFICATION, lost: SEARCH, timeout: SEARCH}
+    timeout: {after: 30, outcome: timeout}
+    transitions: {collected: IDENTIFICATION, lost: SEARCH, timeout: ANGLE_YAW}   # no usable pose: next diver
 
   IDENTIFICATION:
     class: Identification

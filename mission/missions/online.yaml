@@ -1,9 +1,14 @@
 # Online framework (paper §III-B-2): no pre-trained classifiers. The robot
 # collects F filtered poses from each of the X divers in the scene (yawing
-# away between them), trains the online models on the F·X × 45 ADRs, gets a
-# target (random, or given), and runs the offline logic with the new models
-# from INIT.
+# away between them), trains the online models on the F·X × 45 ADRs on top
+# of the pre-trained embedding (models/), gets a target (random, or given),
+# and runs the offline logic with the new models from INIT.
 #
+# It flies the simulated BlueROV2 (in-process ArduSub simulator, real MAVLink
+# on 127.0.0.1, lock-step with the simulated clock) among three divers it has
+# never seen: ANSUR II people outside the training set.
+#
+#   diverid run mission/missions/online.yaml
 #   diverid run mission/missions/online.yaml --set parameters.target=diver_A
 version: 1
 mission: online-three-divers
@@ -11,47 +16,53 @@ framework: online
 description: Meet three divers, train the online models, then find a randomly assigned target.
 
 parameters:
-  F: 50
-  approach_distance: 2.0
-  approach_tolerance: 0.3
-  hold_time: 2.0
-  divers: 3
+  F: 50                      # filtered poses (45 ADRs each) per diver
+  approach_distance: 2.0     # m kept from the diver while collecting
+  approach_tolerance: 0.3    # m
+  hold_time: 2.0             # s the distance must be held before collecting
+  divers: 3                  # divers in the scene (known a priori)
   target: random             # or diver_A, diver_B, ... in the order the robot meets them
-  model: All_NN_SVM          # classifier trained online on the pre-trained embedding
-  models_dir: ../../models
+  model: All_NN_SVM          # trained online on the pre-trained embedding
+  models_dir: ../../models   # relative to this file
   reject_threshold: 0.5
-  tick_rate: 20.0
-  seed: 7
+  tick_rate: 8.0             # Hz of the control loop
+  seed: 1
+  clock: simulated           # real on a robot
+  max_duration: 300.0        # s, failsafe
+  log_rate: 5.0              # Hz of vehicle/DRP samples in the log (for diverid plot)
 
 vehicle:
-  driver: scripted
-  connection: udpin:0.0.0.0:14550
+  driver: mavlink            # ArduSub: a BlueROV2, or the simulator
+  connection: udpin:0.0.0.0:14550   # with the real clock; the simulated one uses free loopback ports
   gcs_system_id: 255
-  control_rate: 20.0
+  control_rate: 8.0          # Hz of MANUAL_CONTROL (ArduSub's pilot failsafe: 3 s)
   link_timeout: 3.0
 
 perception:
-  backend: scripted
+  backend: sim               # sim | mediapipe | onnx | scripted
   camera: sim
-  camera_rate: 15.0
-  drp_stale_after: 1.0
+  camera_rate: 8.0           # Hz of pose estimates, as an AUV's onboard estimator gives
+  drp_stale_after: 1.0       # s
 
 control:
-  surge: {kp: 0.4, ki: 0.0, kd: 0.0, limit: 0.5}
-  yaw:   {kp: 1.0, ki: 0.0, kd: 0.1, limit: 0.5}
-  heave: {kp: 0.8, ki: 0.0, kd: 0.0, limit: 0.4}
+  surge: {kp: 0.4, ki: 0.0, kd: 0.4, limit: 0.5}   # on distance error (m)
+  yaw:   {kp: 1.0, ki: 0.0, kd: 0.1, limit: 0.5}   # on bearing (rad)
+  heave: {kp: 5.0, ki: 0.0, kd: 0.0, limit: 0.8}   # on elevation (rad); ALT_HOLD ignores |heave| < 0.5
   search: {pattern: spin, yaw_rate: 0.3}
   angle_yaw: {angle_deg: 60, yaw_rate: 0.4}
 
-world:
-  divers:
-    - {label: diver_1, bearing_deg: 30, distance: 6.0}
-    - {label: diver_2, bearing_deg: 150, distance: 7.0}
-    - {label: diver_3, bearing_deg: 260, distance: 6.5}
+# The simulated water: three ANSUR II people the models have never seen,
+# drawn and placed around the start from the seed.
+simulator:
+  bodies: ansur              # not the training set's people
+  distance_min: 3.0          # m from the vehicle's start
+  distance_max: 6.0          # all within sight of each other (visibility 12 m)
+  depth: 2.5                 # m, the vehicle's and the divers'
+  camera: 1080p
 
 states:
   INIT:
-    class: Init
+    class: mission.integration.sim:SimInit   # Init; also logs where the simulated divers are
     params: {arm: true, mode: ALT_HOLD}
     transitions: {ready: SEARCH}
 
@@ -67,13 +78,13 @@ states:
 
   DATA_COLLECTION:
     class: DataCollection
-    timeout: {after: 60, outcome: timeout}
+    timeout: {after: 30, outcome: timeout}
     transitions:
       next_diver: ANGLE_YAW          # F poses of this diver kept; more divers to meet
       all_collected: MODEL_TRAINING  # F poses of all X divers: train
       collected: IDENTIFICATION      # after training: identify this diver
       lost: SEARCH
-      timeout: SEARCH
+      timeout: ANGLE_YAW             # no usable pose: next diver
 
   MODEL_TRAINING:
     class: ModelTraining
@@ -88,7 +99,7 @@ states:
 
   ANGLE_YAW:
     class: AngleYaw
-    timeout: {after: 20, outcome: done}
+    timeout: {after: 20, outcome: done}   # without heading telemetry
     transitions: {done: SEARCH}
 
   CONCLUSION:

@@ -15,8 +15,10 @@ from mission.spec import load_mission
 from mission.wiring import MissionParts, build_parts
 
 MISSIONS = Path(__file__).resolve().parents[2] / "mission" / "missions"
-OFFLINE = MISSIONS / "offline.yaml"
-ONLINE = MISSIONS / "online.yaml"
+# The shipped missions against the scripted world (offline.yaml / online.yaml
+# fly the simulator: tests/integration/).
+OFFLINE = MISSIONS / "offline_scripted.yaml"
+ONLINE = MISSIONS / "online_scripted.yaml"
 
 
 @dataclass

@@ -115,7 +115,9 @@ def test_run_target_unknown_to_the_models_exit_2(mission_files, tmp_path, capsys
     assert not log.exists()  # nothing ran
 
 
-def test_run_unavailable_driver_exit_2(mission_files, capsys):
+def test_run_unavailable_driver_exit_2(mission_files, capsys, monkeypatch):
+    from mission import wiring
+    monkeypatch.delitem(wiring.VEHICLES, "mavlink")  # as in an installation without it
     code = main(["run", str(mission_files["offline"]), "--set", "vehicle.driver=mavlink"])
     assert code == 2
     assert "vehicle.driver: found 'mavlink', which is not available in this installation" \

@@ -1,0 +1,55 @@
+"""``diverid trials``: the paper's robot-trials table (Table 4), in simulation."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+NAME = "trials"
+HELP = ("Run N simulated robot trials (random divers and target per trial, seeded) and print "
+        "the paper's table: per-trial TP/TN/FP/FN and the prediction accuracy.")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--n", type=int, default=16, metavar="N",
+                        help="number of trials (default 16, as in the paper)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S",
+                        help="seed of the trials' diver sets, targets and missions (default 0)")
+    parser.add_argument("--framework", choices=("offline", "online"), default="offline",
+                        help="offline (pre-trained models, default) or online (trained in the "
+                             "water)")
+    parser.add_argument("--mission", type=Path, metavar="FILE",
+                        help="mission file (default mission/missions/<framework>.yaml)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="override a value in every trial (repeatable)")
+    parser.add_argument("--json", type=Path, metavar="FILE",
+                        help="also write {\"trials\": [...], \"prediction_accuracy\": x} to FILE "
+                             "('-': stdout, instead of the table)")
+    parser.add_argument("--logs", type=Path, metavar="DIR",
+                        help="write each trial's mission log to DIR/trial-NN.jsonl")
+
+
+def run(args: argparse.Namespace) -> int:
+    from perception.errors import InputError
+
+    from ..trials import format_table, run_trials, trial_line, write_json
+
+    if args.n < 1:
+        raise InputError(f"is {args.n} (expected at least 1 trial)", "--n")
+    if args.seed < 0:
+        raise InputError(f"is {args.seed} (expected a seed >= 0)", "--seed")
+    to_stdout = args.json is not None and str(args.json) == "-"
+
+    def progress(trial) -> None:
+        print(trial_line(trial), file=sys.stderr, flush=True)
+
+    report = run_trials(args.n, args.seed, args.framework, args.mission, args.overrides,
+                        args.logs, on_trial=progress)
+    if args.json is not None:
+        write_json(report, args.json)
+    if not to_stdout:
+        print(format_table(report))
+        if args.json is not None:
+            print(f"json: {args.json}")
+    return 0

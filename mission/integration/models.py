@@ -1,0 +1,265 @@
+"""Trained models as the mission sees them, and the divers they know.
+
+* :class:`ModelSetIdentity` — one model of a :class:`perception.models.ModelSet`
+  as :class:`mission.ports.IdentityModels` (the offline framework's pre-trained
+  models, or the online ones MODEL_TRAINING produces).
+* :class:`OnlineTrainer` — :func:`perception.training.train_online_models` on
+  the pre-trained embeddings as :class:`mission.ports.ModelTrainer`.
+* ``subjects.json`` next to the models: which ANSUR II person each label of
+  the training set is (:func:`write_subjects`, :func:`load_subjects`), so the
+  simulator puts the very people the models were trained on in the water.
+* :func:`ensure_pretrained` — a mission whose models directory does not exist
+  yet trains it on first run, with exactly the commands of ``models/README.md``::
+
+      diverid synth --out SYNTH_DIR
+      diverid train --data SYNTH_DIR/train.csv --out MODELS_DIR
+      python -m mission.integration.models subjects SYNTH_DIR/train.csv MODELS_DIR
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import json
+import sys
+import tempfile
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from perception.errors import InputError
+
+from ..ports import Identification
+
+#: Name of the label → ANSUR II subject file in a models directory.
+SUBJECTS_FILE = "subjects.json"
+SUBJECTS_FORMAT = "diverid-subjects"
+SUBJECTS_VERSION = 1
+#: The column of a synthetic keypoint dataset naming each row's ANSUR II person.
+SUBJECT_COLUMN = "ansur_subject_id"
+
+_CACHE: dict[tuple[str, int], object] = {}
+_LOCK = threading.Lock()
+
+
+# --------------------------------------------------------------------------- adapters
+
+class ModelSetIdentity:
+    """One named model of a :class:`~perception.models.ModelSet` as identity models.
+
+    Args:
+        models: the trained set.
+        name: which model (e.g. ``All_NN_SVM``).
+        reject_threshold: open-set rejection: below this confidence the
+            batch is "none of the known divers".
+        method: how F frames become one decision (default: the set's
+            :attr:`perception.params.IdentifyParams.method`).
+
+    Attributes:
+        labels: the people the model knows.
+    """
+
+    def __init__(self, models, name: str, reject_threshold: float, method: str | None = None):
+        identify = dataclasses.replace(models.params.identify, reject_threshold=reject_threshold)
+        self.model_set = models
+        self.name = name
+        self.identifier = models.identifier(name, identify, method)
+        self.labels = list(self.identifier.labels)
+
+    def identify(self, adrs: np.ndarray) -> Identification:
+        """Identify the diver of an ``(F, 45)`` batch of filtered ADRs."""
+        adrs = np.asarray(adrs, dtype=float)
+        if len(adrs) == 0:
+            return Identification(None, 0.0, {})
+        result = self.identifier.identify(adrs)
+        return Identification(result.label, float(result.confidence),
+                              {str(k): float(v) for k, v in result.probabilities.items()})
+
+
+class OnlineTrainer:
+    """Trains Table II's online models in the water on the pre-trained embeddings.
+
+    Args:
+        pretrained: supplies the All and Diver embeddings.
+        model: the online model the mission identifies with (e.g. ``All_NN_SVM``).
+        reject_threshold: the trained models' open-set rejection threshold.
+        seed: seed of the classifiers' random steps.
+    """
+
+    def __init__(self, pretrained, model: str, reject_threshold: float, seed: int = 0):
+        self.pretrained = pretrained
+        self.model = model
+        self.reject_threshold = reject_threshold
+        self.seed = seed
+
+    def train_online(self, features_by_diver: dict[str, np.ndarray]) -> ModelSetIdentity:
+        """Train on ``{robot's name for a diver: (F, 45) ADRs}``."""
+        from perception.training import train_online_models
+
+        names = list(features_by_diver)
+        adrs = np.concatenate([np.asarray(features_by_diver[n], dtype=float) for n in names])
+        labels = np.concatenate([np.full(len(features_by_diver[n]), n) for n in names])
+        trained = train_online_models(adrs, labels, self.pretrained, seed=self.seed)
+        return ModelSetIdentity(trained, self.model, self.reject_threshold)
+
+
+# --------------------------------------------------------------------------- loading
+
+def load_model_set(models_dir: Path):
+    """The :class:`~perception.models.ModelSet` of a directory, loaded once per
+    process (reloaded when its manifest changes)."""
+    from perception.models import MANIFEST, ModelSet
+
+    path = Path(models_dir).resolve()
+    manifest = path / MANIFEST
+    key = (str(path), manifest.stat().st_mtime_ns if manifest.is_file() else -1)
+    with _LOCK:
+        if key not in _CACHE:
+            _CACHE[key] = ModelSet.load(path)
+        return _CACHE[key]
+
+
+def model_check(models_dir: Path, model: str, framework: str) -> tuple[str, str] | None:
+    """Models-directory check of the ``sim`` backend (see :data:`mission.spec.ModelCheck`).
+
+    A directory that does not exist yet is accepted: :func:`ensure_pretrained`
+    trains it on first run. One that exists must be a models directory
+    (``manifest.json``), for the online framework too (its models are trained
+    on the pre-trained embeddings); the files themselves are checked when
+    they are loaded, before anything moves.
+    """
+    from ..spec import manifest_model_check
+
+    if not models_dir.exists():
+        return None
+    return manifest_model_check(models_dir, model, "offline")
+
+
+# --------------------------------------------------------------------------- subjects
+
+def subjects_from_dataset(data) -> dict[str, dict]:
+    """``{label: {"role", "ansur_subject_id"}}`` of a synthetic keypoint dataset.
+
+    Raises:
+        InputError: the dataset has no ``ansur_subject_id`` column, or a label
+            maps to several people.
+    """
+    if SUBJECT_COLUMN not in data.extra:
+        raise InputError(f"has no {SUBJECT_COLUMN} column (expected a dataset written by "
+                         "'diverid synth', which records each row's ANSUR II person)", data.source)
+    ids = np.asarray(data.extra[SUBJECT_COLUMN])
+    subjects: dict[str, dict] = {}
+    for label in sorted(set(data.subject.astype(str).tolist())):
+        rows = data.subject.astype(str) == label
+        people = sorted({int(float(v)) for v in ids[rows]})
+        if len(people) != 1:
+            raise InputError(f"maps {label!r} to {len(people)} ANSUR II subjects {people} "
+                             "(expected exactly one)", f"{data.source}: {SUBJECT_COLUMN}")
+        subjects[label] = {"role": str(data.role[rows][0]), "ansur_subject_id": people[0]}
+    return subjects
+
+
+def write_subjects(train_csv: str | Path, models_dir: str | Path) -> Path:
+    """Write ``models_dir/subjects.json`` from the training set the models came from."""
+    from perception.datasets import read_keypoint_csv
+
+    data = read_keypoint_csv(train_csv, min_subjects=1)
+    document = {"format": SUBJECTS_FORMAT, "version": SUBJECTS_VERSION,
+                "source": Path(train_csv).name, "subjects": subjects_from_dataset(data)}
+    path = Path(models_dir) / SUBJECTS_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+    return path
+
+
+def load_subjects(models_dir: str | Path) -> dict[str, dict]:
+    """``{label: {"role", "ansur_subject_id"}}`` of a models directory.
+
+    Raises:
+        InputError: the file is missing or malformed (named with what was expected).
+    """
+    path = Path(models_dir) / SUBJECTS_FILE
+    how = ("expected the label → ANSUR II subject file of the models; write it with "
+           "`python -m mission.integration.models subjects TRAIN.csv MODELS_DIR`")
+    if not path.is_file():
+        raise InputError(f"is missing ({how})", str(path))
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise InputError(f"is not valid JSON ({exc}; {how})", str(path)) from None
+    if not isinstance(document, dict) or document.get("format") != SUBJECTS_FORMAT \
+            or document.get("version") != SUBJECTS_VERSION:
+        raise InputError(f"is not a {SUBJECTS_FORMAT} file of version {SUBJECTS_VERSION} ({how})",
+                         str(path))
+    subjects = document.get("subjects")
+    if not isinstance(subjects, dict) or not subjects:
+        raise InputError("has no 'subjects' (expected label: {role, ansur_subject_id})", str(path))
+    for label, entry in subjects.items():
+        if not (isinstance(entry, dict) and isinstance(entry.get("ansur_subject_id"), int)
+                and isinstance(entry.get("role"), str)):
+            raise InputError(f"subjects.{label}: found {entry!r}, expected "
+                             "{\"role\": str, \"ansur_subject_id\": int}", str(path))
+    return subjects
+
+
+# --------------------------------------------------------------------------- first run
+
+def ensure_pretrained(models_dir: Path, *, seed: int = 0, stream=None) -> None:
+    """Train the pre-trained models into ``models_dir`` if it does not exist.
+
+    Runs the very commands of ``models/README.md`` (synthetic set with the
+    default configuration, the fast schedule, ``subjects.json``), saying so on
+    ``stream`` (stderr). A directory that exists is left alone.
+    """
+    from perception.cli import run_cli
+
+    models_dir = Path(models_dir)
+    if models_dir.exists():
+        return
+    stream = stream or sys.stderr
+    print(f"diverid: no pre-trained models in {models_dir}; training them now from the "
+          "synthetic set (first run only, a few minutes; see models/README.md)",
+          file=stream, flush=True)
+    with tempfile.TemporaryDirectory(prefix="diverid-synth-") as tmp, \
+            contextlib.redirect_stdout(stream):
+        staging = models_dir.with_name(models_dir.name + ".partial")
+        for argv in (["synth", "--out", tmp, "--seed", str(seed)],
+                     ["train", "--data", str(Path(tmp) / "train.csv"), "--out", str(staging),
+                      "--schedule", "fast", "--seed", str(seed), "--no-progress"]):
+            code = run_cli("diverid", ["perception"], "first-run training", argv)
+            if code != 0:
+                raise InputError(f"first-run training failed (diverid {' '.join(argv)} exited "
+                                 f"{code}); train the models as models/README.md says",
+                                 str(models_dir))
+        write_subjects(Path(tmp) / "train.csv", staging)
+        staging.replace(models_dir)  # appears complete or not at all
+    print(f"diverid: trained models saved to {models_dir}", file=stream, flush=True)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m mission.integration.models subjects TRAIN.csv MODELS_DIR``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m mission.integration.models",
+        description="Write MODELS_DIR/subjects.json: the ANSUR II person of each label of "
+                    "the training set the models were trained on.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("subjects", help="write subjects.json from the training CSV")
+    p.add_argument("train_csv", type=Path, help="the training set (from diverid synth)")
+    p.add_argument("models_dir", type=Path, help="the models directory (from diverid train)")
+    args = parser.parse_args(argv)
+    try:
+        path = write_subjects(args.train_csv, args.models_dir)
+    except InputError as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 2
+    subjects = load_subjects(args.models_dir)
+    print(f"{path}: {len(subjects)} subjects: " + ", ".join(
+        f"{label}={entry['ansur_subject_id']}" for label, entry in subjects.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,356 @@
+"""The simulator behind a mission: ``vehicle.driver: mavlink`` and ``perception.backend: sim``.
+
+With the simulated clock (``parameters.clock: simulated``) a mission flies an
+in-process :class:`drivers.sim.autopilot.SimulatedAutopilot` over real
+MAVLink on 127.0.0.1, in lock-step (:class:`drivers.sim.lockstep.Lockstep`):
+the mission's :class:`~drivers.clock.SimClock` and the simulator's clock
+meet at every engine tick, so a whole mission runs as fast as the CPU allows
+and is a pure function of its YAML and seed::
+
+    engine tick at t ── vehicle.update() ──▶ lock-step ticks up to t (driver ⇄ autopilot
+                                             over UDP, physics, telemetry)
+                     ── perception.update(t) ▶ SimCamera frames due by t from the true pose
+                                             ─▶ SimPoseBackend ─▶ DRPEstimator (tracked diver)
+                                             ─▶ PoseFilter ─▶ 45 ADRs of the tracked diver
+
+With a real clock the driver is the plain :class:`drivers.mavlink.MavlinkVehicle`
+on ``vehicle.connection`` (a BlueROV2, or ``diverid sim`` in another
+process); the sim camera then rides on the pose the vehicle reports.
+
+The divers are :class:`drivers.sim.world.World` people with real ANSUR II
+bodies (``simulator:`` and ``world.divers`` in the mission file): offline,
+the very people the pre-trained models were trained on (``subjects.json``
+of the models directory), online anyone else. Their true labels travel in
+``PersonDetection.track_id`` → ``DRP.track`` for logs and scoring only; no
+mission decision reads them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from drivers.clock import Clock, SimClock
+from drivers.vehicle import Setpoint, Telemetry
+from perception.errors import InputError
+
+from ..ports import ADR_DIM, DRP
+from ..spec import MissionSpec
+from ..states.init import InitState
+
+#: Name of the ground-truth record in the mission log (see :class:`SimInit`).
+WORLD_RECORD = "world"
+_EPS = 1e-9
+
+VehiclePose = tuple[float, float, float, float]
+
+
+# --------------------------------------------------------------------------- vehicle
+
+class LockstepVehicle:
+    """The MAVLink driver flying an in-process simulated ArduSub, in lock-step.
+
+    The driver and the autopilot share the simulator's own :class:`SimClock`
+    (:class:`~drivers.sim.lockstep.Lockstep` advances it); :meth:`update`
+    steps the simulation up to the mission clock's time, and after a blocking
+    command (connect, arm, disarm, mode) the mission clock jumps to where the
+    simulation got, so the two clocks agree whenever the mission looks.
+
+    Args:
+        lockstep: the autopilot and the driver on loopback.
+        mission_clock: the engine's simulated clock.
+        link_lost_at: mission time at which the autopilot stops transmitting
+            (a cut downlink; the driver then detects the loss), or None.
+    """
+
+    def __init__(self, lockstep, mission_clock: SimClock, *, link_lost_at: float | None = None):
+        self.lockstep = lockstep
+        self.driver = lockstep.vehicle
+        self.autopilot = lockstep.autopilot
+        self.mission_clock = mission_clock
+        self.start_time = mission_clock.now()
+        self.link_lost_at = link_lost_at
+
+    # -- the Vehicle protocol
+    def connect(self, timeout: float = 10.0) -> None:
+        self._advance()
+        self._blocking(self.driver.connect, timeout)
+
+    def arm(self, timeout: float = 5.0) -> None:
+        self._blocking(self.driver.arm, timeout)
+
+    def disarm(self, timeout: float = 5.0) -> None:
+        self._blocking(self.driver.disarm, timeout)
+
+    def set_mode(self, name: str, timeout: float = 5.0) -> None:
+        self._blocking(self.driver.set_mode, name, timeout)
+
+    def send_setpoint(self, setpoint: Setpoint) -> None:
+        self.driver.send_setpoint(setpoint)
+
+    def neutral(self) -> None:
+        self.driver.neutral()
+
+    def update(self) -> Telemetry:
+        self._advance()
+        return self.driver.update()
+
+    @property
+    def telemetry(self) -> Telemetry:
+        return self.driver.telemetry
+
+    def close(self) -> None:
+        self.lockstep.close()
+
+    # -- the simulator
+    def pose(self) -> VehiclePose:
+        """The true ``(north, east, down, yaw)`` of the simulated vehicle."""
+        s = self.autopilot.state
+        return (s.x, s.y, s.z, s.yaw)
+
+    def _blocking(self, command: Callable, *args) -> None:
+        try:
+            command(*args)
+        finally:
+            self.mission_clock.sleep_until(self.lockstep.clock.now())
+
+    def _advance(self) -> None:
+        target = self.mission_clock.now()
+        sim_clock = self.lockstep.clock
+        while sim_clock.now() < target - _EPS:
+            if self.link_lost_at is not None and \
+                    sim_clock.now() - self.start_time >= self.link_lost_at - _EPS:
+                self.autopilot.transmit_enabled = False
+            self.lockstep.tick(min(self.lockstep.dt, target - sim_clock.now()))
+
+
+def telemetry_pose(telemetry: Telemetry) -> VehiclePose | None:
+    """``(north, east, down, yaw)`` from a vehicle's telemetry, None until known."""
+    if telemetry.position is None or not math.isfinite(telemetry.yaw):
+        return None
+    north, east, down = telemetry.position
+    return (float(north), float(east), float(down), float(telemetry.yaw))
+
+
+# --------------------------------------------------------------------------- perception
+
+class SimPerception:
+    """The ``sim`` perception backend as a :class:`mission.ports.PerceptionPort`.
+
+    Every camera frame due goes through the simulated pose backend and the
+    DRP estimator; when the estimator's tracked diver came with keypoints,
+    that pose is kept for :meth:`take_features`, which filters the poses with
+    the paper's anthropometric rules and turns the ones kept into 45 ADRs.
+
+    Args:
+        world: the divers.
+        camera: :class:`drivers.sim.camera.SimCamera` on ``world``.
+        backend: :class:`drivers.sim.camera.SimPoseBackend`.
+        estimator: :class:`perception.drp.DRPEstimator` for ``camera``.
+        pose_filter: :class:`perception.filtering.PoseFilter`.
+        pose: returns the vehicle's ``(north, east, down, yaw)`` now (None
+            while unknown).
+        subjects: ``{label: ANSUR II subject id}`` (ground truth, for logs).
+        hidden: ``{label: [(start, end), ...]}`` mission times when a diver
+            cannot be seen (simulated occlusion).
+        start_time: clock time of the mission start.
+    """
+
+    def __init__(self, world, camera, backend, estimator, pose_filter,
+                 pose: Callable[[], VehiclePose | None], *, subjects: dict[str, int],
+                 hidden: dict[str, list[tuple[float, float]]] | None = None,
+                 start_time: float = 0.0, bodies: str = "models"):
+        self.world = world
+        self.camera = camera
+        self.backend = backend
+        self.estimator = estimator
+        self.pose_filter = pose_filter
+        self.pose = pose
+        self.subjects = dict(subjects)
+        self.hidden = {k: list(v) for k, v in (hidden or {}).items() if v}
+        self.start_time = float(start_time)
+        self.bodies = bodies
+        self._poses: list[np.ndarray] = []  # (k, 17, 3) keypoints of the tracked diver
+        self.frames = 0
+        self.poses_kept = 0
+
+    def update(self, now: float) -> None:
+        times = self.camera.due_times(now)
+        if len(times) == 0:
+            return
+        pose = self.pose()
+        if pose is None:
+            return
+        tracked = []
+        for t in times.tolist():  # frames are sequential: the tracker needs them in order
+            detections = self.backend.detect(self.camera.capture(t, pose))
+            if self.hidden:
+                detections = [d for d in detections if not self._hidden(d.track_id, t)]
+            estimate = self.estimator.update(detections, t, vehicle_yaw=pose[3])
+            if estimate is not None and estimate.timestamp == t and \
+                    estimate.detection is not None and estimate.detection.keypoints is not None:
+                tracked.append(estimate.detection.keypoints)
+        self.frames += len(times)
+        if tracked:
+            self._poses.append(np.stack(tracked))
+
+    def drp(self, now: float) -> DRP | None:
+        estimate = self.estimator.latest(now)
+        if estimate is None:
+            return None
+        pose = self.pose()
+        # The diver stays put in the world while the vehicle turns: bearing from the current heading.
+        bearing = estimate.bearing if pose is None else math.remainder(
+            estimate.world_bearing - pose[3], math.tau)
+        detection = estimate.detection
+        return DRP(distance=estimate.distance, bearing=bearing, elevation=estimate.elevation,
+                   age=estimate.age, source=estimate.source, timestamp=estimate.timestamp,
+                   track=detection.track_id if detection is not None else None)
+
+    def take_features(self) -> np.ndarray:
+        """ADRs of the tracked diver's poses that pass the filter, since the last call.
+
+        Filtering waits until the features are asked for (a batch at a time;
+        outside DATA_COLLECTION the poses are simply dropped).
+        """
+        if not self._poses:
+            return np.empty((0, ADR_DIM))
+        from perception.features import adr
+
+        keypoints = np.concatenate(self._poses, axis=0)
+        self._poses.clear()
+        kept = keypoints[self.pose_filter.mask(keypoints)]
+        self.poses_kept += len(kept)
+        return adr(kept) if len(kept) else np.empty((0, ADR_DIM))
+
+    def clear_features(self) -> None:
+        self._poses.clear()
+
+    def ground_truth(self) -> dict:
+        """Where the divers are and who they are (for the mission log and plots)."""
+        position, heading = self.world.centres(self.start_time)
+        return {"bodies": self.bodies, "divers": [
+            {"label": d.label, "subject": self.subjects.get(d.label),
+             "position": [float(v) for v in position[i]], "heading": float(heading[i]),
+             "stature": float(d.body.stature)}
+            for i, d in enumerate(self.world.divers)]}
+
+    def close(self) -> None:
+        self.backend.close()
+
+    def _hidden(self, label: str | None, t: float) -> bool:
+        elapsed = t - self.start_time
+        return any(start <= elapsed < end for start, end in self.hidden.get(label, ()))
+
+
+class SimInit(InitState):
+    """INIT for simulated missions: the built-in Init, and once per mission a
+    ``world`` record in the mission log with the divers' true identities and
+    positions (what ``diverid plot`` draws and ``diverid trials`` scores
+    against; the mission itself never reads it)."""
+
+    def enter(self, ctx) -> None:
+        truth = getattr(ctx.perception, "ground_truth", None)
+        if callable(truth) and not ctx.log.of(WORLD_RECORD):
+            ctx.log.record(WORLD_RECORD, ctx.elapsed, **truth())
+        super().enter(ctx)
+
+
+# --------------------------------------------------------------------------- builders
+
+def build_mavlink_vehicle(spec: MissionSpec, clock: Clock, shared: dict):
+    """``vehicle.driver: mavlink``: lock-step simulator on a SimClock, else the link in the file."""
+    from drivers.mavlink import MavlinkVehicle
+
+    v = spec.vehicle
+    options = {"gcs_system_id": v.gcs_system_id, "control_rate_hz": v.control_rate,
+               "link_timeout_s": v.link_timeout}
+    if isinstance(clock, SimClock):
+        if spec.perception.backend != "sim":
+            raise InputError(f"found the simulated clock with perception.backend "
+                             f"{spec.perception.backend!r}, expected perception.backend: sim (the "
+                             "in-process simulator) or parameters.clock: real for a real vehicle",
+                             spec.where("parameters.clock"))
+        from drivers.sim.dynamics import VehicleState
+        from drivers.sim.lockstep import Lockstep
+
+        lockstep = Lockstep.on_loopback(
+            SimClock(clock.now()), dt=1.0 / spec.parameters.tick_rate,
+            autopilot_options={"initial_state": VehicleState(z=spec.simulator.depth)}, **options)
+        vehicle = LockstepVehicle(lockstep, clock, link_lost_at=spec.world.link_lost_at)
+        shared["vehicle_pose"] = vehicle.pose
+        return vehicle
+    try:
+        vehicle = MavlinkVehicle(v.connection, clock=clock, **options)
+    except ValueError as exc:
+        raise InputError(f"found {v.connection!r}, expected a MAVLink connection that opens "
+                         f"({exc})", spec.where("vehicle.connection")) from None
+    shared["vehicle_pose"] = lambda: telemetry_pose(vehicle.telemetry)
+    return vehicle
+
+
+def build_sim_perception(spec: MissionSpec, clock: Clock, shared: dict) -> SimPerception:
+    """``perception.backend: sim``: the simulated divers seen by the vehicle's camera."""
+    from drivers.sim.camera import CameraMount, SimCamera, SimPoseBackend
+    from perception.camera import CAMERA_PRESETS
+    from perception.filtering import PoseFilter
+
+    from .models import ensure_pretrained, load_model_set
+    from .world import body_source, build_world
+
+    pose = shared.get("vehicle_pose")
+    if pose is None:
+        raise InputError(f"found perception.backend sim with vehicle.driver "
+                         f"{spec.vehicle.driver!r}, expected vehicle.driver: mavlink (the sim "
+                         "camera rides on the simulated vehicle)", spec.where("perception.backend"))
+    ensure_pretrained(spec.models_path)
+    sim = spec.simulator
+    world, subjects = build_world(spec)
+    if sim.face_vehicle:
+        world.attend(pose, math.radians(sim.turn_rate_deg), sim.attention_range)
+    camera = SimCamera(world, CAMERA_PRESETS[sim.camera],
+                       mount=CameraMount(pitch_rad=math.radians(sim.camera_pitch_deg)),
+                       rate_hz=spec.perception.camera_rate)
+    backend = SimPoseBackend(seed=spec.parameters.seed, visibility_m=sim.visibility,
+                             pose_max_range_m=sim.pose_max_range)
+    estimator = camera.drp_estimator(stale_after_s=spec.perception.drp_stale_after)
+    # The filter the models were trained with: the same anthropometric rules in the water.
+    pose_filter = PoseFilter(load_model_set(spec.models_path).params.filter)
+    hidden = {d.label: [(s.start, s.end) for s in d.hidden] for d in spec.world.divers or ()}
+    return SimPerception(world, camera, backend, estimator, pose_filter, pose,
+                         subjects=subjects, hidden=hidden, start_time=clock.now(),
+                         bodies=body_source(spec))
+
+
+def build_pretrained_models(spec: MissionSpec, clock: Clock, shared: dict):
+    """Offline identity models: ``parameters.model`` of ``parameters.models_dir``."""
+    from .models import ModelSetIdentity, ensure_pretrained, load_model_set
+
+    ensure_pretrained(spec.models_path)
+    models = load_model_set(spec.models_path)
+    if spec.parameters.model not in models.models:
+        raise InputError(f"found {spec.parameters.model!r}, expected one of the models in "
+                         f"{spec.models_path}: {', '.join(models.models)}",
+                         spec.where("parameters.model"))
+    return ModelSetIdentity(models, spec.parameters.model, spec.parameters.reject_threshold)
+
+
+def build_online_trainer(spec: MissionSpec, clock: Clock, shared: dict):
+    """Online trainer of ``parameters.model`` on the pre-trained embeddings."""
+    from .models import OnlineTrainer, ensure_pretrained, load_model_set
+
+    ensure_pretrained(spec.models_path)
+    return OnlineTrainer(load_model_set(spec.models_path), spec.parameters.model,
+                         spec.parameters.reject_threshold, seed=spec.parameters.seed)
+
+
+def register() -> None:
+    """Add ``mavlink`` and ``sim`` to :mod:`mission.wiring`."""
+    from .. import wiring
+    from .models import model_check
+
+    wiring.register_vehicle("mavlink", build_mavlink_vehicle)
+    wiring.register_perception("sim", build_sim_perception, models=build_pretrained_models,
+                               trainer=build_online_trainer, model_check=model_check)
