@@ -56,6 +56,9 @@ ONLINE_MODEL_NAMES: tuple[str, ...] = ("Diver_KNN", "Diver_SVM", "All_NN_KNN", "
                                        "All_NN_SVM", "Diver_NN_SVM")
 """Table II's Online column: the models re-trained in the water."""
 TRAINING_SETS = ("All", "Diver")
+_ROW_BLOCK = 256
+"""Query rows per block in KNN/SVM inference: a (256, n_train) float32 block
+stays near the cache; 1,500-row blocks measured 3.5x slower (memory bound)."""
 
 
 def _check_labels(y, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -120,13 +123,16 @@ class KNNClassifier(_Head):
     def predict_proba(self, X) -> np.ndarray:
         X = check_features(X, self.n_features_in_).astype(np.float32)
         out = np.empty((len(X), len(self.classes_)))
-        block = max(1, 2 ** 24 // max(1, len(self.X_)))  # ≈ 64 MB of distances at a time
-        for start in range(0, len(X), block):
-            q = X[start:start + block]
-            d = self._sq[None, :] - 2.0 * (q @ self.X_.T)
-            nearest = np.argpartition(d, self._k - 1, axis=1)[:, :self._k]
-            votes = self.labels_[nearest]
-            out[start:start + block] = (votes[..., None] == np.arange(len(self.classes_))).mean(axis=1)
+        block = _ROW_BLOCK
+        with single_blas_thread():  # small blocks: one thread measured 2x faster than two
+            for start in range(0, len(X), block):
+                q = X[start:start + block]
+                d = q @ self.X_.T
+                d *= np.float32(-2.0)
+                d += self._sq[None, :]
+                nearest = np.argpartition(d, self._k - 1, axis=1)[:, :self._k]
+                votes = self.labels_[nearest]
+                out[start:start + block] = (votes[..., None] == np.arange(len(self.classes_))).mean(axis=1)
         return out
 
     def to_arrays(self) -> dict[str, np.ndarray]:
@@ -286,7 +292,7 @@ class SVMClassifier(_Head):
         """
         X = check_features(X, self.n_features_in_).astype(np.float32)
         dec = np.tile(self.intercept_, (len(X), 1))
-        block = max(1, 2 ** 22 // max(1, len(self._sv32)))  # ≈ 16 MB of kernel values at a time
+        block = _ROW_BLOCK
         for start in range(0, len(X), block):
             q = X[start:start + block]
             K = q @ self._sv32.T
