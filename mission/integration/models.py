@@ -207,12 +207,17 @@ def load_subjects(models_dir: str | Path) -> dict[str, dict]:
 
 # --------------------------------------------------------------------------- first run
 
-def ensure_pretrained(models_dir: Path, *, seed: int = 0, stream=None) -> None:
+def ensure_pretrained(models_dir: Path, *, seed: int = 0, stream=None,
+                      synth_args: Sequence[str] = (), train_args: Sequence[str] = ()) -> None:
     """Train the pre-trained models into ``models_dir`` if it does not exist.
 
     Runs the very commands of ``models/README.md`` (synthetic set with the
     default configuration, the fast schedule, ``subjects.json``), saying so on
     ``stream`` (stderr). A directory that exists is left alone.
+
+    Args:
+        synth_args, train_args: extra options of ``diverid synth`` and
+            ``diverid train`` (e.g. a smaller set); none by default.
     """
     from perception.cli import run_cli
 
@@ -226,9 +231,9 @@ def ensure_pretrained(models_dir: Path, *, seed: int = 0, stream=None) -> None:
     with tempfile.TemporaryDirectory(prefix="diverid-synth-") as tmp, \
             contextlib.redirect_stdout(stream):
         staging = models_dir.with_name(models_dir.name + ".partial")
-        for argv in (["synth", "--out", tmp, "--seed", str(seed)],
+        for argv in (["synth", "--out", tmp, "--seed", str(seed), *synth_args],
                      ["train", "--data", str(Path(tmp) / "train.csv"), "--out", str(staging),
-                      "--schedule", "fast", "--seed", str(seed), "--no-progress"]):
+                      "--schedule", "fast", "--seed", str(seed), "--no-progress", *train_args]):
             code = run_cli("diverid", ["perception"], "first-run training", argv)
             if code != 0:
                 raise InputError(f"first-run training failed (diverid {' '.join(argv)} exited "

@@ -1,0 +1,178 @@
+"""The parts that join perception and the simulator to the mission: the model
+adapters, the subjects file, the simulated divers, first-run training."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drivers.sim.camera import SimCamera, SimPoseBackend
+from drivers.sim.world import Diver
+from mission.integration.models import (ModelSetIdentity, OnlineTrainer, ensure_pretrained,
+                                        load_model_set, load_subjects, main as models_main,
+                                        subjects_from_dataset, write_subjects)
+from mission.integration.world import AttentiveWorld, body_of, build_world, draw_people
+from mission.spec import load_mission
+from perception.errors import InputError
+from perception.features import adr
+from perception.filtering import PoseFilter
+from perception.synth import SynthConfig, generate
+
+_spec = importlib.util.spec_from_file_location("integration_helpers",
+                                              Path(__file__).with_name("integration_helpers.py"))
+_helpers = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_helpers)
+MODELS = _helpers.MODELS
+
+
+def filtered_adrs(subject: int, seed: int, count: int, t0: float = 0.0) -> np.ndarray:
+    """ADRs of ``count`` filtered poses of one ANSUR person seen from 2 m in front."""
+    models = load_model_set(MODELS)
+    world = AttentiveWorld([Diver("x", body_of(subject, "test"), (0.0, 0.0, 2.5), math.pi)],
+                           seed=seed)
+    camera, backend = SimCamera(world, rate_hz=10), SimPoseBackend(seed=seed)
+    pose_filter = PoseFilter(models.params.filter)
+    poses, t = [], t0
+    while len(poses) < count:
+        for d in backend.detect(camera.capture(t, (-2.2, 0.0, 2.5, 0.0))):
+            if d.keypoints is not None:
+                poses.append(d.keypoints)
+        t += 0.1
+        kept = np.stack(poses)[pose_filter.mask(np.stack(poses))]
+        poses = list(kept)
+    return adr(np.stack(poses[:count]))
+
+
+def test_pretrained_models_identify_the_people_they_were_trained_on():
+    subjects = load_subjects(MODELS)
+    models = ModelSetIdentity(load_model_set(MODELS), "All_NN_SVM", 0.5)
+    assert sorted(models.labels) == sorted(subjects)
+    for label in ("diver_2", "diver_4"):
+        result = models.identify(filtered_adrs(subjects[label]["ansur_subject_id"], 1, 50))
+        assert result.label == label and result.confidence >= 0.5
+        assert set(result.probabilities) == set(subjects)
+        assert sum(result.probabilities.values()) == pytest.approx(1.0)
+    assert models.identify(np.empty((0, 45))).label is None
+
+
+def test_online_trainer_learns_the_divers_met_on_the_pretrained_embedding():
+    people = draw_people(3, np.random.default_rng(0), set())
+    trainer = OnlineTrainer(load_model_set(MODELS), "All_NN_SVM", 0.5, seed=0)
+    names = ["diver_A", "diver_B", "diver_C"]
+    models = trainer.train_online({n: filtered_adrs(p, 10, 50) for n, p in zip(names, people)})
+    assert models.labels == names and models.name == "All_NN_SVM"
+    pretrained = load_model_set(MODELS)
+    assert models.model_set.embeddings["All"] is pretrained.embeddings["All"]
+    for name, person in zip(names, people):
+        assert models.identify(filtered_adrs(person, 20, 50, t0=30.0)).label == name
+
+
+def test_subjects_file_round_trip_and_errors(tmp_path):
+    train, _ = generate(SynthConfig(n_divers=2, n_swimmers=1, train_frames=3, test_frames=1,
+                                    seed=4))
+    from perception.datasets import write_keypoint_csv
+    csv = tmp_path / "train.csv"
+    write_keypoint_csv(csv, train)
+    path = write_subjects(csv, tmp_path / "m")
+    subjects = load_subjects(tmp_path / "m")
+    assert path == tmp_path / "m" / "subjects.json"
+    assert subjects == subjects_from_dataset(train)
+    assert list(subjects) == ["diver_1", "diver_2", "swimmer_1"]
+    assert subjects["swimmer_1"]["role"] == "swimmer"
+    ids = dict(zip(train.subject, train.extra["ansur_subject_id"]))
+    assert {k: v["ansur_subject_id"] for k, v in subjects.items()} == \
+        {k: int(v) for k, v in ids.items()}
+    with pytest.raises(InputError, match="is missing"):
+        load_subjects(tmp_path)
+    path.write_text(json.dumps({"format": "other"}))
+    with pytest.raises(InputError, match="is not a diverid-subjects file"):
+        load_subjects(tmp_path / "m")
+    bare = dataclasses.replace(train, extra={})
+    with pytest.raises(InputError, match="has no ansur_subject_id column"):
+        subjects_from_dataset(bare)
+
+
+def test_subjects_command(tmp_path, capsys):
+    train, _ = generate(SynthConfig(n_divers=2, n_swimmers=0, train_frames=2, test_frames=1))
+    from perception.datasets import write_keypoint_csv
+    write_keypoint_csv(tmp_path / "t.csv", train)
+    assert models_main(["subjects", str(tmp_path / "t.csv"), str(tmp_path / "m")]) == 0
+    assert "2 subjects: diver_1=" in capsys.readouterr().out
+    assert models_main(["subjects", str(tmp_path / "none.csv"), str(tmp_path / "m")]) == 2
+    assert "none.csv" in capsys.readouterr().err
+
+
+def test_the_shipped_subjects_are_the_synthetic_set_of_the_default_config():
+    from perception.synth import choose_subjects
+    people = {s.label: s.body.subject_id for s in choose_subjects(SynthConfig())}
+    assert {k: v["ansur_subject_id"] for k, v in load_subjects(MODELS).items()} == people
+
+
+def test_world_bodies_come_from_the_models_or_from_strangers():
+    spec = load_mission(_helpers.OFFLINE)
+    world, subjects = build_world(spec)
+    known = load_subjects(MODELS)
+    assert [d.label for d in world.divers] == ["diver_1", "diver_2", "diver_3"]
+    for d in world.divers:
+        assert d.subject_id == subjects[d.label] == known[d.label]["ansur_subject_id"]
+    spec = load_mission(_helpers.ONLINE, ["simulator.divers=[a, b]"])
+    world, subjects = build_world(spec)
+    assert [d.label for d in world.divers] == ["a", "b"]
+    assert not set(subjects.values()) & {e["ansur_subject_id"] for e in known.values()}
+    again, _ = build_world(spec)
+    assert [d.position for d in again.divers] == [d.position for d in world.divers]
+
+
+def test_placed_divers_stand_where_the_file_says_facing_the_start():
+    spec = load_mission(_helpers.OFFLINE, [
+        "world.divers=[{label: diver_4, bearing_deg: 90, distance: 5, depth: 0.5}, "
+        "{label: twin, bearing_deg: 180, distance: 3, appears_as: diver_4}, "
+        "{label: guest, bearing_deg: 270, distance: 4, subject: 10385}]"])
+    world, subjects = build_world(spec)
+    a, twin, guest = world.divers
+    assert a.position == pytest.approx((0.0, 5.0, 3.0)) and a.heading == pytest.approx(-math.pi / 2)
+    assert twin.position == pytest.approx((-3.0, 0.0, 2.5))
+    diver_4 = load_subjects(MODELS)["diver_4"]["ansur_subject_id"]
+    assert subjects == {"diver_4": diver_4, "twin": diver_4, "guest": 10385}  # a look-alike
+    assert guest.body.subject_id == 10385
+
+
+def test_divers_turn_to_face_the_vehicle_when_it_comes_near():
+    world = AttentiveWorld([Diver("a", body_of(10385, "t"), (0.0, 0.0, 2.5), 0.0),
+                            Diver("b", body_of(28180, "t"), (30.0, 0.0, 2.5), 0.0)],
+                           seed=0, motion=_still())
+    world.attend(lambda: (0.0, 5.0, 2.5, 0.0), math.radians(20.0), 8.0)  # vehicle due east of a
+    headings = [world.centres(t)[1] for t in np.arange(0.0, 10.01, 0.5)]
+    assert headings[1][0] == pytest.approx(math.radians(10.0))  # 20 °/s for 0.5 s
+    assert headings[-1][0] == pytest.approx(math.pi / 2)        # now facing the vehicle
+    assert headings[-1][1] == pytest.approx(0.0)                # b: the vehicle is too far
+
+
+def _still():
+    from drivers.sim.world import DiverMotion
+    return DiverMotion.still()
+
+
+@pytest.mark.slow
+def test_first_run_trains_the_models_it_is_missing(tmp_path):
+    stream = tmp_path / "stderr.txt"
+    target = tmp_path / "models"
+    with stream.open("w") as f:
+        ensure_pretrained(target, stream=f,
+                          synth_args=["--divers", "2", "--swimmers", "1", "--train-frames", "40",
+                                      "--test-frames", "5"],
+                          train_args=["--epochs", "2"])
+    said = stream.read_text()
+    assert "no pre-trained models in" in said and "training them now" in said
+    assert (target / "manifest.json").is_file() and not (tmp_path / "models.partial").exists()
+    assert sorted(load_subjects(target)) == ["diver_1", "diver_2", "swimmer_1"]
+    assert set(load_model_set(target).models) >= {"All_NN_SVM", "Diver_NN_SVM"}
+    before = (target / "manifest.json").stat().st_mtime_ns
+    ensure_pretrained(target, stream=stream.open("a"))  # there already: left alone
+    assert (target / "manifest.json").stat().st_mtime_ns == before
