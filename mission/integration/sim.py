@@ -15,7 +15,8 @@ and is a pure function of its YAML and seed::
 
 With a real clock the driver is the plain :class:`drivers.mavlink.MavlinkVehicle`
 on ``vehicle.connection`` (a BlueROV2, or ``diverid sim`` in another
-process); the sim camera then rides on the pose the vehicle reports.
+process); the sim camera then rides on the pose the vehicle reports
+(:class:`TelemetryPose`), the divers standing around where it started.
 
 The divers are :class:`drivers.sim.world.World` people with real ANSUR II
 bodies (``simulator:`` and ``world.divers`` in the mission file): offline,
@@ -126,12 +127,33 @@ class LockstepVehicle:
             self.lockstep.tick(min(self.lockstep.dt, target - sim_clock.now()))
 
 
-def telemetry_pose(telemetry: Telemetry) -> VehiclePose | None:
-    """``(north, east, down, yaw)`` from a vehicle's telemetry, None until known."""
-    if telemetry.position is None or not math.isfinite(telemetry.yaw):
-        return None
-    north, east, down = telemetry.position
-    return (float(north), float(east), float(down), float(telemetry.yaw))
+class TelemetryPose:
+    """The pose a real (or separately running) vehicle reports, for the sim camera.
+
+    The simulated divers stand around the vehicle's start at
+    ``simulator.depth``, wherever the vehicle really starts: positions are
+    taken relative to the first position reported and placed at
+    ``(0, 0, start_depth)``; the heading is the reported one.
+
+    Args:
+        telemetry: returns the vehicle's latest :class:`Telemetry`.
+        start_depth: depth of the mission's start in the simulated water.
+    """
+
+    def __init__(self, telemetry: Callable[[], Telemetry], start_depth: float):
+        self.telemetry = telemetry
+        self.start_depth = float(start_depth)
+        self.origin: tuple[float, float, float] | None = None
+
+    def __call__(self) -> VehiclePose | None:
+        t = self.telemetry()
+        if t.position is None or not math.isfinite(t.yaw) or \
+                not all(math.isfinite(v) for v in t.position):
+            return None
+        if self.origin is None:
+            self.origin = tuple(float(v) for v in t.position)
+        north, east, down = (float(v) - o for v, o in zip(t.position, self.origin))
+        return (north, east, down + self.start_depth, float(t.yaw))
 
 
 # --------------------------------------------------------------------------- perception
@@ -287,7 +309,7 @@ def build_mavlink_vehicle(spec: MissionSpec, clock: Clock, shared: dict):
     except ValueError as exc:
         raise InputError(f"found {v.connection!r}, expected a MAVLink connection that opens "
                          f"({exc})", spec.where("vehicle.connection")) from None
-    shared["vehicle_pose"] = lambda: telemetry_pose(vehicle.telemetry)
+    shared["vehicle_pose"] = TelemetryPose(lambda: vehicle.telemetry, spec.simulator.depth)
     return vehicle
 
 
