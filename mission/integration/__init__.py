@@ -8,6 +8,9 @@
   driver; with the simulated clock, against the in-process simulated ArduSub
   in lock-step over loopback) and ``perception.backend: sim`` (the simulated
   divers, camera, pose backend, DRP estimator and pose filter).
+* :mod:`mission.integration.world` — the simulated divers of a mission: real
+  ANSUR II bodies (the models' people or strangers), placed and turning to
+  face the vehicle.
 
 :func:`register` adds them to :mod:`mission.wiring`'s registries; wiring calls
 it when it is imported. Heavy libraries are imported only by the builders.

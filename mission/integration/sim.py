@@ -73,6 +73,7 @@ class LockstepVehicle:
         self.mission_clock = mission_clock
         self.start_time = mission_clock.now()
         self.link_lost_at = link_lost_at
+        self.driver.pump = self._tick  # the driver's blocking waits step the simulation too
 
     # -- the Vehicle protocol
     def connect(self, timeout: float = 10.0) -> None:
@@ -121,10 +122,13 @@ class LockstepVehicle:
         target = self.mission_clock.now()
         sim_clock = self.lockstep.clock
         while sim_clock.now() < target - _EPS:
-            if self.link_lost_at is not None and \
-                    sim_clock.now() - self.start_time >= self.link_lost_at - _EPS:
-                self.autopilot.transmit_enabled = False
-            self.lockstep.tick(min(self.lockstep.dt, target - sim_clock.now()))
+            self._tick(min(self.lockstep.dt, target - sim_clock.now()))
+
+    def _tick(self, dt: float | None = None) -> None:
+        if self.link_lost_at is not None and \
+                self.lockstep.clock.now() - self.start_time >= self.link_lost_at - _EPS:
+            self.autopilot.transmit_enabled = False  # the downlink is cut from now on
+        self.lockstep.tick(dt)
 
 
 class TelemetryPose:
@@ -178,6 +182,7 @@ class SimPerception:
         hidden: ``{label: [(start, end), ...]}`` mission times when a diver
             cannot be seen (simulated occlusion).
         start_time: clock time of the mission start.
+        bodies: ``'models'`` or ``'ansur'``, who the divers are (for the log).
     """
 
     def __init__(self, world, camera, backend, estimator, pose_filter,

@@ -51,3 +51,11 @@ def test_link_lost_exits_1(diverid_run):
     assert run.code == 1
     assert run.summary["outcome"] == "aborted"
     assert "vehicle link lost" in run.summary["reason"]
+
+
+def test_no_vehicle_heartbeat_at_all_aborts_at_connect(diverid_run):
+    run = diverid_run(_helpers.OFFLINE, "world.link_lost_at=0", "vehicle.connect_timeout=2")
+    assert run.code == 1
+    assert run.summary["outcome"] == "aborted"
+    assert "no vehicle heartbeat" in run.summary["reason"] and "within 2 s" in run.summary["reason"]
+    assert run.summary["states"] == ["INIT"] and run.summary["decisions"] == []
