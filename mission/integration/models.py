@@ -22,6 +22,7 @@ import argparse
 import contextlib
 import dataclasses
 import json
+import os
 import sys
 import tempfile
 import threading
@@ -221,7 +222,7 @@ def ensure_pretrained(models_dir: Path, *, seed: int = 0, stream=None,
     """
     from perception.cli import run_cli
 
-    models_dir = Path(models_dir)
+    models_dir = Path(os.path.normpath(models_dir))
     if models_dir.exists():
         return
     stream = stream or sys.stderr
