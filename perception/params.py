@@ -193,3 +193,62 @@ def replace(params, **changes):
         raise KeyError(f"{type(params).__name__} has no field {unknown[0]!r}; "
                        f"expected one of {sorted(names)}")
     return dataclasses.replace(params, **changes)
+
+
+def _convert(text: str, current, where: str):
+    """Parse ``text`` like the field's current value (int, float, tuple, str)."""
+    from .errors import InputError
+
+    try:
+        if isinstance(current, bool):
+            if text.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                raise ValueError
+            return text.lower() in ("true", "1", "yes")
+        if isinstance(current, int):
+            return int(text)
+        if isinstance(current, float):
+            value = float(text)
+            if value != value or value in (float("inf"), float("-inf")):
+                raise ValueError
+            return value
+        if isinstance(current, tuple):
+            return tuple(int(v) for v in text.strip("()[] ").split(",") if v.strip())
+    except ValueError:
+        kind = {bool: "true or false", int: "an integer", float: "a finite number",
+                tuple: "comma-separated integers"}[type(current)]
+        raise InputError(f"found {text!r}, expected {kind} (the default is {current!r})",
+                         where) from None
+    if isinstance(current, str) and not isinstance(current, bool):
+        try:  # fields typed "str | float" (svm_gamma) accept numbers too
+            return float(text)
+        except ValueError:
+            return text
+    return text
+
+
+def override(params: PaperParams, assignments, option: str = "--param") -> PaperParams:
+    """Apply ``section.field=value`` assignments (e.g. ``filter.hw_min=12``,
+    ``embedding.margin=0.2``, ``classifier.knn_k=7``, ``identify.frames=25``).
+
+    Raises:
+        InputError: naming the assignment, for an unknown section or field or
+            a value of the wrong type.
+    """
+    from .errors import InputError
+
+    sections = {f.name: f for f in dataclasses.fields(params)}
+    for assignment in assignments:
+        where = f"{option} {assignment}"
+        key, sep, text = assignment.partition("=")
+        section, dot, name = key.strip().partition(".")
+        if not sep or not dot:
+            raise InputError("expected SECTION.FIELD=VALUE, e.g. filter.hw_min=12", where)
+        if section not in sections:
+            raise InputError(f"unknown section {section!r}, expected one of {sorted(sections)}", where)
+        part = getattr(params, section)
+        fields = {f.name for f in dataclasses.fields(part)}
+        if name not in fields:
+            raise InputError(f"unknown field {name!r} of {section}, expected one of {sorted(fields)}", where)
+        value = _convert(text.strip(), getattr(part, name), where)
+        params = dataclasses.replace(params, **{section: dataclasses.replace(part, **{name: value})})
+    return params

@@ -21,6 +21,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--epochs", type=int, default=None, metavar="N",
                         help="override the schedule's number of embedding epochs")
+    parser.add_argument("--param", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                        help="override a paper parameter of perception/params.py, e.g. filter.hw_min=12, "
+                             "embedding.margin=0.2, embedding.batch_size=256, classifier.knn_k=7, "
+                             "identify.frames=25 (repeatable)")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 
 
@@ -29,15 +33,17 @@ def run(args: argparse.Namespace) -> int:
 
     from perception.datasets import read_keypoint_csv
     from perception.errors import InputError
+    from perception.params import PaperParams, override
     from perception.training import train_all
 
     if args.epochs is not None and args.epochs < 1:
         raise InputError(f"is {args.epochs} (expected a positive number of epochs)", "--epochs")
     if args.out.exists() and not args.out.is_dir():
         raise InputError("exists and is not a directory (expected a models directory)", str(args.out))
+    params = override(PaperParams(), args.param)
     data = read_keypoint_csv(args.data, min_subjects=2)
     print(f"training on {args.data}: {len(data)} poses, {len(data.subjects)} subjects")
-    models = train_all(data, schedule=args.schedule, seed=args.seed, epochs=args.epochs,
+    models = train_all(data, params, schedule=args.schedule, seed=args.seed, epochs=args.epochs,
                        progress=not args.no_progress, log=print if args.no_progress else tqdm.write)
     path = models.save(args.out)
     print(f"saved {len(models.models)} models and {len(models.embeddings)} embeddings to {path}")
