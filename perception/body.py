@@ -66,9 +66,41 @@ def load_ansur() -> np.ndarray:
     :meth:`Body.from_ansur`. Rows: 4,082 men then 1,986 women; ``sex`` is
     ``"M"`` or ``"F"``.
     """
-    table = np.genfromtxt(ANSUR_PATH, delimiter=",", names=True, dtype=None, encoding="utf-8")
-    if tuple(table.dtype.names) != ANSUR_COLUMNS:
-        raise InputError(f"columns are {table.dtype.names} (expected {ANSUR_COLUMNS})", str(ANSUR_PATH))
+    return _read_ansur(str(ANSUR_PATH))
+
+
+#: Column types of the ANSUR table: every measurement is a whole number of mm.
+_ANSUR_DTYPE = np.dtype([(name, "U1" if name == "sex" else "<i8") for name in ANSUR_COLUMNS])
+
+
+@functools.lru_cache(maxsize=2)
+def _read_ansur(path: str) -> np.ndarray:
+    """Parse the ANSUR CSV once per path (the array is read-only, so it is shared).
+
+    The columns' types are known, so the file is split with plain string
+    operations and converted in one call (np.genfromtxt's type guessing takes
+    ~0.5 s on these 6,068 rows).
+    """
+    with open(path, encoding="utf-8") as f:
+        lines = f.read().splitlines()
+    header = tuple(name.strip() for name in lines[0].split(",")) if lines else ()
+    if header != ANSUR_COLUMNS:
+        raise InputError(f"columns are {header} (expected {ANSUR_COLUMNS})", path)
+    rows = [line.split(",") for line in lines[1:] if line.strip()]
+    sex_col = ANSUR_COLUMNS.index("sex")
+    for number, row in enumerate(rows, start=2):
+        if len(row) != len(ANSUR_COLUMNS) or row[sex_col].strip() not in ("M", "F"):
+            raise InputError(f"has {len(row)} fields, sex {row[sex_col] if len(row) > sex_col else None!r} "
+                             f"(expected {len(ANSUR_COLUMNS)} fields, sex M or F)", f"{path} line {number}")
+    table = np.empty(len(rows), dtype=_ANSUR_DTYPE)
+    table["sex"] = [row[sex_col].strip() for row in rows]
+    numeric = [name for name in ANSUR_COLUMNS if name != "sex"]
+    try:
+        values = np.array([row[:sex_col] + row[sex_col + 1:] for row in rows], dtype=np.int64)
+    except ValueError as exc:
+        raise InputError(f"has a value that is not a whole number ({exc})", path) from None
+    for j, name in enumerate(numeric):
+        table[name] = values[:, j]
     table.flags.writeable = False
     return table
 
