@@ -64,6 +64,7 @@ BBOX_AIM_FRACTION = 0.342
 SOURCES = ("pose", "bbox")
 
 _LS, _RS, _LH, _RH = KP["left_shoulder"], KP["right_shoulder"], KP["left_hip"], KP["right_hip"]
+_TORSO = np.array([_LS, _RS, _LH, _RH])
 
 
 @dataclass(frozen=True)
@@ -267,35 +268,20 @@ class DRPEstimator:
 
     # ------------------------------------------------------------- measuring
 
-    def _rays(self, uv: np.ndarray) -> np.ndarray:
-        """Unit camera rays ``(..., 3)`` (x right, y down, z forward) of pixels ``(..., 2)``."""
-        rays = np.empty(uv.shape[:-1] + (3,))
-        rays[..., 0] = (uv[..., 0] - self.cx) / self.fx
-        rays[..., 1] = (uv[..., 1] - self.cy) / self.fy
-        rays[..., 2] = 1.0
-        return rays / np.sqrt(np.einsum("...k,...k->...", rays, rays))[..., None]
-
-    def _to_vehicle(self, rays: np.ndarray) -> np.ndarray:
-        """Camera-frame vectors ``(..., 3)`` as (forward, right, down) on the vehicle."""
-        sp, cp = math.sin(self.mount_pitch_rad), math.cos(self.mount_pitch_rad)
-        rotation = np.array([[0.0, sp, cp], [1.0, 0.0, 0.0], [0.0, cp, -sp]])
-        return rays @ rotation.T
-
     @staticmethod
     def _range(length: np.ndarray | float, angle: np.ndarray) -> np.ndarray:
         """Range of a segment ``length`` long, perpendicular to the line of
-        sight, seen under ``angle`` (NaN where the angle is not positive)."""
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(angle > 0, length / (2.0 * np.tan(angle / 2.0)), np.nan)
-
-    # Rows of the per-detection pixel array built in measure(), and the
-    # segments whose subtended angles it needs (start row, end row).
-    _ROWS = ("left_shoulder", "right_shoulder", "left_hip", "right_hip", "aim",
-             "shoulder_mid", "box_top", "box_bottom")
-    _SEGMENTS = np.array([(0, 1), (0, 2), (1, 3), (6, 7)])  # shoulders, left/right side, box
+        sight, seen under ``angle`` (NaN where the angle is not positive).
+        Call under ``np.errstate(divide="ignore", invalid="ignore")``."""
+        return np.where(angle > 0, length / (2.0 * np.tan(angle / 2.0)), np.nan)
 
     def measure(self, detections: Sequence[PersonDetection]) -> DRPMeasurements:
-        """Distance, bearing and elevation of every detection (vectorised)."""
+        """Distance, bearing and elevation of every detection (vectorised).
+
+        Runs for every camera frame on one or a few detections, so it works
+        on a handful of ``(M, k)`` component arrays (numpy's per-call cost,
+        not the arithmetic, is what a frame pays).
+        """
         m = len(detections)
         if m == 0:
             empty = np.zeros(0)
@@ -304,63 +290,83 @@ class DRPEstimator:
         scores = np.array([d.score for d in detections], dtype=float)
         torso = np.full((m, 4, 3), np.nan)
         for i, d in enumerate(detections):
-            if d.keypoints is not None:
-                torso[i] = np.asarray(d.keypoints, dtype=float).reshape(17, 3)[[_LS, _RS, _LH, _RH]]
-        seen = (np.isfinite(torso[..., 0]) & np.isfinite(torso[..., 1])
-                & (np.nan_to_num(torso[..., 2]) >= self.min_keypoint_score))   # (M, 4)
-        xy = torso[..., :2]
-
-        pts = np.empty((m, 8, 2))
-        pts[:, :4] = np.where(seen[..., None], xy, 0.0)
-        # Aim point: the torso centre (mean of the seen shoulders and hips),
-        # else the box point where an upright torso centre sits.
-        n_seen = seen.sum(axis=1)
-        centre_u = (boxes[:, 0] + boxes[:, 2]) / 2
+            kps = d.keypoints
+            if kps is not None:
+                if not (isinstance(kps, np.ndarray) and kps.dtype == np.float64
+                        and kps.shape == (17, 3)):
+                    kps = np.asarray(kps, dtype=float).reshape(17, 3)
+                torso[i] = kps[_TORSO]
+        x0, y0, x1, y1 = boxes.T
         with np.errstate(invalid="ignore", divide="ignore"):
-            torso_centre = pts[:, :4].sum(axis=1) / n_seen[:, None]
-        box_aim = np.stack([centre_u, boxes[:, 1] + BBOX_AIM_FRACTION * (boxes[:, 3] - boxes[:, 1])], 1)
-        pts[:, 4] = np.where((n_seen > 0)[:, None], torso_centre, box_aim)
-        pts[:, 5] = (pts[:, 0] + pts[:, 1]) / 2
-        pts[:, 6, 0] = pts[:, 7, 0] = centre_u
-        pts[:, 6, 1], pts[:, 7, 1] = boxes[:, 1], boxes[:, 3]
+            kp_score = torso[..., 2]
+            seen = np.isfinite(torso[..., 0]) & np.isfinite(torso[..., 1]) & (
+                np.where(np.isnan(kp_score), 0.0, kp_score) >= self.min_keypoint_score)  # (M, 4)
+            u = np.where(seen, torso[..., 0], 0.0)
+            v = np.where(seen, torso[..., 1], 0.0)
+            # Aim point: the torso centre (mean of the seen shoulders and hips),
+            # else the box point where an upright torso centre sits.
+            n_seen = seen.sum(axis=1)
+            any_seen = n_seen > 0
+            centre_u = (x0 + x1) / 2
+            aim_u = np.where(any_seen, u.sum(axis=1) / n_seen, centre_u)
+            aim_v = np.where(any_seen, v.sum(axis=1) / n_seen, y0 + BBOX_AIM_FRACTION * (y1 - y0))
+            # Pixel columns: segment starts (shoulder, left shoulder, right
+            # shoulder, box top), segment ends (right shoulder, left hip,
+            # right hip, box bottom), the aim point, the shoulders' midpoint.
+            px = np.empty((m, 10))
+            py = np.empty((m, 10))
+            px[:, 0:3], py[:, 0:3] = u[:, [0, 0, 1]], v[:, [0, 0, 1]]
+            px[:, 4:7], py[:, 4:7] = u[:, [1, 2, 3]], v[:, [1, 2, 3]]
+            px[:, 3] = px[:, 7] = centre_u
+            py[:, 3], py[:, 7] = y0, y1
+            px[:, 8], py[:, 8] = aim_u, aim_v
+            px[:, 9], py[:, 9] = (u[:, 0] + u[:, 1]) / 2, (v[:, 0] + v[:, 1]) / 2
 
-        rays = self._rays(pts)                                             # (M, 8, 3)
-        a, b = rays[:, self._SEGMENTS[:, 0]], rays[:, self._SEGMENTS[:, 1]]
-        cross = a[..., [1, 2, 0]] * b[..., [2, 0, 1]] - a[..., [2, 0, 1]] * b[..., [1, 2, 0]]
-        angle = np.arctan2(np.sqrt(np.einsum("msk,msk->ms", cross, cross)),
-                           np.einsum("msk,msk->ms", a, b))
-        seg_px = np.linalg.norm(pts[:, self._SEGMENTS[:, 0]] - pts[:, self._SEGMENTS[:, 1]], axis=-1)
-        aim_vehicle = self._to_vehicle(rays[:, [4, 5]])                    # aim, shoulder midpoint
-        forward, right, down = aim_vehicle[:, 0, 0], aim_vehicle[:, 0, 1], aim_vehicle[:, 0, 2]
-        bearing = np.arctan2(right, forward)
-        elevation = np.arctan2(-down, np.hypot(forward, right))
-        cos_elev = np.cos(elevation)
-        big = seg_px >= self.pose_min_px
+            # Unit camera rays (x right, y down, z forward).
+            rx = (px - self.cx) / self.fx
+            ry = (py - self.cy) / self.fy
+            norm = np.sqrt(rx * rx + ry * ry + 1.0)
+            rx /= norm
+            ry /= norm
+            rz = 1.0 / norm
+            # Angle each segment subtends: atan2(|a × b|, a · b).
+            ax, ay, az, bx, by, bz = rx[:, :4], ry[:, :4], rz[:, :4], rx[:, 4:8], ry[:, 4:8], rz[:, 4:8]
+            cx_, cy_, cz_ = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+            angle = np.arctan2(np.sqrt(cx_ * cx_ + cy_ * cy_ + cz_ * cz_), ax * bx + ay * by + az * bz)
+            big = np.hypot(px[:, :4] - px[:, 4:8], py[:, :4] - py[:, 4:8]) >= self.pose_min_px
 
-        # Pose cue 1: shoulder width (horizontal, facing the camera). That
-        # gives the range to the shoulders' midpoint; the torso centre sits
-        # half a torso below it (upright diver), which matters at close range.
-        d_shoulder = self._range(self.shoulder_width_prior_m, angle[:, 0])
-        shoulder_point = d_shoulder[:, None] * aim_vehicle[:, 1]
-        shoulder_point[:, 2] += self.torso_length_prior_m / 2
-        d_shoulder = np.where(seen[:, 0] & seen[:, 1] & big[:, 0],
-                              np.linalg.norm(shoulder_point, axis=1), np.nan)
+            # Aim point and shoulder midpoint as (forward, right, down) on the
+            # vehicle: the camera's mounting pitch rotates the rays.
+            sp, cp = math.sin(self.mount_pitch_rad), math.cos(self.mount_pitch_rad)
+            forward = sp * ry[:, 8:] + cp * rz[:, 8:]
+            right = rx[:, 8:]
+            down = cp * ry[:, 8:] - sp * rz[:, 8:]
+            bearing = np.arctan2(right[:, 0], forward[:, 0])
+            elevation = np.arctan2(-down[:, 0], np.hypot(forward[:, 0], right[:, 0]))
+            cos_elev = np.cos(elevation)
 
-        # Pose cue 2: torso length (upright), per side; one side is enough.
-        side_ok = np.stack([seen[:, 0] & seen[:, 2], seen[:, 1] & seen[:, 3]], axis=1) & big[:, 1:3]
-        with np.errstate(invalid="ignore"):
+            # Pose cue 1: shoulder width (horizontal, facing the camera). That
+            # gives the range to the shoulders' midpoint; the torso centre sits
+            # half a torso below it (upright diver), which matters at close range.
+            d_shoulder = self._range(self.shoulder_width_prior_m, angle[:, 0])
+            mid_f, mid_r = d_shoulder * forward[:, 1], d_shoulder * right[:, 1]
+            mid_d = d_shoulder * down[:, 1] + self.torso_length_prior_m / 2
+            d_shoulder = np.where(seen[:, 0] & seen[:, 1] & big[:, 0],
+                                  np.sqrt(mid_f * mid_f + mid_r * mid_r + mid_d * mid_d), np.nan)
+
+            # Pose cue 2: torso length (upright), per side; one side is enough.
+            side_ok = seen[:, :2] & seen[:, 2:] & big[:, 1:3]
             torso_angle = np.where(side_ok, angle[:, 1:3], 0.0).sum(axis=1) / side_ok.sum(axis=1)
-        d_torso = np.where(side_ok.any(axis=1),
-                           self._range(self.torso_length_prior_m * cos_elev, torso_angle), np.nan)
+            d_torso = np.where(side_ok[:, 0] | side_ok[:, 1],
+                               self._range(self.torso_length_prior_m * cos_elev, torso_angle), np.nan)
 
-        both = np.isfinite(d_shoulder) & np.isfinite(d_torso)
-        with np.errstate(invalid="ignore"):
-            agree = np.abs(d_shoulder - d_torso) <= self.foreshortening_tolerance * np.fmin(
-                d_shoulder, d_torso)
-        d_pose = np.where(both & agree, (d_shoulder + d_torso) / 2, np.fmin(d_shoulder, d_torso))
+            nearer = np.fmin(d_shoulder, d_torso)
+            agree = np.abs(d_shoulder - d_torso) <= self.foreshortening_tolerance * nearer
+            # NaN on either side fails `agree`: the finite one (fmin) is kept.
+            d_pose = np.where(agree, (d_shoulder + d_torso) / 2, nearer)
 
-        # Box cue: box height against the visible body height (upright).
-        d_box = self._range(self.person_height_prior_m * cos_elev, angle[:, 3])
+            # Box cue: box height against the visible body height (upright).
+            d_box = self._range(self.person_height_prior_m * cos_elev, angle[:, 3])
 
         from_pose = np.isfinite(d_pose)
         distance = np.where(from_pose, d_pose, d_box)
