@@ -127,6 +127,12 @@ def wrap_angle(angle):
     return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2 * np.pi)
 
 
+def _wrap_scalar(angle: float) -> float:
+    """:func:`wrap_angle` of one float in plain float arithmetic (Python's ``%``
+    is numpy's ``mod``, bit for bit), for the per-frame scalar updates."""
+    return math.pi - (math.pi - angle) % (2 * math.pi)
+
+
 class DRPEstimator:
     """Tracks one diver and estimates its distance, bearing and elevation.
 
@@ -268,111 +274,111 @@ class DRPEstimator:
 
     # ------------------------------------------------------------- measuring
 
-    @staticmethod
-    def _range(length: np.ndarray | float, angle: np.ndarray) -> np.ndarray:
-        """Range of a segment ``length`` long, perpendicular to the line of
-        sight, seen under ``angle`` (NaN where the angle is not positive).
-        Call under ``np.errstate(divide="ignore", invalid="ignore")``."""
-        return np.where(angle > 0, length / (2.0 * np.tan(angle / 2.0)), np.nan)
-
     def measure(self, detections: Sequence[PersonDetection]) -> DRPMeasurements:
-        """Distance, bearing and elevation of every detection (vectorised).
+        """Distance, bearing and elevation of every detection.
 
-        Runs for every camera frame on one or a few detections, so it works
-        on a handful of ``(M, k)`` component arrays (numpy's per-call cost,
-        not the arithmetic, is what a frame pays).
+        A frame holds one or a few detections and each needs a few dozen
+        scalar operations, so they are done in plain float arithmetic, one
+        detection at a time: numpy's per-call overhead on arrays of 1–3
+        elements cost ~15× more than the arithmetic itself.
         """
-        m = len(detections)
-        if m == 0:
+        rows = [self._measure_one(d) for d in detections]
+        if not rows:
             empty = np.zeros(0)
             return DRPMeasurements(empty, empty, empty, np.zeros(0, bool), np.zeros(0, bool))
-        boxes = np.array([d.box for d in detections], dtype=float).reshape(m, 4)
-        scores = np.array([d.score for d in detections], dtype=float)
-        torso = np.full((m, 4, 3), np.nan)
-        for i, d in enumerate(detections):
-            kps = d.keypoints
-            if kps is not None:
-                if not (isinstance(kps, np.ndarray) and kps.dtype == np.float64
-                        and kps.shape == (17, 3)):
-                    kps = np.asarray(kps, dtype=float).reshape(17, 3)
-                torso[i] = kps[_TORSO]
-        x0, y0, x1, y1 = boxes.T
-        with np.errstate(invalid="ignore", divide="ignore"):
-            kp_score = torso[..., 2]
-            seen = np.isfinite(torso[..., 0]) & np.isfinite(torso[..., 1]) & (
-                np.where(np.isnan(kp_score), 0.0, kp_score) >= self.min_keypoint_score)  # (M, 4)
-            u = np.where(seen, torso[..., 0], 0.0)
-            v = np.where(seen, torso[..., 1], 0.0)
-            # Aim point: the torso centre (mean of the seen shoulders and hips),
-            # else the box point where an upright torso centre sits.
-            n_seen = seen.sum(axis=1)
-            any_seen = n_seen > 0
-            centre_u = (x0 + x1) / 2
-            aim_u = np.where(any_seen, u.sum(axis=1) / n_seen, centre_u)
-            aim_v = np.where(any_seen, v.sum(axis=1) / n_seen, y0 + BBOX_AIM_FRACTION * (y1 - y0))
-            # Pixel columns: segment starts (shoulder, left shoulder, right
-            # shoulder, box top), segment ends (right shoulder, left hip,
-            # right hip, box bottom), the aim point, the shoulders' midpoint.
-            px = np.empty((m, 10))
-            py = np.empty((m, 10))
-            px[:, 0:3], py[:, 0:3] = u[:, [0, 0, 1]], v[:, [0, 0, 1]]
-            px[:, 4:7], py[:, 4:7] = u[:, [1, 2, 3]], v[:, [1, 2, 3]]
-            px[:, 3] = px[:, 7] = centre_u
-            py[:, 3], py[:, 7] = y0, y1
-            px[:, 8], py[:, 8] = aim_u, aim_v
-            px[:, 9], py[:, 9] = (u[:, 0] + u[:, 1]) / 2, (v[:, 0] + v[:, 1]) / 2
+        distance, bearing, elevation, from_pose, usable = zip(*rows)
+        return DRPMeasurements(np.array(distance, dtype=float), np.array(bearing, dtype=float),
+                               np.array(elevation, dtype=float), np.array(from_pose, dtype=bool),
+                               np.array(usable, dtype=bool))
 
-            # Unit camera rays (x right, y down, z forward).
-            rx = (px - self.cx) / self.fx
-            ry = (py - self.cy) / self.fy
-            norm = np.sqrt(rx * rx + ry * ry + 1.0)
-            rx /= norm
-            ry /= norm
-            rz = 1.0 / norm
-            # Angle each segment subtends: atan2(|a × b|, a · b).
-            ax, ay, az, bx, by, bz = rx[:, :4], ry[:, :4], rz[:, :4], rx[:, 4:8], ry[:, 4:8], rz[:, 4:8]
-            cx_, cy_, cz_ = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-            angle = np.arctan2(np.sqrt(cx_ * cx_ + cy_ * cy_ + cz_ * cz_), ax * bx + ay * by + az * bz)
-            big = np.hypot(px[:, :4] - px[:, 4:8], py[:, :4] - py[:, 4:8]) >= self.pose_min_px
+    def _ray(self, u: float, v: float) -> tuple[float, float, float]:
+        """Unit camera ray (x right, y down, z forward) of the pixel ``(u, v)``."""
+        x, y = (u - self.cx) / self.fx, (v - self.cy) / self.fy
+        norm = math.sqrt(x * x + y * y + 1.0)
+        return x / norm, y / norm, 1.0 / norm
 
-            # Aim point and shoulder midpoint as (forward, right, down) on the
-            # vehicle: the camera's mounting pitch rotates the rays.
-            sp, cp = math.sin(self.mount_pitch_rad), math.cos(self.mount_pitch_rad)
-            forward = sp * ry[:, 8:] + cp * rz[:, 8:]
-            right = rx[:, 8:]
-            down = cp * ry[:, 8:] - sp * rz[:, 8:]
-            bearing = np.arctan2(right[:, 0], forward[:, 0])
-            elevation = np.arctan2(-down[:, 0], np.hypot(forward[:, 0], right[:, 0]))
-            cos_elev = np.cos(elevation)
+    @staticmethod
+    def _angle(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
+        """Angle between two rays: ``atan2(|a × b|, a · b)`` (accurate when small)."""
+        cx, cy, cz = a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+        return math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz),
+                          a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
 
-            # Pose cue 1: shoulder width (horizontal, facing the camera). That
-            # gives the range to the shoulders' midpoint; the torso centre sits
-            # half a torso below it (upright diver), which matters at close range.
-            d_shoulder = self._range(self.shoulder_width_prior_m, angle[:, 0])
-            mid_f, mid_r = d_shoulder * forward[:, 1], d_shoulder * right[:, 1]
-            mid_d = d_shoulder * down[:, 1] + self.torso_length_prior_m / 2
-            d_shoulder = np.where(seen[:, 0] & seen[:, 1] & big[:, 0],
-                                  np.sqrt(mid_f * mid_f + mid_r * mid_r + mid_d * mid_d), np.nan)
+    @staticmethod
+    def _range(length: float, angle: float) -> float:
+        """Range of a segment ``length`` long, perpendicular to the line of
+        sight, seen under ``angle`` (NaN where the angle is not positive)."""
+        return length / (2.0 * math.tan(angle / 2.0)) if angle > 0 else math.nan
 
-            # Pose cue 2: torso length (upright), per side; one side is enough.
-            side_ok = seen[:, :2] & seen[:, 2:] & big[:, 1:3]
-            torso_angle = np.where(side_ok, angle[:, 1:3], 0.0).sum(axis=1) / side_ok.sum(axis=1)
-            d_torso = np.where(side_ok[:, 0] | side_ok[:, 1],
-                               self._range(self.torso_length_prior_m * cos_elev, torso_angle), np.nan)
+    def _measure_one(self, detection: PersonDetection) -> tuple[float, float, float, bool, bool]:
+        """``(distance, bearing, elevation, from_pose, usable)`` of one detection."""
+        x0, y0, x1, y1 = (float(b) for b in np.asarray(detection.box, dtype=float).reshape(4))
+        # Shoulders and hips (left, right, left, right): pixel and whether seen.
+        u, v, seen = [0.0] * 4, [0.0] * 4, [False] * 4
+        kps = detection.keypoints
+        if kps is not None:
+            if not (isinstance(kps, np.ndarray) and kps.dtype == np.float64 and kps.shape == (17, 3)):
+                kps = np.asarray(kps, dtype=float).reshape(17, 3)
+            for j, (x, y, score) in enumerate(kps[_TORSO].tolist()):
+                if math.isfinite(x) and math.isfinite(y) and \
+                        (0.0 if math.isnan(score) else score) >= self.min_keypoint_score:
+                    u[j], v[j], seen[j] = x, y, True
+        # Aim point: the torso centre (mean of the seen shoulders and hips),
+        # else the box point where an upright torso centre sits.
+        n_seen = sum(seen)
+        centre_u = (x0 + x1) / 2
+        if n_seen:
+            aim = self._ray(sum(u) / n_seen, sum(v) / n_seen)
+        else:
+            aim = self._ray(centre_u, y0 + BBOX_AIM_FRACTION * (y1 - y0))
+        rays = [self._ray(u[j], v[j]) for j in range(4)]
+        ls, rs, lh, rh = rays
 
-            nearer = np.fmin(d_shoulder, d_torso)
-            agree = np.abs(d_shoulder - d_torso) <= self.foreshortening_tolerance * nearer
-            # NaN on either side fails `agree`: the finite one (fmin) is kept.
-            d_pose = np.where(agree, (d_shoulder + d_torso) / 2, nearer)
+        # Aim point as (forward, right, down) on the vehicle: the camera's
+        # mounting pitch rotates the ray.
+        sp, cp = math.sin(self.mount_pitch_rad), math.cos(self.mount_pitch_rad)
+        forward, right, down = sp * aim[1] + cp * aim[2], aim[0], cp * aim[1] - sp * aim[2]
+        bearing = math.atan2(right, forward)
+        elevation = math.atan2(-down, math.hypot(forward, right))
+        cos_elev = math.cos(elevation)
+        min_px = self.pose_min_px
 
-            # Box cue: box height against the visible body height (upright).
-            d_box = self._range(self.person_height_prior_m * cos_elev, angle[:, 3])
+        # Pose cue 1: shoulder width (horizontal, facing the camera). That
+        # gives the range to the shoulders' midpoint; the torso centre sits
+        # half a torso below it (upright diver), which matters at close range.
+        d_shoulder = math.nan
+        if seen[0] and seen[1] and math.hypot(u[0] - u[1], v[0] - v[1]) >= min_px:
+            d_mid = self._range(self.shoulder_width_prior_m, self._angle(ls, rs))
+            mid = self._ray((u[0] + u[1]) / 2, (v[0] + v[1]) / 2)
+            mid_f = d_mid * (sp * mid[1] + cp * mid[2])
+            mid_r = d_mid * mid[0]
+            mid_d = d_mid * (cp * mid[1] - sp * mid[2]) + self.torso_length_prior_m / 2
+            d_shoulder = math.sqrt(mid_f * mid_f + mid_r * mid_r + mid_d * mid_d)
 
-        from_pose = np.isfinite(d_pose)
-        distance = np.where(from_pose, d_pose, d_box)
-        usable = (np.isfinite(distance) & np.isfinite(bearing) & np.isfinite(elevation)
-                  & (scores >= self.min_detection_score))
-        return DRPMeasurements(distance, bearing, elevation, from_pose, usable)
+        # Pose cue 2: torso length (upright), per side; one side is enough.
+        sides = [self._angle(top, bottom) for top, bottom, a, b in ((ls, lh, 0, 2), (rs, rh, 1, 3))
+                 if seen[a] and seen[b] and math.hypot(u[a] - u[b], v[a] - v[b]) >= min_px]
+        d_torso = (self._range(self.torso_length_prior_m * cos_elev, sum(sides) / len(sides))
+                   if sides else math.nan)
+
+        finite_s, finite_t = math.isfinite(d_shoulder), math.isfinite(d_torso)
+        if finite_s and finite_t:
+            nearer = min(d_shoulder, d_torso)
+            agree = abs(d_shoulder - d_torso) <= self.foreshortening_tolerance * nearer
+            d_pose = (d_shoulder + d_torso) / 2 if agree else nearer
+        else:
+            d_pose = d_shoulder if finite_s else d_torso
+
+        # Box cue: box height against the visible body height (upright).
+        from_pose = math.isfinite(d_pose)
+        if from_pose:
+            distance = d_pose
+        else:
+            box_angle = self._angle(self._ray(centre_u, y0), self._ray(centre_u, y1))
+            distance = self._range(self.person_height_prior_m * cos_elev, box_angle)
+        usable = (math.isfinite(distance) and math.isfinite(bearing) and math.isfinite(elevation)
+                  and float(detection.score) >= self.min_detection_score)
+        return distance, bearing, elevation, from_pose, usable
 
     # -------------------------------------------------------------- tracking
 
@@ -388,50 +394,52 @@ class DRPEstimator:
                 while the vehicle turns. Omit it to work in vehicle angles.
         """
         yaw = 0.0 if vehicle_yaw is None else float(vehicle_yaw)
-        current = self.latest(now)
-        if current is None:
-            self.estimate_ = None
-        elif detections and max(float(d.timestamp) for d in detections) < current.timestamp:
-            return current                      # an older frame than the estimate: ignore it
-        meas = self.measure(detections)
-        candidates = meas.usable.copy()
-        world_bearing = wrap_angle(meas.bearing + yaw)
-        if self.exclusions_ and candidates.any():
-            gap = np.abs(wrap_angle(world_bearing[:, None] - np.array(self.exclusions_)[None]))
-            candidates &= ~np.any(gap <= self.exclusion_half_width_rad, axis=1)
-        if not candidates.any():
+        current = self.estimate_
+        if current is not None and float(now) - current.timestamp > self.stale_after_s:
+            current = self.estimate_ = None
+        if current is not None and detections and \
+                max(float(d.timestamp) for d in detections) < current.timestamp:
+            return self.latest(now)             # an older frame than the estimate: ignore it
+        # One frame's few detections: plain float arithmetic (see measure()).
+        rows = [self._measure_one(d) for d in detections]
+        world_bearing = [_wrap_scalar(row[1] + yaw) for row in rows]
+        half_width = self.exclusion_half_width_rad
+        candidates = [i for i, row in enumerate(rows) if row[4] and not any(
+            abs(_wrap_scalar(world_bearing[i] - e)) <= half_width for e in self.exclusions_)]
+        if not candidates:
             return self.latest(now)
 
         if current is not None:
             # Continue the track with the detection closest to it, within gates.
-            bearing_cost = np.abs(wrap_angle(world_bearing - current.world_bearing)) \
-                / self.track_gate_bearing_rad
-            with np.errstate(divide="ignore", invalid="ignore"):
-                distance_cost = np.abs(np.log(meas.distance / current.distance)) \
-                    / math.log1p(self.track_gate_distance_ratio)
-            cost = np.where(candidates & (bearing_cost <= 1) & (distance_cost <= 1),
-                            bearing_cost + distance_cost, np.inf)
-            if not np.isfinite(cost).any():
+            gate_log = math.log1p(self.track_gate_distance_ratio)
+            best = None
+            for i in candidates:
+                bearing_cost = abs(_wrap_scalar(world_bearing[i] - current.world_bearing)) \
+                    / self.track_gate_bearing_rad
+                ratio = rows[i][0] / current.distance
+                distance_cost = abs(math.log(ratio)) / gate_log if ratio > 0 else math.inf
+                cost = bearing_cost + distance_cost
+                if bearing_cost <= 1 and distance_cost <= 1 and (best is None or cost < best[0]):
+                    best = (cost, i)
+            if best is None:
                 return self.latest(now)   # the tracked diver is not in this frame
-            chosen = int(np.argmin(cost))
+            chosen = best[1]
         else:
             # New track: the nearest diver.
-            chosen = int(np.argmin(np.where(candidates, meas.distance, np.inf)))
+            chosen = min(candidates, key=lambda i: rows[i][0])
             self.track_ += 1
 
         det = detections[chosen]
         stamp = float(det.timestamp)
-        distance = float(meas.distance[chosen])
-        elevation = float(meas.elevation[chosen])
-        wb = float(world_bearing[chosen])
+        distance, _, elevation, from_pose, _ = rows[chosen]
+        wb = world_bearing[chosen]
         if current is not None and self.smoothing > 0:
             # Weight of the new measurement for the time elapsed (rate-independent).
             gain = 1.0 - math.exp(-max(stamp - current.timestamp, 0.0) / self.smoothing)
             distance = current.distance + gain * (distance - current.distance)
             elevation = current.elevation + gain * (elevation - current.elevation)
-            wb = float(wrap_angle(current.world_bearing
-                                  + gain * wrap_angle(wb - current.world_bearing)))
-        source = "pose" if meas.from_pose[chosen] else "bbox"
-        self.estimate_ = DRP(distance, float(wrap_angle(wb - yaw)), elevation, source, stamp, 0.0,
+            wb = _wrap_scalar(current.world_bearing + gain * _wrap_scalar(wb - current.world_bearing))
+        source = "pose" if from_pose else "bbox"
+        self.estimate_ = DRP(distance, _wrap_scalar(wb - yaw), elevation, source, stamp, 0.0,
                              self.track_, wb, det)
         return self.latest(now)
