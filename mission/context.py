@@ -31,6 +31,8 @@ class CheckedDiver:
         position: estimated (north, east) of the diver in metres, when the
             vehicle reports its position.
         label: the identity decided, if any.
+        unusable: no identity could be decided (e.g. DATA_COLLECTION timed
+            out without F usable poses); the diver still counts as checked.
     """
 
     name: str
@@ -38,6 +40,7 @@ class CheckedDiver:
     heading: float
     position: tuple[float, float] | None = None
     label: str | None = None
+    unusable: bool = False
 
 
 @dataclass
@@ -184,6 +187,16 @@ class MissionContext:
                              else (math.nan, None))
         checked = CheckedDiver(name, self.elapsed, heading, position, label)
         self.divers_checked.append(checked)
+        return checked
+
+    def record_unusable(self, why: str) -> CheckedDiver:
+        """Mark the diver currently tracked as checked without an identity,
+        so SEARCH moves on; it counts toward ``parameters.divers`` like any
+        diver checked (IDENTIFICATION's ``all_checked``)."""
+        checked = self.record_checked(f"#{len(self.divers_checked) + 1}")
+        checked.unusable = True
+        self.note(f"diver {checked.name} marked checked without an identity: {why}",
+                  checked=checked.name, track=self.drp.track if self.drp is not None else None)
         return checked
 
     def reset_checks(self) -> None:

@@ -6,7 +6,8 @@ exactly the mission file. Each tick (at ``parameters.tick_rate`` on the
 injected clock)::
 
     scheduled events and API requests → vehicle.update() → perception.update(now)
-    → ctx.drp → state.step(ctx, dt) (or its timeout) → vehicle.send_setpoint(ctx.setpoint)
+    → ctx.drp → state.step(ctx, dt) (or its timeout: state.timed_out(ctx))
+    → vehicle.send_setpoint(ctx.setpoint)
     → the outcome, if any, fires the machine (exit → log → enter)
 
 There are no threads and no timers: on a :class:`~drivers.clock.SimClock` a
@@ -15,6 +16,12 @@ YAML and the seed. Failsafe: an exception in a state, a lost vehicle link,
 a user interrupt or ``parameters.max_duration`` end the mission with the
 outcome ``aborted`` — neutral setpoint, the reason recorded, the log
 flushed and closed.
+
+A perception port that knows the truth (a simulator:
+:meth:`~mission.ports.PerceptionPort.ground_truth`) has it recorded once,
+right after the ``start`` record, as the log's ``world`` record — what
+``diverid plot`` draws and ``diverid trials`` scores against; no state
+reads it.
 """
 
 from __future__ import annotations
@@ -35,7 +42,7 @@ from perception.errors import InputError
 
 from .context import MissionContext, MissionResult, TransitionRecord
 from .log import MissionLog
-from .ports import IdentityModels, ModelTrainer, PerceptionPort
+from .ports import GROUND_TRUTH_RECORD, IdentityModels, ModelTrainer, PerceptionPort
 from .spec import MissionSpec
 from .states.base import State
 
@@ -178,7 +185,8 @@ class Engine:
         return self.ctx.result
 
     def start(self) -> None:
-        """Connect the vehicle, log the start and enter the initial state."""
+        """Log the start (and the perception's ground truth, if it offers
+        one), connect the vehicle and enter the initial state."""
         ctx = self.ctx
         ctx.start_time = ctx.now = self.clock.now()
         ctx.state = self.spec.initial
@@ -187,6 +195,9 @@ class Engine:
                         source=self.spec.source, seed=p.seed, target=p.target, F=p.F,
                         divers=p.divers, model=p.model, initial=self.spec.initial)
         self._started = True
+        ground_truth = getattr(ctx.perception, "ground_truth", None)  # optional (simulators)
+        if callable(ground_truth):
+            self.log.record(GROUND_TRUTH_RECORD, 0.0, **ground_truth())
         ctx.vehicle.connect(timeout=self.spec.vehicle.connect_timeout)
         if self.spec.framework == "offline":
             ctx.set_target(p.target, source="mission file")
@@ -216,6 +227,7 @@ class Engine:
         outcome = state.step(ctx, dt)
         timeout = self.spec.states[name].timeout
         if outcome is None and timeout is not None and ctx.time_in_state >= timeout.after:
+            state.timed_out(ctx)
             outcome = timeout.outcome
         ctx.vehicle.send_setpoint(ctx.setpoint)
         self._sample()
@@ -280,8 +292,10 @@ class Engine:
             last = ctx.history[-2]
             reason = f"concluded after {last.source}: {last.outcome}"
             if last.outcome == "all_checked":
-                reason += (f" ({len(ctx.divers_checked)} of {ctx.params.divers} divers checked, "
-                           f"none was {ctx.target})")
+                unusable = sum(c.unusable for c in ctx.divers_checked)
+                without = f" ({unusable} without an identity)" if unusable else ""
+                reason += (f" ({len(ctx.divers_checked)} of {ctx.params.divers} divers checked"
+                           f"{without}, none was {ctx.target})")
         else:
             reason = f"concluded in {name}"
         ctx.result = MissionResult(outcome, reason, name, ctx.elapsed, ctx.target, ctx.identified)
@@ -366,7 +380,8 @@ class Engine:
             "states": [self.spec.initial] + [h.dest for h in ctx.history if h.dest],
             "divers_checked": len(ctx.divers_checked),
             "checked": [{"name": c.name, "time": c.time, "heading_deg": math.degrees(c.heading),
-                         "position": c.position, "label": c.label} for c in ctx.divers_checked],
+                         "position": c.position, "label": c.label, "unusable": c.unusable}
+                        for c in ctx.divers_checked],
             "decisions": [{"time": d.time, "diver": d.diver, "label": d.label,
                            "confidence": d.confidence, "target": d.target,
                            "is_target": d.is_target, "track": d.track}

@@ -19,6 +19,8 @@ from pathlib import Path
 
 from perception.errors import InputError
 
+from .ports import GROUND_TRUTH_RECORD
+
 #: Colour of each built-in state (others get the next colour of the cycle).
 STATE_COLOURS = {"INIT": "#7f7f7f", "SEARCH": "#1f77b4", "APPROACH": "#ff7f0e",
                  "DATA_COLLECTION": "#2ca02c", "IDENTIFICATION": "#d62728",
@@ -139,7 +141,7 @@ def _trajectory(plt, records, samples, states, colours, title, path, dpi) -> Pat
         if heading is not None:
             ax.annotate("", (last[1] + 0.8 * math.sin(heading), last[0] + 0.8 * math.cos(heading)),
                         (last[1], last[0]), arrowprops={"arrowstyle": "->", "color": "k"})
-    world = next((r for r in records if r["event"] == "world"), None)
+    world = next((r for r in records if r["event"] == GROUND_TRUTH_RECORD), None)
     if world:
         for i, diver in enumerate(world.get("divers", [])):
             north, east = diver["position"][0], diver["position"][1]
@@ -152,7 +154,7 @@ def _trajectory(plt, records, samples, states, colours, title, path, dpi) -> Pat
             ax.annotate(diver["label"], (east, north), textcoords="offset points", xytext=(8, 8),
                         fontsize=9)
     else:
-        ax.text(0.01, 0.01, "no 'world' record: true diver positions unknown",
+        ax.text(0.01, 0.01, f"no '{GROUND_TRUTH_RECORD}' record: true diver positions unknown",
                 transform=ax.transAxes, fontsize=8, color="#666666")
     summary = next((r for r in reversed(records) if r["event"] == "summary"), None)
     for i, checked in enumerate((summary or {}).get("checked") or []):

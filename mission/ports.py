@@ -19,10 +19,14 @@ import numpy as np
 from drivers.vehicle import Vehicle
 
 __all__ = ["DRP", "Identification", "PerceptionPort", "IdentityModels", "ModelTrainer",
-           "Vehicle", "ADR_DIM"]
+           "Vehicle", "ADR_DIM", "GROUND_TRUTH_RECORD"]
 
 #: Length of one ADR feature vector (paper §III-A-2).
 ADR_DIM = 45
+
+#: Mission-log event of :meth:`PerceptionPort.ground_truth` (read by
+#: :mod:`mission.plots` and :mod:`mission.trials`).
+GROUND_TRUTH_RECORD = "world"
 
 
 @dataclass(frozen=True)
@@ -71,7 +75,18 @@ class Identification:
 
 
 class PerceptionPort(Protocol):
-    """Camera → pose → DRP and filtered ADRs, as the mission sees it."""
+    """Camera → pose → DRP and filtered ADRs, as the mission sees it.
+
+    Optional: a port that knows the truth (a simulator) may also define
+    ``ground_truth() -> dict``, a JSON-able description of the scene at the
+    mission start. The engine calls it once, at the start, and records it as
+    the mission log's ``world`` record (:data:`GROUND_TRUTH_RECORD`); no
+    state reads it. ``diverid plot`` draws its ``divers``: a list of
+    ``{"label": str, "position": [north, east, down] metres, "heading":
+    NED yaw in radians}`` (other keys are kept, e.g. ``subject``,
+    ``stature``, and ``bodies`` next to ``divers``). A port without it
+    (a robot's camera) simply has no ``world`` record.
+    """
 
     def update(self, now: float) -> None:
         """Pull the frames due by ``now``: detections, DRP, filtered poses' ADRs."""

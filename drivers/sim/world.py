@@ -22,10 +22,24 @@ and ``up = (0, 0, -1)``.
 :meth:`World.state` is a pure function of time (motion is a sum of seeded
 sinusoids and seeded posture key frames), so any camera rate, any query
 order and lock-step or real-time runs see the same world.
+
+Facing the vehicle
+------------------
+Divers working with a robot take a frontal-facing position toward it (the
+paper's divers do). With ``DiverMotion(face_vehicle=True)`` a diver whose
+torso is within ``attention_range_m`` of the vehicle turns toward it at up
+to ``turn_rate_rad`` per second and keeps its heading while the vehicle is
+farther; the heading wander stays on top. The world does not track the
+vehicle itself: whoever flies it tells the world where it is
+(:meth:`World.tell_vehicle`, in time order), and the divers turn toward the
+last position told. The world is then a pure function of time, seed and
+the vehicle positions told — not of which times are asked for, or in what
+order.
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -43,6 +57,10 @@ EXTENT_POINTS = ("head_top", "left_sole", "right_sole")
 
 #: Posture key frames computed together (per diver, one seeded draw each).
 KNOT_BLOCK = 64
+
+#: Vehicle positions a facing world remembers (for asking about past times;
+#: 8 Hz for over half an hour). Times before the oldest one kept get its heading.
+FACING_HISTORY = 16384
 
 # Limb chains for re-stretching blended postures: first the segments from the
 # shoulders and hips, then those from the elbows and knees (left arm, right
@@ -118,6 +136,12 @@ class DiverMotion:
         posture_period_s: time between the posture key frames the arms and
             legs move through (smoothly interpolated).
         period_spread: spread of the per-diver period factor (≥ 1).
+        face_vehicle: divers turn to face the vehicle once it comes within
+            ``attention_range_m`` (see :meth:`World.tell_vehicle`); off, they
+            keep their own heading whatever the vehicle does.
+        turn_rate_rad: how fast a diver turns to the vehicle, rad/s.
+        attention_range_m: how close (horizontally, to the torso centre) the
+            vehicle must be for a diver to turn to it.
     """
 
     sway_amplitude_m: float = 0.12
@@ -128,10 +152,13 @@ class DiverMotion:
     heading_wander_period_s: float = 30.0
     posture_period_s: float = 0.8
     period_spread: float = 1.3
+    face_vehicle: bool = False
+    turn_rate_rad: float = math.radians(20.0)
+    attention_range_m: float = 8.0
 
     def __post_init__(self):
         for name in ("sway_period_s", "bob_period_s", "heading_wander_period_s",
-                     "posture_period_s"):
+                     "posture_period_s", "turn_rate_rad", "attention_range_m"):
             if not getattr(self, name) > 0:
                 raise InputError(f"must be > 0, got {getattr(self, name)!r}", f"DiverMotion.{name}")
         for name in ("sway_amplitude_m", "bob_amplitude_m", "heading_wander_rad"):
@@ -141,9 +168,11 @@ class DiverMotion:
             raise InputError(f"must be >= 1, got {self.period_spread!r}", "DiverMotion.period_spread")
 
     @classmethod
-    def still(cls) -> "DiverMotion":
-        """No sway, bob or heading wander (postures still vary)."""
-        return cls(sway_amplitude_m=0.0, bob_amplitude_m=0.0, heading_wander_rad=0.0)
+    def still(cls, **options) -> "DiverMotion":
+        """No sway, bob or heading wander (postures still vary); ``options``
+        set other fields (e.g. ``face_vehicle=True``)."""
+        return cls(**{"sway_amplitude_m": 0.0, "bob_amplitude_m": 0.0, "heading_wander_rad": 0.0,
+                      **options})
 
 
 @dataclass(frozen=True)
@@ -203,7 +232,8 @@ class World:
 
     Args:
         divers: the divers at rest.
-        motion: their natural motion.
+        motion: their natural motion (and whether they turn to face the
+            vehicle, :attr:`DiverMotion.face_vehicle`).
         seed: fixes motion phases, personal posture habits and postures.
     """
 
@@ -239,6 +269,12 @@ class World:
                                    [b.forearm, b.forearm, b.shank, b.shank]]
                                   for b in (d.body for d in self.divers)]).reshape(n, 2, 4)
         self._blocks: dict[int, np.ndarray] = {}
+        # Facing the vehicle: at each time told, the divers' facing (before
+        # the wander) and the vehicle's (north, east) from then on.
+        self._told_times: list[float] = []
+        self._told_facing: list[np.ndarray] = []
+        self._told_vehicle: list[np.ndarray] = []
+        self._facing_forgot = False
         head_clearance = self._rest_position[:, 2] - (self._stature - self._centre_height)
         for diver, clearance in zip(self.divers, head_clearance):
             if clearance < m.bob_amplitude_m:
@@ -393,12 +429,67 @@ class World:
             kps[:, child] = kps[:, parent] + bone * (length / norm)[..., None]
         return kps
 
+    def tell_vehicle(self, t: float, position: Sequence[float]) -> None:
+        """The vehicle is at ``position`` from time ``t`` on.
+
+        Only the horizontal ``(north, east)`` is used (a ``(north, east,
+        down, yaw)`` pose is accepted as is). With
+        :attr:`DiverMotion.face_vehicle` off this does nothing. Times must
+        not go back; telling the same time again replaces the position.
+
+        Raises:
+            InputError: a position that is not finite numbers, or ``t``
+                earlier than the last time told.
+        """
+        if not self.motion.face_vehicle or not self.divers:
+            return
+        t = float(t)
+        where = np.asarray(position, dtype=float).reshape(-1)[:2]
+        if where.shape != (2,) or not np.all(np.isfinite(where)) or not math.isfinite(t):
+            raise InputError(f"is {position!r} at t={t!r} (expected finite north, east metres "
+                             "at a finite time)", "World.tell_vehicle position")
+        times = self._told_times
+        if times and t < times[-1]:
+            raise InputError(f"is {t:g} s (expected no earlier than the last time told, "
+                             f"{times[-1]:g} s)", "World.tell_vehicle t")
+        if times and t == times[-1]:
+            self._told_vehicle[-1] = where
+            return
+        facing = self._facing(t, self._sway(t))  # where the turn so far got
+        times.append(t)
+        self._told_facing.append(facing)
+        self._told_vehicle.append(where)
+        if len(times) > FACING_HISTORY:
+            for history in (times, self._told_facing, self._told_vehicle):
+                del history[:len(history) - FACING_HISTORY]
+            self._facing_forgot = True
+
+    def _sway(self, t: float) -> np.ndarray:
+        return np.sin(self._omega * float(t) + self._phase)  # (D, 4): sway N, sway E, bob, heading
+
+    def _facing(self, t: float, wave: np.ndarray) -> np.ndarray:
+        """Headings ``(D,)`` before the wander: the rest headings, or turned
+        toward the vehicle from the last time told before ``t``."""
+        k = bisect.bisect_right(self._told_times, t) - 1
+        if k < 0:  # before the vehicle was first told (or before the oldest time kept)
+            return self._told_facing[0] if self._facing_forgot else self._rest_heading
+        facing, vehicle = self._told_facing[k], self._told_vehicle[k]
+        position = self._rest_position[:, :2] + wave[:, :2] * self._amplitude[:2]
+        offset = vehicle - position
+        near = np.hypot(offset[:, 0], offset[:, 1]) <= self.motion.attention_range_m
+        turn = np.remainder(np.arctan2(offset[:, 1], offset[:, 0]) - facing + np.pi,
+                            2 * np.pi) - np.pi
+        step = self.motion.turn_rate_rad * (t - self._told_times[k])
+        return np.where(near, facing + np.clip(turn, -step, step), facing)
+
     def centres(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Torso centres ``(D, 3)`` (NED) and headings ``(D,)`` at ``t``,
         cheaply (no postures): what a camera needs to cull divers out of view."""
-        wave = np.sin(self._omega * float(t) + self._phase)  # (D, 4): sway N, sway E, bob, heading
+        t = float(t)
+        wave = self._sway(t)
         position = self._rest_position + wave[:, :3] * self._amplitude
-        return position, self._rest_heading + self.motion.heading_wander_rad * wave[:, 3]
+        facing = self._facing(t, wave) if self._told_times else self._rest_heading
+        return position, facing + self.motion.heading_wander_rad * wave[:, 3]
 
     def state(self, t: float, index: Sequence[int] | np.ndarray | None = None) -> WorldState:
         """The divers at time ``t`` (vectorised over divers).
@@ -442,4 +533,5 @@ class World:
         return WorldState(t, labels, world, position, heading, stature)
 
 
-__all__ = ["Diver", "DiverMotion", "EXTENT_POINTS", "World", "WorldState", "body_for_subject"]
+__all__ = ["Diver", "DiverMotion", "EXTENT_POINTS", "FACING_HISTORY", "World", "WorldState",
+           "body_for_subject"]

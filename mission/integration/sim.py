@@ -39,10 +39,7 @@ from perception.errors import InputError
 
 from ..ports import ADR_DIM, DRP
 from ..spec import MissionSpec
-from ..states.init import InitState
 
-#: Name of the ground-truth record in the mission log (see :class:`SimInit`).
-WORLD_RECORD = "world"
 _EPS = 1e-9
 
 VehiclePose = tuple[float, float, float, float]
@@ -204,11 +201,11 @@ class SimPerception:
         self.poses_kept = 0
 
     def update(self, now: float) -> None:
-        times = self.camera.due_times(now)
-        if len(times) == 0:
-            return
         pose = self.pose()
-        if pose is None:
+        if pose is not None:  # divers facing the vehicle turn toward where it is now
+            self.world.tell_vehicle(now, pose)
+        times = self.camera.due_times(now)
+        if len(times) == 0 or pose is None:
             return
         tracked = []
         for t in times.tolist():  # frames are sequential: the tracker needs them in order
@@ -256,7 +253,8 @@ class SimPerception:
         self._poses.clear()
 
     def ground_truth(self) -> dict:
-        """Where the divers are and who they are (for the mission log and plots)."""
+        """Where the divers are at the start and who they are: the mission log's
+        ``world`` record (:meth:`mission.ports.PerceptionPort.ground_truth`)."""
         position, heading = self.world.centres(self.start_time)
         return {"bodies": self.bodies, "divers": [
             {"label": d.label, "subject": self.subjects.get(d.label),
@@ -270,19 +268,6 @@ class SimPerception:
     def _hidden(self, label: str | None, t: float) -> bool:
         elapsed = t - self.start_time
         return any(start <= elapsed < end for start, end in self.hidden.get(label, ()))
-
-
-class SimInit(InitState):
-    """INIT for simulated missions: the built-in Init, and once per mission a
-    ``world`` record in the mission log with the divers' true identities and
-    positions (what ``diverid plot`` draws and ``diverid trials`` scores
-    against; the mission itself never reads it)."""
-
-    def enter(self, ctx) -> None:
-        truth = getattr(ctx.perception, "ground_truth", None)
-        if callable(truth) and not ctx.log.of(WORLD_RECORD):
-            ctx.log.record(WORLD_RECORD, ctx.elapsed, **truth())
-        super().enter(ctx)
 
 
 # --------------------------------------------------------------------------- builders
@@ -334,9 +319,7 @@ def build_sim_perception(spec: MissionSpec, clock: Clock, shared: dict) -> SimPe
                          "camera rides on the simulated vehicle)", spec.where("perception.backend"))
     ensure_pretrained(spec.models_path)
     sim = spec.simulator
-    world, subjects = build_world(spec)
-    if sim.face_vehicle:
-        world.attend(pose, math.radians(sim.turn_rate_deg), sim.attention_range)
+    world, subjects = build_world(spec)  # divers face the vehicle per simulator.face_vehicle
     camera = SimCamera(world, CAMERA_PRESETS[sim.camera],
                        mount=CameraMount(pitch_rad=math.radians(sim.camera_pitch_deg)),
                        rate_hz=spec.perception.camera_rate)

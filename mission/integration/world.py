@@ -11,15 +11,16 @@ sections into a :class:`drivers.sim.world.World` of real ANSUR II bodies:
 
 Without ``world.divers`` they are placed around the vehicle's start by
 :meth:`World.generate` (seeded bearings spread around the circle and
-distances, each facing the start). :class:`AttentiveWorld` adds what divers
-working with a robot do: they turn to face it as it comes near.
+distances, each facing the start). With ``simulator.face_vehicle`` they do
+what divers working with a robot do and turn to face it as it comes near
+(:attr:`drivers.sim.world.DiverMotion.face_vehicle`; the sim perception
+backend tells the world where the vehicle is).
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable
 
 import numpy as np
 
@@ -32,51 +33,6 @@ from .models import SUBJECTS_FILE, load_subjects
 #: Offset of the random stream that draws ANSUR II people (placement and
 #: motion use the World's own streams of the mission seed).
 PEOPLE_STREAM = 3
-
-VehiclePose = tuple[float, float, float, float]
-
-
-class AttentiveWorld(World):
-    """A :class:`~drivers.sim.world.World` whose divers turn to face the vehicle.
-
-    Once :meth:`attend` gave it the vehicle's pose, a diver whose torso is
-    within ``attention_range_m`` of the vehicle turns toward it at up to
-    ``turn_rate_rad`` per second, and keeps its last heading when the vehicle
-    is farther; the world's natural heading wander stays on top. Headings
-    advance with the times asked for (the camera asks in order), so in
-    lock-step the world is a pure function of time and the vehicle's path.
-    """
-
-    def attend(self, vehicle_pose: Callable[[], VehiclePose | None], turn_rate_rad: float,
-               attention_range_m: float) -> None:
-        """Make the divers turn to the vehicle whose ``(north, east, down, yaw)``
-        ``vehicle_pose()`` returns (None while unknown)."""
-        self._vehicle_pose = vehicle_pose
-        self._turn_rate = float(turn_rate_rad)
-        self._attention_range = float(attention_range_m)
-        self._facing = np.array([d.heading for d in self.divers], float)
-        self._facing_time: float | None = None
-
-    def centres(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        position, heading = super().centres(t)
-        if getattr(self, "_vehicle_pose", None) is None or not self.divers:
-            return position, heading
-        wander = heading - np.array([d.heading for d in self.divers], float)
-        t = float(t)
-        if self._facing_time is None:
-            self._facing_time = t
-        elif t > self._facing_time:
-            pose = self._vehicle_pose()
-            if pose is not None:
-                offset = np.asarray(pose[:2], float) - position[:, :2]
-                near = np.hypot(offset[:, 0], offset[:, 1]) <= self._attention_range
-                turn = np.remainder(np.arctan2(offset[:, 1], offset[:, 0]) - self._facing + np.pi,
-                                    2 * np.pi) - np.pi
-                step = self._turn_rate * (t - self._facing_time)
-                self._facing = np.where(near, self._facing + np.clip(turn, -step, step),
-                                        self._facing)
-            self._facing_time = t
-        return position, self._facing + wander
 
 
 @functools.lru_cache(maxsize=1)
@@ -112,7 +68,15 @@ def body_source(spec: MissionSpec) -> str:
     return spec.simulator.bodies or ("models" if spec.framework == "offline" else "ansur")
 
 
-def build_world(spec: MissionSpec) -> tuple[AttentiveWorld, dict[str, int]]:
+def diver_motion(spec: MissionSpec) -> DiverMotion:
+    """The divers' motion of ``simulator:``: natural or still, facing the vehicle or not."""
+    sim = spec.simulator
+    facing = {"face_vehicle": sim.face_vehicle, "turn_rate_rad": math.radians(sim.turn_rate_deg),
+              "attention_range_m": sim.attention_range}
+    return DiverMotion(**facing) if sim.motion == "natural" else DiverMotion.still(**facing)
+
+
+def build_world(spec: MissionSpec) -> tuple[World, dict[str, int]]:
     """The divers of a mission: ``(world, {label: ANSUR II subject id})``.
 
     Raises:
@@ -128,7 +92,7 @@ def build_world(spec: MissionSpec) -> tuple[AttentiveWorld, dict[str, int]]:
     if source != "models":
         known = {}
     rng = np.random.default_rng([p.seed, PEOPLE_STREAM])
-    motion = DiverMotion() if sim.motion == "natural" else DiverMotion.still()
+    motion = diver_motion(spec)
 
     def known_subject(label: str, where: str) -> int:
         if label not in known:
@@ -157,7 +121,7 @@ def build_world(spec: MissionSpec) -> tuple[AttentiveWorld, dict[str, int]]:
                                 (d.distance * math.cos(bearing), d.distance * math.sin(bearing),
                                  sim.depth + d.depth),
                                 math.remainder(bearing + math.pi, math.tau)))  # facing the start
-        return AttentiveWorld(divers, motion=motion, seed=p.seed), \
+        return World(divers, motion=motion, seed=p.seed), \
             {d.label: s for d, s in zip(placed, subjects)}
 
     if source == "models":
@@ -180,7 +144,7 @@ def build_world(spec: MissionSpec) -> tuple[AttentiveWorld, dict[str, int]]:
     if len(set(labels)) != len(labels):
         raise InputError(f"found {labels}, expected each diver once",
                          spec.where("simulator.divers"))
-    world = AttentiveWorld.generate(
+    world = World.generate(
         subjects=[body_of(s, "simulator.divers") for s in subjects], labels=labels, seed=p.seed,
         vehicle_start=(0.0, 0.0, sim.depth, 0.0), distance_range=(sim.distance_min, sim.distance_max),
         depth=sim.depth, depth_jitter_m=sim.depth_jitter, facing_jitter_deg=sim.facing_jitter_deg,

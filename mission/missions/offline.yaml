@@ -72,7 +72,7 @@ simulator:
 
 states:
   INIT:
-    class: mission.integration.sim:SimInit   # Init; also logs where the simulated divers are
+    class: Init
     params: {arm: true, mode: ALT_HOLD}
     transitions: {ready: SEARCH}
 

@@ -5,6 +5,7 @@ previous tick, and exited::
 
     enter(ctx)            # once, when the machine moves into the state
     step(ctx, dt) -> str | None   # every tick: an outcome ends the state
+    timed_out(ctx)        # the YAML's timeout fired instead (its outcome follows)
     exit(ctx)             # once, when the machine leaves it
 
 It reads and writes the mission context (:class:`mission.context.MissionContext`):
@@ -61,6 +62,10 @@ class State(abc.ABC):
     @abc.abstractmethod
     def step(self, ctx: "MissionContext", dt: float) -> str | None:
         """One tick: update ``ctx.setpoint``; return an outcome to leave the state."""
+
+    def timed_out(self, ctx: "MissionContext") -> None:
+        """Called when the state's ``timeout`` fires, before its outcome is
+        raised (and before :meth:`exit`)."""
 
     def exit(self, ctx: "MissionContext") -> None:
         """Called once when the state is left."""

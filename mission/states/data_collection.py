@@ -20,6 +20,11 @@ class DataCollectionState(State):
         all_collected: online, before training: F poses of every one of the
             ``parameters.divers`` divers are stored: train now.
         lost: the DRP went stale (the partial collection is dropped).
+
+    When the state's ``timeout`` fires first (the diver gave fewer than F
+    usable poses in time), the diver tracked is marked checked without an
+    identity (:meth:`MissionContext.record_unusable`), so SEARCH goes on to
+    another diver instead of straight back to this one.
     """
 
     outcomes = ("collected", "next_diver", "all_collected", "lost")
@@ -37,6 +42,11 @@ class DataCollectionState(State):
     def enter(self, ctx) -> None:
         self._follower = DiverFollower(ctx.spec.control, ctx.clock.now)
         ctx.perception.clear_features()
+        ctx.reset_collection()
+
+    def timed_out(self, ctx) -> None:
+        ctx.record_unusable(f"fewer than {ctx.params.F} usable poses in {self.name} "
+                            f"after {ctx.time_in_state:g} s")
         ctx.reset_collection()
 
     def step(self, ctx, dt: float) -> str | None:

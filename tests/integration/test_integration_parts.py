@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from drivers.sim.camera import SimCamera, SimPoseBackend
-from drivers.sim.world import Diver
+from drivers.sim.world import Diver, World
 from mission.integration.models import (ModelSetIdentity, OnlineTrainer, ensure_pretrained,
                                         load_model_set, load_subjects, main as models_main,
                                         subjects_from_dataset, write_subjects)
-from mission.integration.world import AttentiveWorld, body_of, build_world, draw_people
+from mission.integration.world import body_of, build_world, draw_people
 from mission.spec import load_mission
 from perception.errors import InputError
 from perception.features import adr
@@ -34,8 +34,7 @@ MODELS = _helpers.MODELS
 def filtered_adrs(subject: int, seed: int, count: int, t0: float = 0.0) -> np.ndarray:
     """ADRs of ``count`` filtered poses of one ANSUR person seen from 2 m in front."""
     models = load_model_set(MODELS)
-    world = AttentiveWorld([Diver("x", body_of(subject, "test"), (0.0, 0.0, 2.5), math.pi)],
-                           seed=seed)
+    world = World([Diver("x", body_of(subject, "test"), (0.0, 0.0, 2.5), math.pi)], seed=seed)
     camera, backend = SimCamera(world, rate_hz=10), SimPoseBackend(seed=seed)
     pose_filter = PoseFilter(models.params.filter)
     poses, t = [], t0
@@ -143,20 +142,16 @@ def test_placed_divers_stand_where_the_file_says_facing_the_start():
     assert guest.body.subject_id == 10385
 
 
-def test_divers_turn_to_face_the_vehicle_when_it_comes_near():
-    world = AttentiveWorld([Diver("a", body_of(10385, "t"), (0.0, 0.0, 2.5), 0.0),
-                            Diver("b", body_of(28180, "t"), (30.0, 0.0, 2.5), 0.0)],
-                           seed=0, motion=_still())
-    world.attend(lambda: (0.0, 5.0, 2.5, 0.0), math.radians(20.0), 8.0)  # vehicle due east of a
-    headings = [world.centres(t)[1] for t in np.arange(0.0, 10.01, 0.5)]
-    assert headings[1][0] == pytest.approx(math.radians(10.0))  # 20 °/s for 0.5 s
-    assert headings[-1][0] == pytest.approx(math.pi / 2)        # now facing the vehicle
-    assert headings[-1][1] == pytest.approx(0.0)                # b: the vehicle is too far
-
-
-def _still():
-    from drivers.sim.world import DiverMotion
-    return DiverMotion.still()
+def test_the_simulator_section_sets_whether_divers_face_the_vehicle():
+    spec = load_mission(_helpers.OFFLINE, [
+        "simulator.motion=still", "simulator.turn_rate_deg=30", "simulator.attention_range=5"])
+    world, _ = build_world(spec)
+    motion = world.motion
+    assert motion.face_vehicle and motion.heading_wander_rad == 0.0
+    assert motion.turn_rate_rad == pytest.approx(math.radians(30.0))
+    assert motion.attention_range_m == 5.0
+    off, _ = build_world(load_mission(_helpers.OFFLINE, ["simulator.face_vehicle=false"]))
+    assert not off.motion.face_vehicle and off.motion.heading_wander_rad > 0
 
 
 @pytest.mark.slow
