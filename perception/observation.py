@@ -45,6 +45,10 @@ FRONTAL_AREA_PER_STATURE_SQ = 0.18
 SWAP_PAIRS = np.array([(KP[f"left_{j}"], KP[f"right_{j}"])
                        for j in ("shoulder", "elbow", "wrist", "hip", "knee", "ankle")])
 
+# Wrist and elbow of the (left, right) arm.
+_WRISTS = np.array([KP["left_wrist"], KP["right_wrist"]])
+_ELBOWS = np.array([KP["left_elbow"], KP["right_elbow"]])
+
 
 def person_scale_px(stature_m, depth_m, focal_px) -> np.ndarray:
     """OKS scale ``s`` (pixels): square root of the person's silhouette area
@@ -129,51 +133,66 @@ class ObservationModel:
             raise ValueError(f"pixels must have shape (N, 17, 2), got {true.shape}")
         n = len(true)
         s = np.broadcast_to(np.asarray(person_scale_px, dtype=float), (n,))
-        kappa = 2.0 * COCO_OKS_SIGMAS[None, :] * s[:, None]  # (N, 17) OKS scale per keypoint
+        kappa = 2.0 * COCO_OKS_SIGMAS * s[:, None]  # (N, 17) OKS scale per keypoint
         seen = np.isfinite(true).all(-1)
 
         sd = np.hypot(self.noise_scale * kappa, self.pixel_noise)
         xy = true + rng.normal(size=true.shape) * sd[..., None]
 
+        # The uniform draws of the fast-arm and garbage events, in one call
+        # (the camera simulator observes one person per frame, where numpy's
+        # per-call cost dominates): the same stream as drawing, in turn,
+        # ``random((n, 2))`` (fast arm), ``uniform(0, 2π, (n, 2))`` (its
+        # direction), ``uniform(lo, hi, (n, 2))`` (its size), ``random(n)``
+        # (garbage) — ``uniform(a, b)`` is ``a + (b - a) · random()``.
+        draws = rng.random(7 * n)
+        fast_arm = draws[:2 * n].reshape(n, 2) < self.fast_arm_rate
+        garbage = draws[6 * n:] < self.garbage_rate
+
         # Fast arm motion: wrist thrown off, elbow partly.
-        fast_arm = rng.random((n, 2)) < self.fast_arm_rate
-        lo, hi = self.fast_arm_displacement
-        angle = rng.uniform(0, 2 * np.pi, (n, 2))
-        throw = (rng.uniform(lo, hi, (n, 2)) * s[:, None])[..., None] * np.stack(
-            [np.cos(angle), np.sin(angle)], -1) * fast_arm[..., None]
-        for arm, side in enumerate(("left", "right")):
-            xy[:, KP[f"{side}_wrist"]] += throw[:, arm]
-            xy[:, KP[f"{side}_elbow"]] += self.fast_arm_elbow_fraction * throw[:, arm]
+        if fast_arm.any():
+            lo, hi = self.fast_arm_displacement
+            angle = 0.0 + (2 * np.pi - 0.0) * draws[2 * n:4 * n].reshape(n, 2)
+            size = lo + (hi - lo) * draws[4 * n:6 * n].reshape(n, 2)
+            throw = (size * s[:, None])[..., None] * np.stack(
+                [np.cos(angle), np.sin(angle)], -1) * fast_arm[..., None]
+            xy[:, _WRISTS] += throw
+            xy[:, _ELBOWS] += self.fast_arm_elbow_fraction * throw
 
         # Garbage: keypoints scattered uniformly over the person's box.
-        garbage = rng.random(n) < self.garbage_rate
         if garbage.any():
             box = person_box(true[garbage])
             u = rng.random((int(garbage.sum()), NUM_KEYPOINTS, 2))
             xy[garbage] = box[:, None, :2] + u * (box[:, None, 2:] - box[:, None, :2])
 
-        error = np.linalg.norm(xy - true, axis=-1)
+        diff = xy - true
+        error = np.sqrt(np.einsum("nkc,nkc->nk", diff, diff))
         score = self.score_max * np.exp(-0.5 * (error / (self.score_tolerance * kappa)) ** 2)
         score = np.clip(score + rng.normal(0.0, self.score_sd, score.shape), self.score_min, 1.0)
-        out = np.concatenate([xy, score[..., None]], axis=-1)
+        out = np.empty((n, NUM_KEYPOINTS, 3))
+        out[..., :2] = xy
+        out[..., 2] = score
 
         # Swaps exchange whole (x, y, score) entries: estimators stay confident.
         pair = np.where(rng.random(n) < self.pair_swap_rate,
                         rng.integers(0, len(SWAP_PAIRS), n), -1)
         rows = np.flatnonzero(pair >= 0)
+        seen_out = seen.copy()
         if len(rows):
             left, right = SWAP_PAIRS[pair[rows], 0], SWAP_PAIRS[pair[rows], 1]
             a, b = out[rows, left].copy(), out[rows, right].copy()
             out[rows, left], out[rows, right] = b, a
-        swap = rng.random(n) < self.swap_rate
-        out[swap] = out[swap][:, FLIP_INDEX]
-        seen_out = seen.copy()
-        if len(rows):
             sa, sb = seen_out[rows, left].copy(), seen_out[rows, right].copy()
             seen_out[rows, left], seen_out[rows, right] = sb, sa
-        seen_out[swap] = seen_out[swap][:, FLIP_INDEX]
+        # The whole-body swap and the missed points, one draw (the stream of
+        # ``random(n)`` then ``random((n, 17))``).
+        draws = rng.random(n * (1 + NUM_KEYPOINTS))
+        swap = draws[:n] < self.swap_rate
+        if swap.any():
+            out[swap] = out[swap][:, FLIP_INDEX]
+            seen_out[swap] = seen_out[swap][:, FLIP_INDEX]
 
-        missed = rng.random((n, NUM_KEYPOINTS)) < self.miss_rate
+        missed = draws[n:].reshape(n, NUM_KEYPOINTS) < self.miss_rate
         gone = missed | ~seen_out
         out[gone] = (np.nan, np.nan, 0.0)
         if not return_events:
