@@ -26,6 +26,7 @@ forward, right, down; a vehicle pose is ``(north, east, down, yaw)`` in NED
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +43,11 @@ from .world import World
 _LEFT = np.array([n.startswith("left_") for n in COCO_KEYPOINTS])
 _RIGHT = np.array([n.startswith("right_") for n in COCO_KEYPOINTS])
 _FACE = np.array([n in ("nose", "left_eye", "right_eye") for n in COCO_KEYPOINTS])
+
+
+def _clip(value: float, low: float, high: float) -> float:
+    """``np.clip`` of one float (NaN stays NaN)."""
+    return low if value < low else high if value > high else value
 
 
 @dataclass(frozen=True)
@@ -340,12 +346,21 @@ class SimPoseBackend:
                              f"{frontal_limit_deg!r} and {back_view_deg!r}", "SimPoseBackend")
 
     def _rng(self, frame: Frame) -> np.random.Generator:
-        stamp = int(np.float64(frame.timestamp).view(np.uint64))
-        return np.random.default_rng([self.seed, int(frame.index) & 0xFFFFFFFF,
-                                      stamp & 0xFFFFFFFF, stamp >> 32])
+        stamp = struct.unpack("<Q", struct.pack("<d", float(frame.timestamp)))[0]
+        words = [self.seed, int(frame.index) & 0xFFFFFFFF, stamp & 0xFFFFFFFF, stamp >> 32]
+        if 0 <= self.seed <= 0xFFFFFFFF:
+            # Same entropy words as the list (each value fits one uint32), and
+            # 3x faster for SeedSequence to take in.
+            return np.random.default_rng(np.random.SeedSequence(np.array(words, dtype=np.uint32)))
+        return np.random.default_rng(words)
 
     def detect(self, frame: Frame) -> list[PersonDetection]:
-        """Detections of the divers in ``frame`` (ordered left to right)."""
+        """Detections of the divers in ``frame`` (ordered left to right).
+
+        A scene holds one to a few divers: the per-diver decisions and boxes
+        are plain float arithmetic (numpy's per-call overhead would dominate);
+        the keypoint error model runs vectorised over the posed divers.
+        """
         scene = frame.scene
         if not isinstance(scene, SimScene):
             raise InputError("has no simulated scene (the 'sim' pose backend only reads frames "
@@ -354,59 +369,68 @@ class SimPoseBackend:
         n = len(scene.labels)
         if n == 0:
             return []
-        box = scene.box
-        with np.errstate(invalid="ignore"):
-            box_h = np.clip(box[:, 3], 0, cam.height) - np.clip(box[:, 1], 0, cam.height)
-            seen = (scene.in_front & (scene.range_m <= self.visibility_m)
-                    & (scene.visible_fraction >= self.min_visible_fraction)
-                    & (box_h >= self.min_box_height_px))
-            view = np.abs(scene.view_angle)
-            posed = (seen & (scene.stature_px >= self.min_pose_height_px)
-                     & (scene.range_m <= self.pose_max_range_m)
-                     & (view < math.radians(self.back_view_deg)))
-        if not seen.any():
+        width, height = cam.width, cam.height
+        boxes = scene.box.tolist()
+        range_m = scene.range_m.tolist()
+        visible = scene.visible_fraction.tolist()
+        view_angle = scene.view_angle.tolist()
+        stature_px = scene.stature_px.tolist()
+        in_front = scene.in_front.tolist()
+        back_view = math.radians(self.back_view_deg)
+        seen, posed = [], []
+        for i in range(n):
+            box_h = _clip(boxes[i][3], 0.0, height) - _clip(boxes[i][1], 0.0, height)
+            if (in_front[i] and range_m[i] <= self.visibility_m
+                    and visible[i] >= self.min_visible_fraction and box_h >= self.min_box_height_px):
+                seen.append(i)
+                if (stature_px[i] >= self.min_pose_height_px and range_m[i] <= self.pose_max_range_m
+                        and abs(view_angle[i]) < back_view):
+                    posed.append(i)
+        if not seen:
             return []
         rng = self._rng(frame)
 
-        keypoints = np.full((n, NUM_KEYPOINTS, 3), np.nan)
-        rows = np.flatnonzero(posed)
-        if len(rows):
+        poses = {}
+        if posed:
+            rows = np.array(posed)
             kps = self.observation.observe(scene.pixels[rows], scene.scale_px[rows], rng)
             # Self-occlusion of the far side of a turned body (and the face
             # once it looks away).
-            lo, hi = math.radians(self.frontal_limit_deg), math.radians(self.back_view_deg)
-            turn = np.clip((view[rows] - lo) / (hi - lo), 0.0, 1.0)
+            view = np.abs(scene.view_angle[rows])
+            lo, hi = math.radians(self.frontal_limit_deg), back_view
+            turn = np.clip((view - lo) / (hi - lo), 0.0, 1.0)
             far = np.where((scene.view_angle[rows] > 0)[:, None], _RIGHT, _LEFT)
-            far |= _FACE & (view[rows] > math.pi / 2)[:, None]
-            hidden = far & (rng.random(far.shape) < (self.occlusion_miss_rate * turn)[:, None])
-            hidden |= _FACE & (view[rows] > math.pi / 2)[:, None]
+            away = _FACE & (view > math.pi / 2)[:, None]
+            hidden = (far | away) & (rng.random(far.shape) < (self.occlusion_miss_rate * turn)[:, None])
+            hidden |= away
             kps[hidden] = (np.nan, np.nan, 0.0)
-            keypoints[rows] = kps
-        reported = np.isfinite(keypoints[..., 0]).sum(axis=1)
-        posed &= reported >= self.min_pose_keypoints
+            reported = np.isfinite(kps[..., 0]).sum(axis=1).tolist()
+            poses = {i: kps[j].copy() for j, i in enumerate(posed)
+                     if reported[j] >= self.min_pose_keypoints}
 
-        noisy = box + rng.normal(0.0, 1.0, box.shape) * (self.box_noise * (box[:, 3] - box[:, 1]))[:, None]
-        noisy = np.stack([np.clip(np.minimum(noisy[:, 0], noisy[:, 2]), 0, cam.width),
-                          np.clip(np.minimum(noisy[:, 1], noisy[:, 3]), 0, cam.height),
-                          np.clip(np.maximum(noisy[:, 0], noisy[:, 2]), 0, cam.width),
-                          np.clip(np.maximum(noisy[:, 1], noisy[:, 3]), 0, cam.height)], axis=1)
-        # Confidence falls with range (turbidity) and with how much is cut off.
-        score = np.clip(0.95 - 0.5 * (scene.range_m / self.visibility_m) ** 2, 0.3, 0.95) \
-            * (0.5 + 0.5 * scene.visible_fraction)
-
+        # Box edges jitter by box_noise of the box height (drawn for every diver in the scene).
+        jitter = rng.normal(0.0, 1.0, (n, 4)).tolist()
         out = []
-        for i in sorted(np.flatnonzero(seen), key=lambda i: noisy[i, 0]):
+        for i in seen:
+            x0, y0, x1, y1 = boxes[i]
+            sd = self.box_noise * (y1 - y0)
+            n0, n1, n2, n3 = (b + z * sd for b, z in zip(boxes[i], jitter[i]))
+            noisy = (_clip(min(n0, n2), 0.0, width), _clip(min(n1, n3), 0.0, height),
+                     _clip(max(n0, n2), 0.0, width), _clip(max(n1, n3), 0.0, height))
+            # Confidence falls with range (turbidity) and with how much is cut off.
+            ratio = range_m[i] / self.visibility_m
+            score = _clip(0.95 - 0.5 * (ratio * ratio), 0.3, 0.95) * (0.5 + 0.5 * visible[i])
             extras = {}
             if self.reveal_labels:
-                extras["truth"] = {"label": scene.labels[i], "range_m": float(scene.range_m[i]),
+                extras["truth"] = {"label": scene.labels[i], "range_m": range_m[i],
                                    "bearing": float(scene.bearing[i]),
                                    "elevation": float(scene.elevation[i]),
-                                   "view_angle": float(scene.view_angle[i])}
+                                   "view_angle": view_angle[i]}
             out.append(PersonDetection(
-                box=tuple(float(v) for v in noisy[i]), score=float(score[i]),
-                keypoints=keypoints[i].copy() if posed[i] else None,
-                timestamp=float(frame.timestamp), image_size=(cam.width, cam.height),
+                box=noisy, score=score, keypoints=poses.get(i),
+                timestamp=float(frame.timestamp), image_size=(width, height),
                 track_id=scene.labels[i] if self.reveal_labels else None, extras=extras))
+        out.sort(key=lambda d: d.box[0])
         return out
 
     def close(self) -> None:
