@@ -169,6 +169,11 @@ class SimCamera:
                                                    self.intrinsics.height / 2 / self.intrinsics.fy))
         self._body_radius = 0.75 * max((d.body.stature for d in world.divers), default=0.0) + 0.5
         self._image_limits = np.array([self.intrinsics.width, self.intrinsics.height] * 2, float)
+        # Per-frame constants: image size, focal lengths and principal point
+        # as (x, y) pairs.
+        self._image_size = self._image_limits[:2].copy()
+        self._focal = np.array([self.intrinsics.fx, self.intrinsics.fy], float)
+        self._principal = np.array([self.intrinsics.cx, self.intrinsics.cy], float)
         self.frames_captured_ = 0
         self.last_capture_time_: float | None = None
 
@@ -209,31 +214,47 @@ class SimCamera:
                          [sp * cy, sp * sy, cp],          # down = forward × right
                          [cp * cy, cp * sy, -sp]])        # forward
 
+    def _empty_scene(self, vehicle_pose, position: np.ndarray) -> SimScene:
+        e = np.zeros(0)
+        return SimScene(camera=self.intrinsics, labels=(), pixels=np.zeros((0, NUM_KEYPOINTS, 2)),
+                        box=np.zeros((0, 4)), visible_fraction=e, in_front=np.zeros(0, bool),
+                        range_m=e, depth_m=e, bearing=e, elevation=e, view_angle=e,
+                        stature_px=e, scale_px=e, vehicle_pose=vehicle_pose,
+                        camera_position=position)
+
     def scene(self, t: float, vehicle_pose) -> SimScene:
-        """The projected ground truth at ``t`` from ``vehicle_pose`` (vectorised over divers)."""
-        north, east, down, yaw = _vehicle_pose(vehicle_pose)
+        """The projected ground truth at ``t`` from ``vehicle_pose``.
+
+        Runs for every frame on one to a few divers: the culling and the
+        per-diver angles are plain float arithmetic, the projection of the
+        20 points of each diver in view is vectorised.
+        """
+        north, east, down, yaw = pose = _vehicle_pose(vehicle_pose)
         cam = self.intrinsics
         c, s = math.cos(yaw), math.sin(yaw)
         fwd, right, dn = self.mount.position
-        position = np.array([north + c * fwd - s * right, east + s * fwd + c * right, down + dn])
+        cam_n, cam_e, cam_d = north + c * fwd - s * right, east + s * fwd + c * right, down + dn
+        position = np.array([cam_n, cam_e, cam_d])
         axes = self._axes(yaw)
 
         # Cull: only divers whose body can reach into the view cone are projected.
+        # The optical axis (forward row of ``axes``) as floats.
+        ax_n, ax_e, ax_d = axes[2].tolist()
         centres, _ = self.world.centres(t)
-        centre_cam = (centres - position) @ axes.T
-        dist = np.sqrt(np.einsum("dk,dk->d", centre_cam, centre_cam))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            off_axis = np.arccos(np.clip(centre_cam[:, 2] / dist, -1.0, 1.0))
-            reach = np.arcsin(np.clip(self._body_radius / dist, 0.0, 1.0))
-        keep = (dist <= self.max_range_m) & (off_axis <= self._half_diagonal + reach)
-        if not keep.any():
-            e = np.zeros(0)
-            return SimScene(camera=cam, labels=(), pixels=np.zeros((0, NUM_KEYPOINTS, 2)),
-                            box=np.zeros((0, 4)), visible_fraction=e, in_front=np.zeros(0, bool),
-                            range_m=e, depth_m=e, bearing=e, elevation=e, view_angle=e,
-                            stature_px=e, scale_px=e, vehicle_pose=(north, east, down, yaw),
-                            camera_position=position)
-        state = self.world.state(t, np.flatnonzero(keep))
+        keep = []
+        for i, (cn, ce, cd) in enumerate(centres.tolist()):
+            rn, re_, rd = cn - cam_n, ce - cam_e, cd - cam_d
+            dist = math.sqrt(rn * rn + re_ * re_ + rd * rd)
+            if not (0.0 < dist <= self.max_range_m):
+                continue                 # (no direction at all at dist 0)
+            along = (rn * ax_n + re_ * ax_e + rd * ax_d) / dist
+            off_axis = math.acos(min(max(along, -1.0), 1.0))
+            reach = math.asin(min(self._body_radius / dist, 1.0))
+            if off_axis <= self._half_diagonal + reach:
+                keep.append(i)
+        if not keep:
+            return self._empty_scene(pose, position)
+        state = self.world.state(t, keep)
         in_cam = (state.points - position) @ axes.T                     # (D, 20, 3)
         rel = state.position - position                                 # (D, 3) NED
         depth = rel @ axes[2]                                           # torso centre along the axis
@@ -242,41 +263,43 @@ class SimCamera:
         with np.errstate(invalid="ignore", divide="ignore"):
             # Pinhole projection (as perception.camera.PinholeCamera.project),
             # written out: this runs for every frame.
-            inv_z = np.where(in_front[:, None], 1.0 / z, np.nan)
-            u = cam.fx * in_cam[..., 0] * inv_z + cam.cx
-            v = cam.fy * in_cam[..., 1] * inv_z + cam.cy
+            inv_z = np.where(in_front[:, None], 1.0 / z, np.nan)[..., None]
+            uv = self._focal * in_cam[..., :2] * inv_z + self._principal  # (D, 20, 2)
+            box = np.empty((len(keep), 4))
+            box[:, :2] = uv.min(axis=1)
+            box[:, 2:] = uv.max(axis=1)
             margin = cam.fx * self.flesh_margin_m / depth
-            box = np.stack([u.min(axis=1) - margin, v.min(axis=1),
-                            u.max(axis=1) + margin, v.max(axis=1)], axis=1)
-            clipped = np.clip(box, 0.0, self._image_limits)
+            box[:, 0] -= margin
+            box[:, 2] += margin
+            clipped = np.minimum(np.maximum(box, 0.0), self._image_limits)
             area = (box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1])
             visible = np.where(in_front & (area > 0),
                                (clipped[:, 2] - clipped[:, 0]) * (clipped[:, 3] - clipped[:, 1])
                                / area, 0.0)
-            pixels = np.stack([u[:, :NUM_KEYPOINTS], v[:, :NUM_KEYPOINTS]], axis=-1)
-            outside = ~((pixels[..., 0] >= 0) & (pixels[..., 0] < cam.width)
-                        & (pixels[..., 1] >= 0) & (pixels[..., 1] < cam.height))
-            pixels[outside] = np.nan
+            pixels = uv[:, :NUM_KEYPOINTS]
+            pixels[~((pixels >= 0) & (pixels < self._image_size)).all(axis=-1)] = np.nan
             depth = np.where(depth > 0, depth, np.nan)
             stature_px = cam.fy * state.stature / depth
             scale = person_scale_px(state.stature, depth, cam.fx)
 
-        # Vehicle-frame angles of the torso centres, seen from the camera.
-        forward = rel[:, 0] * c + rel[:, 1] * s
-        rightward = rel[:, 1] * c - rel[:, 0] * s
+        # Vehicle-frame angles of the torso centres, seen from the camera, and
+        # the camera seen from each diver in its body frame (x left, z forward).
+        # (np.hypot, not math.hypot: the two round differently.)
+        parts = []
+        for (rn, re_, rd), heading in zip(rel.tolist(), state.heading.tolist()):
+            hc, hs = math.cos(heading), math.sin(heading)
+            parts.append((rn * c + re_ * s, re_ * c - rn * s, rd,
+                          math.atan2(re_ * hc - rn * hs, -(rn * hc + re_ * hs))))
+        forward, rightward, rel_down, view = np.array(parts).T
         horizontal = np.hypot(forward, rightward)
         bearing = np.arctan2(rightward, forward)
-        elevation = np.arctan2(-rel[:, 2], horizontal)
-        range_m = np.hypot(horizontal, rel[:, 2])
-
-        # The camera seen from the diver, in its body frame (x left, z forward).
-        hc, hs = np.cos(state.heading), np.sin(state.heading)
-        view = np.arctan2(rel[:, 1] * hc - rel[:, 0] * hs, -(rel[:, 0] * hc + rel[:, 1] * hs))
+        elevation = np.arctan2(-rel_down, horizontal)
+        range_m = np.hypot(horizontal, rel_down)
         return SimScene(camera=cam, labels=state.labels, pixels=pixels, box=box,
                         visible_fraction=visible, in_front=in_front,
                         range_m=range_m, depth_m=depth, bearing=bearing, elevation=elevation,
                         view_angle=view, stature_px=stature_px, scale_px=scale,
-                        vehicle_pose=(north, east, down, yaw), camera_position=position)
+                        vehicle_pose=pose, camera_position=position)
 
     def capture(self, t: float, vehicle_pose) -> Frame:
         """One frame at time ``t`` from ``vehicle_pose = (north, east, down, yaw)``."""
