@@ -132,7 +132,9 @@ class ObservationModel:
         if true.ndim != 3 or true.shape[1:] != (NUM_KEYPOINTS, 2):
             raise ValueError(f"pixels must have shape (N, 17, 2), got {true.shape}")
         n = len(true)
-        s = np.broadcast_to(np.asarray(person_scale_px, dtype=float), (n,))
+        s = np.asarray(person_scale_px, dtype=float)
+        if s.shape != (n,):
+            s = np.broadcast_to(s, (n,))
         kappa = 2.0 * COCO_OKS_SIGMAS * s[:, None]  # (N, 17) OKS scale per keypoint
         seen = np.isfinite(true).all(-1)
 
@@ -168,15 +170,17 @@ class ObservationModel:
         diff = xy - true
         error = np.sqrt(np.einsum("nkc,nkc->nk", diff, diff))
         score = self.score_max * np.exp(-0.5 * (error / (self.score_tolerance * kappa)) ** 2)
-        score = np.clip(score + rng.normal(0.0, self.score_sd, score.shape), self.score_min, 1.0)
+        # (np.minimum/np.maximum: np.clip's Python wrapper costs more than the work here.)
+        score = np.minimum(np.maximum(score + rng.normal(0.0, self.score_sd, score.shape),
+                                      self.score_min), 1.0)
         out = np.empty((n, NUM_KEYPOINTS, 3))
         out[..., :2] = xy
         out[..., 2] = score
 
         # Swaps exchange whole (x, y, score) entries: estimators stay confident.
-        pair = np.where(rng.random(n) < self.pair_swap_rate,
-                        rng.integers(0, len(SWAP_PAIRS), n), -1)
-        rows = np.flatnonzero(pair >= 0)
+        pair_swapped = rng.random(n) < self.pair_swap_rate
+        pair = np.where(pair_swapped, rng.integers(0, len(SWAP_PAIRS), n), -1)
+        rows = pair_swapped.nonzero()[0]
         seen_out = seen.copy()
         if len(rows):
             left, right = SWAP_PAIRS[pair[rows], 0], SWAP_PAIRS[pair[rows], 1]

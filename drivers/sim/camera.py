@@ -50,6 +50,15 @@ def _clip(value: float, low: float, high: float) -> float:
     return low if value < low else high if value > high else value
 
 
+def _divide(a: float, b: float) -> float:
+    """``a / b`` of floats as numpy divides (±inf or NaN by zero, no error)."""
+    if b != 0.0:
+        return a / b
+    if a != a or a == 0.0:
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
 @dataclass(frozen=True)
 class CameraMount:
     """Where the camera sits on the vehicle.
@@ -265,22 +274,30 @@ class SimCamera:
             # written out: this runs for every frame.
             inv_z = np.where(in_front[:, None], 1.0 / z, np.nan)[..., None]
             uv = self._focal * in_cam[..., :2] * inv_z + self._principal  # (D, 20, 2)
-            box = np.empty((len(keep), 4))
-            box[:, :2] = uv.min(axis=1)
-            box[:, 2:] = uv.max(axis=1)
-            margin = cam.fx * self.flesh_margin_m / depth
-            box[:, 0] -= margin
-            box[:, 2] += margin
-            clipped = np.minimum(np.maximum(box, 0.0), self._image_limits)
-            area = (box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1])
-            visible = np.where(in_front & (area > 0),
-                               (clipped[:, 2] - clipped[:, 0]) * (clipped[:, 3] - clipped[:, 1])
-                               / area, 0.0)
-            pixels = uv[:, :NUM_KEYPOINTS]
+            extent = np.concatenate([uv.min(axis=1), uv.max(axis=1)], axis=1).tolist()
+            pixels = uv[:, :NUM_KEYPOINTS]           # (a view: after the extent is taken)
             pixels[~((pixels >= 0) & (pixels < self._image_size)).all(axis=-1)] = np.nan
+            axis_depth = depth.tolist()             # signed: the margin's sign follows it
             depth = np.where(depth > 0, depth, np.nan)
-            stature_px = cam.fy * state.stature / depth
             scale = person_scale_px(state.stature, depth, cam.fx)
+
+        # Per diver: the box widened by the flesh margin, the share of it in
+        # the image, the diver's height in the image.
+        width, height = float(cam.width), float(cam.height)
+        boxes, visible, stature_px = [], [], []
+        for (u0, v0, u1, v1), signed_depth, d, front, stature in zip(
+                extent, axis_depth, depth.tolist(), in_front.tolist(), state.stature.tolist()):
+            margin = _divide(cam.fx * self.flesh_margin_m, signed_depth)
+            x0, x1 = u0 - margin, u1 + margin
+            area = (x1 - x0) * (v1 - v0)
+            shown = ((_clip(x1, 0.0, width) - _clip(x0, 0.0, width))
+                     * (_clip(v1, 0.0, height) - _clip(v0, 0.0, height)))
+            boxes.append((x0, v0, x1, v1))
+            visible.append(shown / area if front and area > 0 else 0.0)
+            stature_px.append(_divide(cam.fy * stature, d))
+        box = np.array(boxes)
+        visible = np.array(visible)
+        stature_px = np.array(stature_px)
 
         # Vehicle-frame angles of the torso centres, seen from the camera, and
         # the camera seen from each diver in its body frame (x left, z forward).
