@@ -25,7 +25,7 @@ parameters:
   model: All_NN_SVM          # trained online on the pre-trained embedding
   models_dir: ../../models   # relative to this file
   reject_threshold: 0.5
-  tick_rate: 8.0             # Hz of the control loop
+  tick_rate: 20.0            # Hz of the control loop
   seed: 1
   clock: simulated           # real on a robot
   max_duration: 300.0        # s, failsafe
@@ -35,13 +35,13 @@ vehicle:
   driver: mavlink            # ArduSub: a BlueROV2, or the simulator
   connection: udpin:0.0.0.0:14550   # with the real clock; the simulated one uses free loopback ports
   gcs_system_id: 255
-  control_rate: 8.0          # Hz of MANUAL_CONTROL (ArduSub's pilot failsafe: 3 s)
+  control_rate: 20.0         # Hz of MANUAL_CONTROL (ArduSub's pilot failsafe: 3 s)
   link_timeout: 3.0
 
 perception:
   backend: sim               # sim | mediapipe | onnx | scripted
   camera: sim
-  camera_rate: 8.0           # Hz of pose estimates, as an AUV's onboard estimator gives
+  camera_rate: 10.0          # Hz of pose estimates (an onboard HRNet-class estimator)
   drp_stale_after: 1.0       # s
 
 control:
