@@ -42,7 +42,7 @@ from yaml.error import Mark
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from perception.errors import InputError, InputErrors
-from perception.params import IdentifyParams
+from perception.params import FilterParams, IdentifyParams
 
 from .fields import (INVALID, Bool, Checker, Float, Int, ListOf, MapOf, Nullable, RawNode,
                      Section, Str, construct_scalar, describe_node, join_path, param)
@@ -149,6 +149,22 @@ class VehicleSpec:
                                    "How long to wait for the vehicle's first heartbeat.")
 
 
+_FILTER = FilterParams()
+
+
+@dataclass(frozen=True)
+class PoseFilterSpec:
+    """The paper's pixel thresholds of the anthropometric pose filter used in
+    the water (defaults: :class:`perception.params.FilterParams`). The
+    tolerances of its "similar"/"slightly" rules come from the models'
+    manifest (what they were trained with)."""
+
+    hw_min: float = param(Float(minimum=0, unit="px"), _FILTER.hw_min, "Minimum hip width.")
+    k_th: float = param(Float(minimum=0, unit="px"), _FILTER.k_th,
+                        "Minimum distance between the knees.")
+    sw_min: float = param(Float(minimum=0, unit="px"), _FILTER.sw_min, "Minimum shoulder width.")
+
+
 @dataclass(frozen=True)
 class PerceptionSpec:
     """Camera, pose backend and the diver-relative position (DRP) estimator."""
@@ -162,6 +178,8 @@ class PerceptionSpec:
     drp_stale_after: float = param(Float(exclusive_minimum=0, unit="s"), 1.0,
                                    "The DRP is stale (diver lost) this long after the last "
                                    "sighting.")
+    filter: PoseFilterSpec = param(Section(PoseFilterSpec), PoseFilterSpec(),
+                                   PoseFilterSpec.__doc__)
 
 
 @dataclass(frozen=True)

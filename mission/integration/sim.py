@@ -28,6 +28,7 @@ mission decision reads them.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 
@@ -326,8 +327,11 @@ def build_sim_perception(spec: MissionSpec, clock: Clock, shared: dict) -> SimPe
     backend = SimPoseBackend(seed=spec.parameters.seed, visibility_m=sim.visibility,
                              pose_max_range_m=sim.pose_max_range)
     estimator = camera.drp_estimator(stale_after_s=spec.perception.drp_stale_after)
-    # The filter the models were trained with: the same anthropometric rules in the water.
-    pose_filter = PoseFilter(load_model_set(spec.models_path).params.filter)
+    # The filter the models were trained with, with the mission's pixel thresholds.
+    thresholds = spec.perception.filter
+    pose_filter = PoseFilter(dataclasses.replace(
+        load_model_set(spec.models_path).params.filter,
+        hw_min=thresholds.hw_min, k_th=thresholds.k_th, sw_min=thresholds.sw_min))
     hidden = {d.label: [(s.start, s.end) for s in d.hidden] for d in spec.world.divers or ()}
     return SimPerception(world, camera, backend, estimator, pose_filter, pose,
                          subjects=subjects, hidden=hidden, start_time=clock.now(),

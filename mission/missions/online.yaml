@@ -43,6 +43,7 @@ perception:
   camera: sim
   camera_rate: 10.0          # Hz of pose estimates (an onboard HRNet-class estimator)
   drp_stale_after: 1.0       # s
+  filter: {hw_min: 10, k_th: 10, sw_min: 10}   # px, the paper's pose-filter thresholds
 
 control:
   surge: {kp: 0.4, ki: 0.0, kd: 0.4, limit: 0.5}   # on distance error (m)

@@ -171,3 +171,20 @@ def test_first_run_trains_the_models_it_is_missing(tmp_path):
     before = (target / "manifest.json").stat().st_mtime_ns
     ensure_pretrained(target, stream=stream.open("a"))  # there already: left alone
     assert (target / "manifest.json").stat().st_mtime_ns == before
+
+
+def test_the_missions_filter_thresholds_reach_the_pose_filter_in_the_water():
+    from mission.wiring import build_parts
+
+    default = load_mission(_helpers.OFFLINE)
+    assert (default.perception.filter.hw_min, default.perception.filter.k_th,
+            default.perception.filter.sw_min) == (10.0, 10.0, 10.0)
+    spec = load_mission(_helpers.OFFLINE, ["perception.filter.hw_min=14", "perception.filter.sw_min=12"])
+    parts = build_parts(spec)
+    try:
+        params = parts.perception.pose_filter.params
+        trained = load_model_set(spec.models_path).params.filter
+        assert (params.hw_min, params.k_th, params.sw_min) == (14.0, 10.0, 12.0)
+        assert params.similar_tolerance == trained.similar_tolerance  # tolerances as trained
+    finally:
+        parts.close()
