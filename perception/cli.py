@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.util
 import sys
 from collections.abc import Iterable, Sequence
 
@@ -23,8 +22,6 @@ def build_parser(prog: str, packages: Iterable[str], description: str) -> argpar
     for package in packages:
         registry = importlib.import_module(f"{package}.commands")
         for name in registry.COMMANDS:
-            if importlib.util.find_spec(f"{package}.commands.{name}") is None:
-                continue  # TODO(integration): make strict once every command exists
             module = importlib.import_module(f"{package}.commands.{name}")
             p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
             module.add_arguments(p)
