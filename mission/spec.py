@@ -41,6 +41,7 @@ import yaml
 from yaml.error import Mark
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
+from perception.camera import CAMERA_PRESETS
 from perception.errors import InputError, InputErrors
 from perception.params import FilterParams, IdentifyParams
 
@@ -172,7 +173,14 @@ class PerceptionSpec:
     backend: str = param(Str(choices=_perception_backends), "sim",
                          "Pose backend: sim, mediapipe, onnx, or scripted (test world).")
     camera: str = param(Str(what="a camera device, video file or 'sim'"), "sim",
-                        "Frame source.")
+                        "Frame source: 'sim', or for mediapipe/onnx a video file, a folder "
+                        "of images (relative to this file) or a camera (camera:0, /dev/video0).")
+    camera_fov: float = param(Float(exclusive_minimum=0, maximum=179, unit="deg"),
+                              CAMERA_PRESETS["1080p"].horizontal_fov_deg,
+                              "Horizontal field of view of a real camera (mediapipe/onnx), "
+                              "for the DRP; default: the 1080p robot camera underwater.")
+    pose_model: str | None = param(Nullable(Str(what="an .onnx file")), None,
+                                   "The onnx backend's pose model (relative to this file).")
     camera_rate: float = param(Float(exclusive_minimum=0, maximum=240, unit="Hz"), 15.0,
                                "Frames per second processed.")
     drp_stale_after: float = param(Float(exclusive_minimum=0, unit="s"), 1.0,

@@ -203,3 +203,8 @@ register_perception("scripted", _scripted_perception, models=_scripted_models,
 from .integration import register as _register_integrations  # noqa: E402
 
 _register_integrations()
+
+# Real images (mission.integration.camera): mediapipe and onnx on a frame source.
+from .integration.camera import register as _register_camera  # noqa: E402
+
+_register_camera()

@@ -1,0 +1,316 @@
+"""Real images behind a mission: ``perception.backend: mediapipe`` and ``onnx``.
+
+``perception.camera`` names the frame source (:func:`drivers.camera.open_source`):
+a video file, a folder of images (relative paths are taken from the mission
+file's folder) or a camera device (``camera:0``, ``/dev/video0``). Each frame
+due goes through the pose backend (colour-corrected, on by default for
+underwater footage), the DRP estimator for a pinhole camera of
+``perception.camera_fov`` at the frames' size, and — for the diver the DRP
+tracks — the pose filter the models were trained with and the 45 ADRs::
+
+    update(now) ─▶ frames due by now at perception.camera_rate ─▶ pose backend
+                ─▶ DRPEstimator (tracked diver) ─▶ keypoints kept ─▶ take_features():
+                   PoseFilter ─▶ (k, 45) ADRs
+
+Time: a camera device stamps frames with the mission clock. A video file or
+an image folder is *replayed*: its frame at source time ``t`` is due at
+mission time ``start + t``, so a recording plays at its own pace on a real
+clock and as fast as the CPU allows on a simulated one (the scripted vehicle).
+
+A source that ends, or breaks for good, ends the stream: the DRP then goes
+stale and the mission carries on (its states handle a lost diver). Frames
+that cannot be read or processed are skipped and counted (:attr:`frames_skipped`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from drivers.clock import Clock
+from perception.errors import InputError
+
+from ..ports import ADR_DIM, DRP
+from ..spec import MissionSpec
+
+#: Overlay of the annotated output: returns ``(state, identity, confidence)`` now.
+MissionOverlay = Callable[[], tuple[str | None, str | None, float | None]]
+
+_EPS = 1e-9
+
+
+class CameraPerception:
+    """Frames of a real source through a pose backend, as a :class:`mission.ports.PerceptionPort`.
+
+    Args:
+        source: a :class:`drivers.camera.FrameSource`.
+        backend: a :class:`perception.pose.base.PoseBackend` reading pixels.
+        pose_filter: :class:`perception.filtering.PoseFilter`.
+        clock: the mission clock.
+        rate_hz: frames processed per second (``perception.camera_rate``);
+            faster sources are decimated.
+        stale_after_s: the DRP is stale this long after the last sighting.
+        horizontal_fov_deg: the camera's horizontal field of view, for the
+            DRP estimator's intrinsics at the frames' size.
+        live: the source is a camera device (frames stamped with the clock);
+            otherwise a recording replayed from ``start_time``.
+        start_time: mission clock time at which a recording's time 0 plays.
+        vehicle_yaw: returns the vehicle's heading now (None while unknown);
+            keeps the track fixed in the world while the vehicle turns.
+    """
+
+    def __init__(self, source, backend, pose_filter, clock: Clock, *, rate_hz: float,
+                 stale_after_s: float, horizontal_fov_deg: float, live: bool,
+                 start_time: float | None = None,
+                 vehicle_yaw: Callable[[], float | None] | None = None):
+        self.source = source
+        self.backend = backend
+        self.pose_filter = pose_filter
+        self.clock = clock
+        self.period = 1.0 / float(rate_hz)
+        self.stale_after_s = float(stale_after_s)
+        self.horizontal_fov_deg = float(horizontal_fov_deg)
+        self.live = live
+        self.start_time = clock.now() if start_time is None else float(start_time)
+        self.vehicle_yaw = vehicle_yaw
+        self.estimator = None
+        self.ended = False
+        self.frames = 0            # frames processed
+        self.frames_skipped = 0    # frames that failed in the pose backend
+        self.poses_kept = 0
+        self.last_error: str | None = None
+        self._frames = iter(source)
+        self._pending = None       # next recorded frame, not yet due
+        self._next_due = -math.inf  # mission time of the next frame to process
+        self._size: tuple[int, int] | None = None
+        self._poses: list[np.ndarray] = []
+        self._annotate: tuple | None = None
+
+    # -- annotated output
+    def annotate_to(self, writer, overlay: MissionOverlay | None = None) -> None:
+        """Draw every processed frame (skeletons, filter verdicts, DRP, mission
+        state and identity from ``overlay()``) into ``writer``
+        (:class:`perception.annotate.AnnotatedWriter`)."""
+        from perception.annotate import FrameAnnotator
+
+        self._annotate = (FrameAnnotator(self.pose_filter, None), writer, overlay)
+
+    @property
+    def frames_unreadable(self) -> int:
+        """Frames the source itself skipped (broken or unreadable)."""
+        return int(self.source.stats.skipped)
+
+    # -- the PerceptionPort protocol
+    def update(self, now: float) -> None:
+        if self.ended:
+            return
+        if self.live:
+            if now + _EPS >= self._next_due:
+                frame = self._next_frame()
+                if frame is not None:
+                    self._next_due = now + self.period
+                    self._process(frame, now)
+            return
+        while True:  # a recording: every frame due by now, decimated to the rate
+            if self._pending is None:
+                self._pending = self._next_frame()
+                if self._pending is None:
+                    return
+            due = self.start_time + float(self._pending.timestamp)
+            if due > now + _EPS:
+                return
+            frame, self._pending = self._pending, None
+            if due + _EPS >= self._next_due:
+                self._next_due = due + self.period
+                self._process(frame, due)
+
+    def drp(self, now: float) -> DRP | None:
+        if self.estimator is None:
+            return None
+        estimate = self.estimator.latest(now)
+        if estimate is None:
+            return None
+        yaw = self._yaw()
+        bearing = estimate.bearing if yaw is None else math.remainder(
+            estimate.world_bearing - yaw, math.tau)
+        return DRP(distance=estimate.distance, bearing=bearing, elevation=estimate.elevation,
+                   age=estimate.age, source=estimate.source, timestamp=estimate.timestamp,
+                   track=str(estimate.track))
+
+    def take_features(self) -> np.ndarray:
+        """ADRs of the tracked diver's poses that pass the filter, since the last call."""
+        if not self._poses:
+            return np.empty((0, ADR_DIM))
+        from perception.features import adr
+
+        keypoints = np.stack(self._poses)
+        self._poses.clear()
+        kept = keypoints[self.pose_filter.mask(keypoints)]
+        self.poses_kept += len(kept)
+        return adr(kept) if len(kept) else np.empty((0, ADR_DIM))
+
+    def clear_features(self) -> None:
+        self._poses.clear()
+
+    def close(self) -> None:
+        try:
+            self.backend.close()
+        finally:
+            self.source.close()
+            if self._annotate is not None:
+                self._annotate[1].close()
+
+    # -- internals
+    def _yaw(self) -> float | None:
+        yaw = self.vehicle_yaw() if self.vehicle_yaw is not None else None
+        return float(yaw) if yaw is not None and math.isfinite(yaw) else None
+
+    def _next_frame(self):
+        try:
+            return next(self._frames)
+        except StopIteration:
+            self.ended = True
+        except Exception as exc:  # noqa: BLE001 - a broken source ends the stream, not the mission
+            self.ended = True
+            self.last_error = f"{type(exc).__name__}: {exc}"
+        return None
+
+    def _estimator_for(self, width: int, height: int):
+        if self._size != (width, height):
+            from perception.camera import PinholeCamera
+            from perception.drp import DRPEstimator
+
+            camera = PinholeCamera.from_fov(width, height, self.horizontal_fov_deg)
+            previous = self.estimator
+            self.estimator = DRPEstimator.from_camera(camera, stale_after_s=self.stale_after_s)
+            if previous is not None:  # a new frame size (mixed image folder): keep exclusions
+                self.estimator.exclusions_ = list(previous.exclusions_)
+            self._size = (width, height)
+        return self.estimator
+
+    def _process(self, frame, t: float) -> None:
+        frame = dataclasses.replace(frame, timestamp=t)  # on the mission clock
+        try:
+            detections = self.backend.detect(frame)
+        except Exception as exc:  # noqa: BLE001 - one bad frame is skipped, not fatal
+            self.frames_skipped += 1
+            self.last_error = f"frame {frame.index}: {type(exc).__name__}: {exc}"
+            return
+        self.frames += 1
+        estimator = self._estimator_for(frame.width, frame.height)
+        estimate = estimator.update(detections, t, vehicle_yaw=self._yaw())
+        if estimate is not None and estimate.timestamp == t and \
+                estimate.detection is not None and estimate.detection.keypoints is not None:
+            self._poses.append(np.asarray(estimate.detection.keypoints, dtype=float))
+        if self._annotate is not None:
+            from perception.annotate import draw_drp
+
+            annotator, writer, overlay = self._annotate
+            image = annotator.annotate(frame, detections,
+                                       mission=overlay() if overlay is not None else None)
+            draw_drp(image, estimate)
+            writer.write(image, frame.index)
+
+
+# --------------------------------------------------------------------------- builders
+
+def _source_spec(spec: MissionSpec) -> str | int:
+    """``perception.camera`` as :func:`drivers.camera.open_source` takes it."""
+    from drivers.camera import parse_device
+
+    text = str(spec.perception.camera).strip()
+    if text == "sim" or not text:
+        raise InputError(f"found {text!r}, expected a video file, a folder of images or a camera "
+                         f"device (camera:0, /dev/video0) for perception.backend "
+                         f"{spec.perception.backend}", spec.where("perception.camera"))
+    if parse_device(text) is not None:
+        return text
+    path = Path(text).expanduser()
+    return str(path if path.is_absolute() else spec.base_dir / path)
+
+
+def _pose_filter(spec: MissionSpec):
+    """The filter the models were trained with, with the mission's pixel thresholds."""
+    from perception.filtering import PoseFilter
+
+    from .models import ensure_pretrained, load_model_set
+
+    ensure_pretrained(spec.models_path)
+    thresholds = spec.perception.filter
+    return PoseFilter(dataclasses.replace(
+        load_model_set(spec.models_path).params.filter,
+        hw_min=thresholds.hw_min, k_th=thresholds.k_th, sw_min=thresholds.sw_min))
+
+
+def _vehicle_yaw(shared: dict) -> Callable[[], float | None] | None:
+    pose = shared.get("vehicle_pose")
+    if pose is not None:
+        return lambda: (p[3] if (p := pose()) is not None else None)
+    world = shared.get("scripted_world")
+    if world is not None and hasattr(world, "heading"):
+        return lambda: world.heading
+    return None
+
+
+def build_camera_perception(spec: MissionSpec, clock: Clock, shared: dict, *,
+                            backend_name: str, backend_options: dict | None = None) -> CameraPerception:
+    """``perception.backend: mediapipe | onnx`` on the source ``perception.camera``."""
+    from drivers.camera import CameraDeviceSource, open_source
+    from perception.pose.registry import make_backend
+
+    where = spec.where("perception.camera")
+    try:
+        source = open_source(_source_spec(spec), clock=clock)
+    except InputError as exc:
+        raise InputError(f"cannot open the frame source: {exc}", where) from None
+    try:
+        pose_filter = _pose_filter(spec)
+        backend = make_backend(backend_name, color_correction=bool(source.underwater),
+                               **(backend_options or {}))
+    except BaseException:
+        source.close()
+        raise
+    return CameraPerception(source, backend, pose_filter, clock,
+                            rate_hz=spec.perception.camera_rate,
+                            stale_after_s=spec.perception.drp_stale_after,
+                            horizontal_fov_deg=spec.perception.camera_fov,
+                            live=isinstance(source, CameraDeviceSource),
+                            vehicle_yaw=_vehicle_yaw(shared))
+
+
+def build_mediapipe_perception(spec: MissionSpec, clock: Clock, shared: dict) -> CameraPerception:
+    """BlazePose in tracking (video) mode."""
+    return build_camera_perception(spec, clock, shared, backend_name="mediapipe",
+                                   backend_options={"static_image_mode": False})
+
+
+def build_onnx_perception(spec: MissionSpec, clock: Clock, shared: dict) -> CameraPerception:
+    """The user's ONNX model: ``perception.pose_model`` (a ``.onnx`` file)."""
+    model = spec.perception.pose_model
+    if not model:
+        raise InputError("found no pose model, expected perception.pose_model: the .onnx file of "
+                         "your top-down pose model", spec.where("perception.pose_model"))
+    path = Path(model).expanduser()
+    path = path if path.is_absolute() else spec.base_dir / path
+    if not path.is_file():
+        raise InputError(f"found {model!r}, which is not a file, expected the .onnx file of your "
+                         "pose model", spec.where("perception.pose_model"))
+    return build_camera_perception(spec, clock, shared, backend_name="onnx",
+                                   backend_options={"model": str(path)})
+
+
+def register() -> None:
+    """Add ``mediapipe`` and ``onnx`` to :mod:`mission.wiring`, with the
+    simulator's pre-trained models and online trainer."""
+    from .. import wiring
+    from .models import model_check
+    from .sim import build_online_trainer, build_pretrained_models
+
+    for name, builder in (("mediapipe", build_mediapipe_perception),
+                          ("onnx", build_onnx_perception)):
+        wiring.register_perception(name, builder, models=build_pretrained_models,
+                                   trainer=build_online_trainer, model_check=model_check)
