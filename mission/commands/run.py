@@ -22,6 +22,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log", metavar="FILE",
                         help="mission log (JSON Lines); default runs/<mission>-<time>.jsonl")
     parser.add_argument("--quiet", action="store_true", help="no status line and no summary")
+    parser.add_argument("--annotate", metavar="OUT.mp4|DIR",
+                        help="write the camera frames with skeletons, filter verdicts, DRP, "
+                             "mission state and identity to a video (.mp4/.avi/...) or a folder "
+                             "of PNGs (image backends only: mediapipe, onnx)")
 
 
 def _sigterm_as_interrupt(signum, frame):
@@ -36,16 +40,41 @@ def run(args: argparse.Namespace) -> int:
     from ..wiring import build_parts
 
     spec = load_mission(args.file, args.overrides)
+    if args.annotate and spec.perception.backend not in ("mediapipe", "onnx"):
+        from perception.errors import InputError
+        raise InputError(f"--annotate needs camera frames, but perception.backend is "
+                         f"{spec.perception.backend!r} (expected mediapipe or onnx)",
+                         spec.where("perception.backend"))
     parts = build_parts(spec)
+    overlay_state: dict = {"state": None, "identity": None, "confidence": None}
+    if args.annotate:
+        from perception.annotate import AnnotatedWriter
+        try:
+            writer = AnnotatedWriter(args.annotate, fps=spec.perception.camera_rate)
+        except BaseException:
+            parts.close()
+            raise
+        parts.perception.annotate_to(writer, lambda: (overlay_state["state"],
+                                                      overlay_state["identity"],
+                                                      overlay_state["confidence"]))
     stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", spec.name)
     log_path = Path(args.log) if args.log else \
         Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}.jsonl"
     status = StatusLine(enabled=False if args.quiet else None)
+
+    def on_tick(ctx) -> None:
+        # What the next annotated frame shows: the state now and the latest decision.
+        decision = ctx.decisions[-1] if ctx.decisions else None
+        overlay_state.update(state=ctx.state,
+                             identity=(decision.label or "unknown") if decision else None,
+                             confidence=decision.confidence if decision else None)
+        status.update(ctx)
+
     try:
         check_parts(spec, parts.models, parts.trainer)
         engine = Engine(spec, vehicle=parts.vehicle, perception=parts.perception,
                         clock=parts.clock, models=parts.models, trainer=parts.trainer,
-                        log=MissionLog(log_path), on_tick=status.update)
+                        log=MissionLog(log_path), on_tick=on_tick)
         previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
         try:
             result = engine.run()
