@@ -1,0 +1,150 @@
+"""Missions on real images: ``perception.backend: mediapipe`` over a recorded video.
+
+The video is built here from a real photo (the cream-coated man of
+``tests/data/.cache/bus.jpg``, cropped and repeated) and replayed on a
+simulated clock by its frame timestamps, through the real BlazePose backend,
+DRP estimator, pose filter and ADRs; the vehicle is the scripted one.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from drivers.clock import SimClock
+from mission.cli import main
+from mission.log import read_log
+from mission.spec import load_mission_text
+
+REPO = Path(__file__).resolve().parents[2]
+SCRIPTED = REPO / "mission" / "missions" / "offline_scripted.yaml"
+VIDEO_FPS = 30.0
+VIDEO_FRAMES = 60
+
+
+def _photos():
+    name = "diverid_test_photos"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, REPO / "tests" / "data" / "photos.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+def _mission_text(camera: str) -> str:
+    """The scripted offline mission with the mediapipe backend on ``camera``."""
+    text = SCRIPTED.read_text()
+    for old, new in (("backend: scripted", "backend: mediapipe"), ("camera: sim", f"camera: {camera}"),
+                     ("models_dir: ../../models", f"models_dir: {REPO / 'models'}"),
+                     ("target: diver_B", "target: diver_1")):
+        assert old in text, old
+        text = text.replace(old, new)
+    return text
+
+
+@pytest.fixture(scope="module")
+def video(tmp_path_factory) -> Path:
+    """2 s of one standing person at 30 fps (MJPG .avi)."""
+    pytest.importorskip("mediapipe")
+    photos = _photos()
+    path = photos.cached_photo("bus.jpg")
+    if path is None:
+        pytest.skip("tests/data/.cache/bus.jpg missing: run tests/data/fetch_photos.sh")
+    image = cv2.imread(str(path))
+    x0, y0, x1, y1 = (int(v) for v in photos.BUS_PEOPLE["cream_coat"])
+    pad = 40
+    crop = np.ascontiguousarray(image[max(0, y0 - pad):y1 + pad, max(0, x0 - pad):x1 + pad])
+    crop = crop[:crop.shape[0] // 2 * 2, :crop.shape[1] // 2 * 2]
+    out = tmp_path_factory.mktemp("camera") / "diver.avi"
+    writer = cv2.VideoWriter(str(out), cv2.VideoWriter_fourcc(*"MJPG"), VIDEO_FPS,
+                             (crop.shape[1], crop.shape[0]))
+    assert writer.isOpened()
+    for _ in range(VIDEO_FRAMES):
+        writer.write(crop)
+    writer.release()
+    return out
+
+
+def test_video_replayed_on_simulated_clock_gives_drp_adrs_and_goes_stale(video):
+    from mission.integration.camera import build_mediapipe_perception
+
+    spec = load_mission_text(_mission_text(str(video)), base_dir=SCRIPTED.parent)
+    clock = SimClock(100.0)
+    port = build_mediapipe_perception(spec, clock, {})
+    try:
+        assert port.drp(clock.now()) is None
+        seen = []
+        for k in range(1, 61):  # 3 s of 20 Hz ticks over a 2 s video
+            clock.sleep_until(100.0 + 0.05 * k)
+            port.update(clock.now())
+            seen.append(port.drp(clock.now()))
+        during = [d for d in seen[:35] if d is not None]
+        assert len(during) >= 30, "the DRP is available while the video plays"
+        assert all(d.source == "pose" and np.isfinite(d.distance) and d.distance > 0 for d in during)
+        assert all(abs(d.bearing) < 0.5 for d in during)
+        # 2 s at camera_rate 15 Hz: every other frame of the 30 fps video.
+        assert port.frames == pytest.approx(2.0 * spec.perception.camera_rate, abs=1)
+        features = port.take_features()
+        assert features.ndim == 2 and features.shape[1] == 45 and len(features) >= 5
+        assert np.isfinite(features).all()
+        assert port.take_features().shape == (0, 45)
+        # The source ended: no exception, the DRP went stale.
+        assert port.ended and port.last_error is None
+        assert seen[-1] is None
+        port.update(clock.now() + 1.0)
+        assert port.drp(clock.now() + 1.0) is None
+    finally:
+        port.close()
+
+
+def test_bad_camera_path_is_input_error_exit_2(tmp_path, capsys):
+    pytest.importorskip("mediapipe")
+    mission = tmp_path / "mission.yaml"
+    mission.write_text(_mission_text(str(tmp_path / "no_such_video.mp4")))
+    code = main(["run", str(mission), "--log", str(tmp_path / "log.jsonl"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "perception.camera" in err and "no_such_video.mp4" in err
+    assert "Traceback" not in err
+
+
+def test_annotate_with_sim_backend_is_input_error_exit_2(tmp_path, capsys):
+    code = main(["run", str(SCRIPTED), "--log", str(tmp_path / "log.jsonl"), "--quiet",
+                 "--annotate", str(tmp_path / "out.mp4")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "--annotate" in err and "perception.backend" in err
+    assert not (tmp_path / "out.mp4").exists()
+
+
+def test_run_with_annotate_writes_video_with_mission_state(video, tmp_path, capsys):
+    mission = tmp_path / "mission.yaml"
+    mission.write_text(_mission_text(str(video)))
+    out = tmp_path / "annotated.mp4"
+    log = tmp_path / "log.jsonl"
+    # The diver is seen, approached and lost when the video ends; SEARCH then times out.
+    code = main(["run", str(mission), "--log", str(log), "--quiet", "--annotate", str(out)])
+    capsys.readouterr()
+    assert code == 1
+    transitions = [(r["from"], r["to"]) for r in read_log(log) if r["event"] == "transition"]
+    assert ("SEARCH", "APPROACH") in transitions and ("APPROACH", "SEARCH") in transitions
+    source = cv2.VideoCapture(str(video))
+    capture = cv2.VideoCapture(str(out))
+    try:
+        assert capture.get(cv2.CAP_PROP_FRAME_COUNT) >= 25
+        ok, annotated = capture.read()
+        ok_source, original = source.read()
+        assert ok and ok_source and annotated.shape == original.shape
+        # The overlay (state, identity) is drawn top-left, the DRP line at the bottom.
+        top = np.abs(annotated[:40].astype(int) - original[:40]).mean()
+        bottom = np.abs(annotated[-20:].astype(int) - original[-20:]).mean()
+        assert top > 10 and bottom > 10
+    finally:
+        capture.release()
+        source.release()
