@@ -148,3 +148,56 @@ def test_run_with_annotate_writes_video_with_mission_state(video, tmp_path, caps
     finally:
         capture.release()
         source.release()
+
+
+class _BreakingSource:
+    """Three good frames, then the reader raises (a yanked drive)."""
+
+    underwater = True
+    fps = 10.0
+
+    def __init__(self):
+        from drivers.camera import SourceStats
+        self.stats = SourceStats()
+        self.closed = False
+
+    def __iter__(self):
+        from perception.pose.base import Frame
+        for index in range(3):
+            self.stats.read += 1
+            yield Frame(index / self.fps, 64, 48, np.zeros((48, 64, 3), np.uint8), index=index)
+        raise OSError("device vanished")
+
+    def close(self):
+        self.closed = True
+
+
+class _FlakyBackend:
+    """Fails on frame 1, finds nobody otherwise."""
+
+    def detect(self, frame):
+        if frame.index == 1:
+            raise RuntimeError("decoder hiccup")
+        return []
+
+    def close(self):
+        pass
+
+
+def test_broken_frames_and_source_are_counted_not_fatal():
+    from mission.integration.camera import CameraPerception
+    from perception.filtering import PoseFilter
+
+    clock = SimClock(0.0)
+    source = _BreakingSource()
+    port = CameraPerception(source, _FlakyBackend(), PoseFilter(), clock, rate_hz=10.0,
+                            stale_after_s=1.0, horizontal_fov_deg=75.0, live=False)
+    for k in range(1, 11):
+        clock.sleep_until(0.1 * k)
+        port.update(clock.now())
+        assert port.drp(clock.now()) is None
+    assert port.frames == 2 and port.frames_skipped == 1
+    assert port.ended and "device vanished" in port.last_error
+    assert port.take_features().shape == (0, 45)
+    port.close()
+    assert source.closed
