@@ -26,7 +26,6 @@ import csv
 import itertools
 import operator
 import os
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 

@@ -34,8 +34,9 @@ import numpy as np
 from drivers.clock import Clock
 from perception.errors import InputError
 
-from ..ports import ADR_DIM, DRP
+from ..ports import DRP
 from ..spec import MissionSpec
+from .poses import TrackedPoses, mission_pose_filter
 
 #: Overlay of the annotated output: returns ``(state, identity, confidence)`` now.
 MissionOverlay = Callable[[], tuple[str | None, str | None, float | None]]
@@ -81,13 +82,12 @@ class CameraPerception:
         self.ended = False
         self.frames = 0            # frames processed
         self.frames_skipped = 0    # frames that failed in the pose backend
-        self.poses_kept = 0
+        self.tracked = TrackedPoses(pose_filter)
         self.last_error: str | None = None
         self._frames = iter(source)
         self._pending = None       # next recorded frame, not yet due
         self._next_due = -math.inf  # mission time of the next frame to process
         self._size: tuple[int, int] | None = None
-        self._poses: list[np.ndarray] = []
         self._annotate: tuple | None = None
 
     # -- annotated output
@@ -141,20 +141,16 @@ class CameraPerception:
                    age=estimate.age, source=estimate.source, timestamp=estimate.timestamp,
                    track=str(estimate.track))
 
+    @property
+    def poses_kept(self) -> int:
+        return self.tracked.kept
+
     def take_features(self) -> np.ndarray:
         """ADRs of the tracked diver's poses that pass the filter, since the last call."""
-        if not self._poses:
-            return np.empty((0, ADR_DIM))
-        from perception.features import adr
-
-        keypoints = np.stack(self._poses)
-        self._poses.clear()
-        kept = keypoints[self.pose_filter.mask(keypoints)]
-        self.poses_kept += len(kept)
-        return adr(kept) if len(kept) else np.empty((0, ADR_DIM))
+        return self.tracked.take_features()
 
     def clear_features(self) -> None:
-        self._poses.clear()
+        self.tracked.clear()
 
     def close(self) -> None:
         try:
@@ -205,7 +201,7 @@ class CameraPerception:
         estimate = estimator.update(detections, t, vehicle_yaw=self._yaw())
         if estimate is not None and estimate.timestamp == t and \
                 estimate.detection is not None and estimate.detection.keypoints is not None:
-            self._poses.append(np.asarray(estimate.detection.keypoints, dtype=float))
+            self.tracked.add(estimate.detection.keypoints)
         if self._annotate is not None:
             from perception.annotate import draw_drp
 
@@ -233,19 +229,6 @@ def _source_spec(spec: MissionSpec) -> str | int:
     return str(path if path.is_absolute() else spec.base_dir / path)
 
 
-def _pose_filter(spec: MissionSpec):
-    """The filter the models were trained with, with the mission's pixel thresholds."""
-    from perception.filtering import PoseFilter
-
-    from .models import ensure_pretrained, load_model_set
-
-    ensure_pretrained(spec.models_path)
-    thresholds = spec.perception.filter
-    return PoseFilter(dataclasses.replace(
-        load_model_set(spec.models_path).params.filter,
-        hw_min=thresholds.hw_min, k_th=thresholds.k_th, sw_min=thresholds.sw_min))
-
-
 def _vehicle_yaw(shared: dict) -> Callable[[], float | None] | None:
     pose = shared.get("vehicle_pose")
     if pose is not None:
@@ -268,7 +251,7 @@ def build_camera_perception(spec: MissionSpec, clock: Clock, shared: dict, *,
     except InputError as exc:
         raise InputError(f"cannot open the frame source: {exc}", where) from None
     try:
-        pose_filter = _pose_filter(spec)
+        pose_filter = mission_pose_filter(spec)
         backend = make_backend(backend_name, color_correction=bool(source.underwater),
                                **(backend_options or {}))
     except BaseException:

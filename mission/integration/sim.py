@@ -28,7 +28,6 @@ mission decision reads them.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 
@@ -38,8 +37,9 @@ from drivers.clock import Clock, SimClock
 from drivers.vehicle import Setpoint, Telemetry
 from perception.errors import InputError
 
-from ..ports import ADR_DIM, DRP
+from ..ports import DRP
 from ..spec import MissionSpec
+from .poses import TrackedPoses, mission_pose_filter
 
 _EPS = 1e-9
 
@@ -197,9 +197,8 @@ class SimPerception:
         self.hidden = {k: list(v) for k, v in (hidden or {}).items() if v}
         self.start_time = float(start_time)
         self.bodies = bodies
-        self._poses: list[np.ndarray] = []  # (k, 17, 3) keypoints of the tracked diver
+        self.tracked = TrackedPoses(pose_filter)
         self.frames = 0
-        self.poses_kept = 0
 
     def update(self, now: float) -> None:
         pose = self.pose()
@@ -219,7 +218,7 @@ class SimPerception:
                 tracked.append(estimate.detection.keypoints)
         self.frames += len(times)
         if tracked:
-            self._poses.append(np.stack(tracked))
+            self.tracked.add(np.stack(tracked))
 
     def drp(self, now: float) -> DRP | None:
         estimate = self.estimator.latest(now)
@@ -234,24 +233,16 @@ class SimPerception:
                    age=estimate.age, source=estimate.source, timestamp=estimate.timestamp,
                    track=detection.track_id if detection is not None else None)
 
+    @property
+    def poses_kept(self) -> int:
+        return self.tracked.kept
+
     def take_features(self) -> np.ndarray:
-        """ADRs of the tracked diver's poses that pass the filter, since the last call.
-
-        Filtering waits until the features are asked for (a batch at a time;
-        outside DATA_COLLECTION the poses are simply dropped).
-        """
-        if not self._poses:
-            return np.empty((0, ADR_DIM))
-        from perception.features import adr
-
-        keypoints = np.concatenate(self._poses, axis=0)
-        self._poses.clear()
-        kept = keypoints[self.pose_filter.mask(keypoints)]
-        self.poses_kept += len(kept)
-        return adr(kept) if len(kept) else np.empty((0, ADR_DIM))
+        """ADRs of the tracked diver's poses that pass the filter, since the last call."""
+        return self.tracked.take_features()
 
     def clear_features(self) -> None:
-        self._poses.clear()
+        self.tracked.clear()
 
     def ground_truth(self) -> dict:
         """Where the divers are at the start and who they are: the mission log's
@@ -308,9 +299,7 @@ def build_sim_perception(spec: MissionSpec, clock: Clock, shared: dict) -> SimPe
     """``perception.backend: sim``: the simulated divers seen by the vehicle's camera."""
     from drivers.sim.camera import CameraMount, SimCamera, SimPoseBackend
     from perception.camera import CAMERA_PRESETS
-    from perception.filtering import PoseFilter
-
-    from .models import ensure_pretrained, load_model_set
+    from .models import ensure_pretrained
     from .world import body_source, build_world
 
     pose = shared.get("vehicle_pose")
@@ -327,11 +316,7 @@ def build_sim_perception(spec: MissionSpec, clock: Clock, shared: dict) -> SimPe
     backend = SimPoseBackend(seed=spec.parameters.seed, visibility_m=sim.visibility,
                              pose_max_range_m=sim.pose_max_range)
     estimator = camera.drp_estimator(stale_after_s=spec.perception.drp_stale_after)
-    # The filter the models were trained with, with the mission's pixel thresholds.
-    thresholds = spec.perception.filter
-    pose_filter = PoseFilter(dataclasses.replace(
-        load_model_set(spec.models_path).params.filter,
-        hw_min=thresholds.hw_min, k_th=thresholds.k_th, sw_min=thresholds.sw_min))
+    pose_filter = mission_pose_filter(spec)
     hidden = {d.label: [(s.start, s.end) for s in d.hidden] for d in spec.world.divers or ()}
     return SimPerception(world, camera, backend, estimator, pose_filter, pose,
                          subjects=subjects, hidden=hidden, start_time=clock.now(),

@@ -1,0 +1,65 @@
+"""What every perception port of a mission does with the tracked diver's poses.
+
+The simulated camera and real cameras both hand the mission the ADRs of the
+poses of the diver the DRP tracks, filtered by the same anthropometric rules
+the models were trained with (with the mission's pixel thresholds).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..ports import ADR_DIM
+from ..spec import MissionSpec
+
+
+def mission_pose_filter(spec: MissionSpec):
+    """The models' pose filter with ``perception.filter``'s pixel thresholds."""
+    from perception.filtering import PoseFilter
+
+    from .models import ensure_pretrained, load_model_set
+
+    ensure_pretrained(spec.models_path)
+    thresholds = spec.perception.filter
+    return PoseFilter(dataclasses.replace(
+        load_model_set(spec.models_path).params.filter,
+        hw_min=thresholds.hw_min, k_th=thresholds.k_th, sw_min=thresholds.sw_min))
+
+
+class TrackedPoses:
+    """Keypoints of the tracked diver, turned into filtered ADRs on demand.
+
+    Filtering waits until the features are asked for (a batch at a time; outside
+    DATA_COLLECTION the poses are simply dropped by :meth:`clear`).
+
+    Attributes:
+        pose_filter: the :class:`perception.filtering.PoseFilter` applied.
+        kept: poses that passed the filter so far.
+    """
+
+    def __init__(self, pose_filter):
+        self.pose_filter = pose_filter
+        self.kept = 0
+        self._poses: list[np.ndarray] = []
+
+    def add(self, keypoints) -> None:
+        """Queue one ``(17, 3)`` pose or a ``(k, 17, 3)`` batch."""
+        keypoints = np.asarray(keypoints, dtype=float)
+        self._poses.append(keypoints.reshape(-1, *keypoints.shape[-2:]))
+
+    def take_features(self) -> np.ndarray:
+        """``(k, 45)`` ADRs of the queued poses that pass the filter; empties the queue."""
+        if not self._poses:
+            return np.empty((0, ADR_DIM))
+        from perception.features import adr
+
+        keypoints = np.concatenate(self._poses, axis=0)
+        self._poses.clear()
+        kept = keypoints[self.pose_filter.mask(keypoints)]
+        self.kept += len(kept)
+        return adr(kept) if len(kept) else np.empty((0, ADR_DIM))
+
+    def clear(self) -> None:
+        self._poses.clear()
