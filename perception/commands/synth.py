@@ -63,8 +63,15 @@ def run(args: argparse.Namespace) -> int:
                                   distance=tuple(args.train_distance)),
         test=dataclasses.replace(base.test, camera=args.test_camera,
                                  distance=tuple(args.test_distance)))
-    config = with_noise(config, noise_scale=args.noise, failure_scale=args.failures)
-    train, test = generate(config)
+    try:
+        config = with_noise(config, noise_scale=args.noise, failure_scale=args.failures)
+        train, test = generate(config)
+    except InputError as exc:  # name the command-line option, not the config field
+        option = {"n_divers": "--divers", "n_swimmers": "--swimmers", "train_frames": "--train-frames",
+                  "test_frames": "--test-frames", "train.distance": "--train-distance",
+                  "test.distance": "--test-distance", "noise": "--noise",
+                  "failures": "--failures"}.get(exc.location or "", exc.location)
+        raise InputError(exc.problem, option) from None
     out: Path = args.out
     if out.exists() and not out.is_dir():
         raise InputError("exists and is not a directory (expected an output directory)", str(out))

@@ -161,8 +161,13 @@ def test_synth_command_writes_both_files_and_summarises(tmp_path, capsys):
 def test_synth_command_reports_bad_options_without_traceback(tmp_path, capsys):
     from mission.cli import main
 
-    assert main(["synth", "--out", str(tmp_path), "--train-frames", "-5"]) == 2
-    assert "train_frames" in capsys.readouterr().err
+    for option, value in (("--train-frames", "-5"), ("--divers", "-1"), ("--noise", "-1"),
+                          ("--failures", "-2")):
+        assert main(["synth", "--out", str(tmp_path), option, value]) == 2
+        err = capsys.readouterr().err
+        assert f"error: {option}: " in err and "Traceback" not in err  # names the option itself
+    assert main(["synth", "--out", str(tmp_path), "--train-distance", "5", "1"]) == 2
+    assert "--train-distance: is 5.0..1.0" in capsys.readouterr().err
     (tmp_path / "file").write_text("x")
     assert main(["synth", "--out", str(tmp_path / "file"), "--train-frames", "2",
                  "--test-frames", "2"]) == 2
