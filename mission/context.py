@@ -112,6 +112,8 @@ class MissionContext:
     setpoint: Setpoint = NEUTRAL
     #: ADR batches of the diver being collected, in arrival order.
     collecting: list[np.ndarray] = field(default_factory=list)
+    #: The models' accumulator of those ADRs (first F only), when they offer one.
+    evidence: Any = None
     #: Completed collections (online training), by the robot's name for the diver.
     features_by_diver: dict[str, np.ndarray] = field(default_factory=dict)
     target: str | None = None
@@ -207,6 +209,13 @@ class MissionContext:
     def collected_count(self) -> int:
         return sum(len(batch) for batch in self.collecting)
 
+    def collect(self, batch: np.ndarray) -> None:
+        """Store a batch of ADRs; the models' evidence gets the part within the first F."""
+        room = self.params.F - self.collected_count()
+        self.collecting.append(batch)
+        if self.evidence is not None and room > 0:
+            self.evidence.add(batch[:room])
+
     def collected_features(self) -> np.ndarray:
         """``(n, 45)`` ADRs of the diver being collected."""
         if not self.collecting:
@@ -215,6 +224,8 @@ class MissionContext:
 
     def reset_collection(self) -> None:
         self.collecting.clear()
+        make = getattr(self.models, "evidence", None)
+        self.evidence = make() if make is not None else None
 
     # ------------------------------------------------------------- target and params
     def set_target(self, label: str, source: str) -> None:

@@ -109,6 +109,12 @@ class IdentityModels(Protocol):
     def identify(self, adrs: np.ndarray) -> Identification:
         """Identify the diver of an ``(F, 45)`` batch."""
 
+    # Optional: ``evidence() -> Evidence``, an accumulator with ``add(adrs)``,
+    # ``__len__()`` and ``identify() -> Identification``. When the models offer
+    # it, DATA_COLLECTION feeds each batch as it arrives (the per-frame work
+    # happens then) and IDENTIFICATION only combines it — the same decision as
+    # ``identify`` on all the frames, in microseconds.
+
 
 class ModelTrainer(Protocol):
     """Trains identity models during the mission (online framework)."""

@@ -75,9 +75,35 @@ class ModelSetIdentity:
         adrs = np.asarray(adrs, dtype=float)
         if len(adrs) == 0:
             return Identification(None, 0.0, {})
-        result = self.identifier.identify(adrs)
-        return Identification(result.label, float(result.confidence),
-                              {str(k): float(v) for k, v in result.probabilities.items()})
+        return _as_mission_identification(self.identifier.identify(adrs))
+
+    def evidence(self) -> "StreamingEvidence":
+        """An accumulator DATA_COLLECTION feeds as frames arrive (see mission.ports)."""
+        return StreamingEvidence(self.identifier.evidence())
+
+
+class StreamingEvidence:
+    """:class:`perception.identify.Evidence` answering with mission identifications."""
+
+    def __init__(self, evidence):
+        self._evidence = evidence
+
+    def __len__(self) -> int:
+        return len(self._evidence)
+
+    def add(self, adrs: np.ndarray) -> None:
+        if len(adrs):
+            self._evidence.add(np.asarray(adrs, dtype=float))
+
+    def identify(self) -> Identification:
+        if not len(self._evidence):
+            return Identification(None, 0.0, {})
+        return _as_mission_identification(self._evidence.identify())
+
+
+def _as_mission_identification(result) -> Identification:
+    return Identification(result.label, float(result.confidence),
+                          {str(k): float(v) for k, v in result.probabilities.items()})
 
 
 class OnlineTrainer:

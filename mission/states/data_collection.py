@@ -57,7 +57,7 @@ class DataCollectionState(State):
         ctx.setpoint = self._follower.setpoint(drp, ctx.params.approach_distance, dt)
         batch = ctx.perception.take_features()
         if len(batch):
-            ctx.collecting.append(batch)
+            ctx.collect(batch)
         frames = ctx.params.F
         if ctx.collected_count() < frames:
             return None

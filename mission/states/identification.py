@@ -24,7 +24,10 @@ class IdentificationState(State):
             raise RuntimeError(f"{self.name} has no trained models: in an online mission, "
                                "route DataCollection's all_collected to ModelTraining first")
         adrs = ctx.collected_features()[:ctx.params.F]
-        result = ctx.models.identify(adrs)
+        if ctx.evidence is not None and len(ctx.evidence) == len(adrs):
+            result = ctx.evidence.identify()  # per-frame work already done during collection
+        else:
+            result = ctx.models.identify(adrs)
         is_target = (result.label is not None and result.label == ctx.target
                      and result.confidence >= ctx.params.reject_threshold)
         diver = f"#{len(ctx.divers_checked) + 1}"

@@ -60,6 +60,22 @@ def test_pretrained_models_identify_the_people_they_were_trained_on():
     assert models.identify(np.empty((0, 45))).label is None
 
 
+def test_streaming_evidence_decides_like_the_whole_batch():
+    subjects = load_subjects(MODELS)
+    models = ModelSetIdentity(load_model_set(MODELS), "All_NN_SVM", 0.5)
+    adrs = filtered_adrs(subjects["diver_3"]["ansur_subject_id"], 2, 50)
+    evidence = models.evidence()
+    assert evidence.identify().label is None  # nothing collected yet
+    for start in range(0, 50, 7):  # batches as DATA_COLLECTION receives them
+        evidence.add(adrs[start:start + 7])
+    assert len(evidence) == 50
+    streamed, batch = evidence.identify(), models.identify(adrs)
+    assert streamed.label == batch.label == "diver_3"
+    # float32 inference in other block sizes: equal up to rounding
+    assert streamed.confidence == pytest.approx(batch.confidence, abs=1e-5)
+    assert streamed.probabilities == pytest.approx(batch.probabilities, abs=1e-5)
+
+
 def test_online_trainer_learns_the_divers_met_on_the_pretrained_embedding():
     people = draw_people(3, np.random.default_rng(0), set())
     trainer = OnlineTrainer(load_model_set(MODELS), "All_NN_SVM", 0.5, seed=0)
