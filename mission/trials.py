@@ -33,6 +33,8 @@ import numpy as np
 
 from perception.errors import InputError
 
+from .ports import GROUND_TRUTH_RECORD
+
 #: Outcome names of one checked diver, in table order.
 INSTANCE_KINDS = ("TP", "TN", "FP", "FN")
 #: The shipped missions, by framework.
@@ -167,7 +169,7 @@ def run_mission(path: Path, overrides: Sequence[str], log_path: Path | None = No
 def score_mission(engine, result, plan: TrialPlan, framework: str) -> TrialResult:
     """Score a finished mission's identity decisions against the simulator's truth."""
     log = engine.log
-    world = log.of("world")
+    world = log.of(GROUND_TRUTH_RECORD)
     scene = [d["label"] for d in world[0]["divers"]] if world else list(plan.divers)
     target = engine.ctx.target
     if framework == "online":
