@@ -29,14 +29,13 @@ import math
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
 
 from drivers.clock import Clock
 from perception.errors import InputError
 
 from ..ports import DRP
 from ..spec import MissionSpec
-from .poses import TrackedPoses, mission_pose_filter
+from .poses import TrackedPoses, TrackedPosesFeatures, mission_pose_filter
 
 #: Overlay of the annotated output: returns ``(state, identity, confidence)`` now.
 MissionOverlay = Callable[[], tuple[str | None, str | None, float | None]]
@@ -44,7 +43,7 @@ MissionOverlay = Callable[[], tuple[str | None, str | None, float | None]]
 _EPS = 1e-9
 
 
-class CameraPerception:
+class CameraPerception(TrackedPosesFeatures):
     """Frames of a real source through a pose backend, as a :class:`mission.ports.PerceptionPort`.
 
     Args:
@@ -140,17 +139,6 @@ class CameraPerception:
         return DRP(distance=estimate.distance, bearing=bearing, elevation=estimate.elevation,
                    age=estimate.age, source=estimate.source, timestamp=estimate.timestamp,
                    track=str(estimate.track))
-
-    @property
-    def poses_kept(self) -> int:
-        return self.tracked.kept
-
-    def take_features(self) -> np.ndarray:
-        """ADRs of the tracked diver's poses that pass the filter, since the last call."""
-        return self.tracked.take_features()
-
-    def clear_features(self) -> None:
-        self.tracked.clear()
 
     def close(self) -> None:
         try:

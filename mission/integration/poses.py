@@ -63,3 +63,21 @@ class TrackedPoses:
 
     def clear(self) -> None:
         self._poses.clear()
+
+
+class TrackedPosesFeatures:
+    """The feature half of :class:`mission.ports.PerceptionPort` for ports that
+    keep the tracked diver's poses in ``self.tracked`` (a :class:`TrackedPoses`)."""
+
+    tracked: TrackedPoses
+
+    @property
+    def poses_kept(self) -> int:
+        return self.tracked.kept
+
+    def take_features(self) -> np.ndarray:
+        """ADRs of the tracked diver's poses that pass the filter, since the last call."""
+        return self.tracked.take_features()
+
+    def clear_features(self) -> None:
+        self.tracked.clear()

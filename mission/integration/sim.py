@@ -39,7 +39,7 @@ from perception.errors import InputError
 
 from ..ports import DRP
 from ..spec import MissionSpec
-from .poses import TrackedPoses, mission_pose_filter
+from .poses import TrackedPoses, TrackedPosesFeatures, mission_pose_filter
 
 _EPS = 1e-9
 
@@ -160,7 +160,7 @@ class TelemetryPose:
 
 # --------------------------------------------------------------------------- perception
 
-class SimPerception:
+class SimPerception(TrackedPosesFeatures):
     """The ``sim`` perception backend as a :class:`mission.ports.PerceptionPort`.
 
     Every camera frame due goes through the simulated pose backend and the
@@ -232,17 +232,6 @@ class SimPerception:
         return DRP(distance=estimate.distance, bearing=bearing, elevation=estimate.elevation,
                    age=estimate.age, source=estimate.source, timestamp=estimate.timestamp,
                    track=detection.track_id if detection is not None else None)
-
-    @property
-    def poses_kept(self) -> int:
-        return self.tracked.kept
-
-    def take_features(self) -> np.ndarray:
-        """ADRs of the tracked diver's poses that pass the filter, since the last call."""
-        return self.tracked.take_features()
-
-    def clear_features(self) -> None:
-        self.tracked.clear()
 
     def ground_truth(self) -> dict:
         """Where the divers are at the start and who they are: the mission log's
