@@ -4,7 +4,11 @@ Prints, on the default synthetic dataset (``diverid synth`` defaults, or
 ``--data DIR`` with train.csv/test.csv):
 
 1. filter + ADR + embed + classify throughput in batch (poses/s) per model
-   (target ≥ 50,000/s);
+   (target ≥ 50,000/s), beside its compute ceiling: the rate if every
+   multiply-add the model needs ran at this machine's measured GEMM peak.
+   The paper's embedding alone is 706 k multiply-adds per pose, so on the
+   2-core reference machine (83 GFLOP/s) no embedded model can pass ~59,000
+   poses/s, and a KNN or SVM head over thousands of references lowers that;
 2. one F = 50 identification call (target ≤ 1 ms), from ADRs and from
    evidence accumulated frame by frame during collection;
 3. on-line training of the six on-line models on 3 divers × 100 frames
@@ -41,6 +45,41 @@ def median_time(fn, repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t)
     return float(np.median(times))
+
+
+def gemm_peak() -> float:
+    """FLOP/s of a large float32 matrix product in torch on all threads (the FMA bound)."""
+    import torch
+
+    a, b = torch.randn(4096, 1024), torch.randn(1024, 512)
+    t = median_time(lambda: a @ b, 5)
+    return 2 * 4096 * 1024 * 512 / t
+
+
+def multiply_adds(model) -> tuple[float, str]:
+    """The fewest multiply-adds per pose a model's embedding and head need, and what they are."""
+    parts, total = [], 0.0
+    if model.embedding is not None:
+        dims = (model.embedding.params.input_dim, *model.embedding.params.hidden_dims,
+                model.embedding.params.output_dim)
+        emb = sum(a * b for a, b in zip(dims[:-1], dims[1:]))
+        total += emb
+        parts.append(f"embedding {emb / 1e3:.0f} k")
+    head = model.head
+    if head.kind == "knn":
+        refs, dim = head.X_.shape
+        total += refs * dim
+        parts.append(f"KNN {refs} refs x {dim}")
+    elif head.kind == "svm":
+        # each support vector: a distance, then one coefficient per pair its class is in
+        sv, dim = head.support_vectors_.shape
+        others = len(head.classes_) - 1
+        total += sv * (dim + others)
+        parts.append(f"SVM {sv} SVs x ({dim} + {others}), exp not counted")
+    else:
+        total += head.W1_.size + head.W2_.size
+        parts.append("softmax net")
+    return total, ", ".join(parts)
 
 
 def load_data(args):
@@ -103,6 +142,7 @@ def main() -> int:
     from perception.features import adr
     from perception.filtering import PoseFilter
     from perception.identify import METHODS
+    from perception.kernels import SMALL_BATCH
     from perception.models import ModelSet
     from perception.training import extract_features, train_all, train_online_models
 
@@ -126,12 +166,19 @@ def main() -> int:
     pose_filter = PoseFilter(models.params.filter)
     t_filter = median_time(lambda: adr(kps[pose_filter.mask(kps)]), 3)
     kept = adr(kps[pose_filter.mask(kps)])
+    peak = gemm_peak()
     print(f"\n1. Batch throughput on {n} poses ({len(kept)} pass the filter), poses/s (target >= 50,000)")
     print(f"   filter + ADR only: {n / t_filter:10.0f}")
+    print(f"   this machine's float32 GEMM peak: {peak / 1e9:.0f} GFLOP/s (torch, all threads); 'ceiling' is the\n"
+          f"   rate if the filter took its measured time and every multiply-add ran at that peak")
+    print(f"   {'model':<13} {'poses/s':>10} {'ceiling':>10}  multiply-adds per kept pose")
     for name in MODEL_NAMES:
         model = models[name]
-        t = median_time(lambda: model.predict(adr(kps[pose_filter.mask(kps)])), 1)
-        print(f"   {name:<13} {n / t:10.0f}   (filter+ADR {t_filter / t:4.0%} of the time)")
+        model.predict(kept[:2 * SMALL_BATCH])  # warm up: torch import, tensor views of the arrays
+        t = median_time(lambda: model.predict(adr(kps[pose_filter.mask(kps)])), 3)
+        macs, what = multiply_adds(model)
+        ceiling = n / (t_filter + len(kept) * 2 * macs / peak)
+        print(f"   {name:<13} {n / t:10.0f} {ceiling:10.0f}  {macs / 1e3:6.0f} k ({what})")
 
     # 2. identification latency ----------------------------------------------------------------
     print("\n2. One F=50 identification call, median of 200 (target <= 1 ms)")

@@ -11,9 +11,10 @@ only. Every model follows scikit-learn's conventions (``fit`` returns self,
 ``predict``, ``predict_proba``, ``classes_``) and takes ADRs ``(N, 45)``.
 
 Training uses scikit-learn (SVMs, libsvm with Platt scaling) and torch (the
-softmax net); inference is numpy only, on arrays extracted from the fitted
-models, so a model set loads from plain arrays and a decision on a few
-frames costs microseconds rather than library call overheads.
+softmax net). A fitted model is plain arrays extracted from those libraries,
+so a model set loads without executing code; inference runs on those arrays
+— the KNN search and the SVM kernel expansion in :mod:`perception.kernels`
+(numpy for a few frames, torch on all cores for batches), the rest in numpy.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .embedding import SMALL_BATCH, EmbeddingModel, check_features, encode_labels, single_blas_thread, \
-    torch_threads
+from .embedding import EmbeddingModel, check_features, encode_labels
+from .kernels import SMALL_BATCH, NeighbourIndex, RBFExpansion, single_blas_thread, torch_threads
 from .features import NUM_ADRS
 from .params import ClassifierParams
 
@@ -56,9 +57,6 @@ ONLINE_MODEL_NAMES: tuple[str, ...] = ("Diver_KNN", "Diver_SVM", "All_NN_KNN", "
                                        "All_NN_SVM", "Diver_NN_SVM")
 """Table II's Online column: the models re-trained in the water."""
 TRAINING_SETS = ("All", "Diver")
-_ROW_BLOCK = 256
-"""Query rows per block in KNN/SVM inference: a (256, n_train) float32 block
-stays near the cache; 1,500-row blocks measured 3.5x slower (memory bound)."""
 
 
 def _check_labels(y, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -117,23 +115,15 @@ class KNNClassifier(_Head):
         return self
 
     def _prepare(self) -> None:
-        self._sq = np.einsum("ij,ij->i", self.X_, self.X_)
+        self._index = NeighbourIndex(self.X_)
         self._k = int(min(self.k, len(self.X_)))
 
     def predict_proba(self, X) -> np.ndarray:
         X = check_features(X, self.n_features_in_).astype(np.float32)
-        out = np.empty((len(X), len(self.classes_)))
-        block = _ROW_BLOCK
-        with single_blas_thread():  # small blocks: one thread measured 2x faster than two
-            for start in range(0, len(X), block):
-                q = X[start:start + block]
-                d = q @ self.X_.T
-                d *= np.float32(-2.0)
-                d += self._sq[None, :]
-                nearest = np.argpartition(d, self._k - 1, axis=1)[:, :self._k]
-                votes = self.labels_[nearest]
-                out[start:start + block] = (votes[..., None] == np.arange(len(self.classes_))).mean(axis=1)
-        return out
+        votes = self.labels_[self._index.query(X, self._k)]  # (N, k)
+        c = len(self.classes_)
+        cells = (np.arange(len(X))[:, None] * c + votes).ravel()
+        return np.bincount(cells, minlength=len(X) * c).reshape(len(X), c) / self._k
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         return {"X": self.X_, "labels": self.labels_.astype(np.int64), "k": np.array(self.k),
@@ -275,37 +265,22 @@ class SVMClassifier(_Head):
         self._pair_j = np.array([j for _, j in pairs])
         # libsvm's layout: the SVs of class i carry, in row r of dual_coef, their
         # coefficient for the pair with class j = r (r < i) or j = r + 1 (r >= i).
-        # Grouping by class keeps the decision a dense (N, n_i) @ (n_i, C-1) per class.
-        self._blocks = []
+        # Spread into one dense (n_SV, pairs) matrix, the decision is a single product.
+        coef = np.zeros((len(self.support_vectors_), len(pairs)), dtype=np.float32)
         for i in range(c):
-            cols = np.array([pair_index[(min(i, j), max(i, j))] for j in range(c) if j != i], dtype=int)
-            coef = np.ascontiguousarray(self.dual_coef_[:, start[i]:start[i + 1]].T, dtype=np.float32)
-            self._blocks.append((int(start[i]), int(start[i + 1]), coef, cols))
-        self._sv32 = np.ascontiguousarray(self.support_vectors_, dtype=np.float32)
-        self._sv_sq = np.einsum("ij,ij->i", self._sv32, self._sv32)
+            for r, j in enumerate(j for j in range(c) if j != i):
+                pair = pair_index[(min(i, j), max(i, j))]
+                coef[start[i]:start[i + 1], pair] = self.dual_coef_[r, start[i]:start[i + 1]]
+        self._expansion = RBFExpansion(self.support_vectors_, self.gamma_, coef, self.intercept_)
 
     def decision_function(self, X) -> np.ndarray:
         """libsvm's one-vs-one decision values ``(N, C(C-1)/2)``, pairs (0,1), (0,2), …
 
-        The RBF kernel is evaluated in float32 (its exponentials dominate the
-        cost); decision values agree with scikit-learn's to ~1e-4.
+        Evaluated in float32 (the kernel's exponentials dominate the cost);
+        decision values agree with scikit-learn's to ~1e-4.
         """
         X = check_features(X, self.n_features_in_).astype(np.float32)
-        dec = np.tile(self.intercept_, (len(X), 1))
-        block = _ROW_BLOCK
-        for start in range(0, len(X), block):
-            q = X[start:start + block]
-            K = q @ self._sv32.T
-            K *= np.float32(-2.0)
-            K += np.einsum("ij,ij->i", q, q)[:, None]
-            K += self._sv_sq[None, :]
-            np.maximum(K, 0.0, out=K)
-            K *= np.float32(-self.gamma_)
-            np.exp(K, out=K)
-            out = dec[start:start + block]
-            for lo, hi, coef, cols in self._blocks:
-                out[:, cols] += K[:, lo:hi] @ coef
-        return dec
+        return self._expansion(X)
 
     def predict_proba(self, X) -> np.ndarray:
         dec = self.decision_function(X)

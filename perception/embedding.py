@@ -12,10 +12,10 @@ Loss ``max(0, D(A,P) − D(A,N) + m)`` with cosine distance ``D = 1 − cos`` an
 a :class:`~perception.params.TrainingSchedule` (``"fast"`` default or the
 paper's ``"paper"``).
 
-Training uses torch (imported only inside :meth:`EmbeddingModel.fit`).
-Inference is plain numpy: the input standardisation and every eval-mode
-BatchNorm are folded into the next linear layer, so a trained model is four
-matrix products and loads from arrays without torch or any code execution.
+A trained model is plain arrays: the input standardisation and every
+eval-mode BatchNorm are folded into the next linear layer, so inference is
+four matrix products (:class:`perception.kernels.FoldedMLP`) and a model loads without any code
+execution. torch is imported on first use, not with this module.
 :meth:`EmbeddingModel.transform` returns unit-length vectors, so Euclidean
 distances between them are monotone in the cosine distance the network was
 trained on.
@@ -25,73 +25,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .kernels import FoldedMLP, torch_threads
 from .params import EmbeddingParams, TrainingSchedule
 
 _BN_EPS = 1e-5
-_CHUNK = 8192  # rows per numpy inference block (keeps activations in cache)
 _CENTROID_SAMPLE = 4000  # training rows used for the held-out check's centroids
-SMALL_BATCH = 1024
-"""Inference on at most this many rows runs BLAS on one thread: on a busy
-2-core machine OpenBLAS's worker threads spin-wait, and a 50-row forward pass
-measured 2.4 ms on one thread against 164 ms on two."""
-
-
-class single_blas_thread:
-    """Context manager: numpy's BLAS on one thread (no-op without threadpoolctl).
-
-    Switching costs ~2 µs, so it can wrap every small inference call.
-    """
-
-    _controllers = None
-
-    def __init__(self, active: bool = True):
-        self.active = active
-        self._saved: list[tuple[object, int]] = []
-
-    @classmethod
-    def _blas(cls):
-        if cls._controllers is None:
-            try:
-                from threadpoolctl import ThreadpoolController
-
-                cls._controllers = ThreadpoolController().select(user_api="blas").lib_controllers
-            except Exception:  # threadpoolctl missing or unable to inspect the BLAS: leave it alone
-                cls._controllers = []
-        return cls._controllers
-
-    def __enter__(self):
-        if self.active:
-            for c in self._blas():
-                if c.num_threads != 1:
-                    self._saved.append((c, c.num_threads))
-                    c.set_num_threads(1)
-        return self
-
-    def __exit__(self, *exc):
-        for c, n in self._saved:
-            c.set_num_threads(n)
-        self._saved.clear()
-        return False
-
-
-class torch_threads:
-    """Context manager: torch's intra-op thread count for a training run."""
-
-    def __init__(self, n: int):
-        self.n = n
-
-    def __enter__(self):
-        import torch
-
-        self._saved = torch.get_num_threads()
-        torch.set_num_threads(self.n)
-        return self
-
-    def __exit__(self, *exc):
-        import torch
-
-        torch.set_num_threads(self._saved)
-        return False
 
 
 def check_features(X, n_features: int, what: str = "features") -> np.ndarray:
@@ -390,7 +328,8 @@ class EmbeddingModel:
             self.state_ = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in net.state_dict().items()
                            if not k.endswith("num_batches_tracked")}
         self.mean_, self.scale_, self.classes_ = mean.astype(np.float64), scale.astype(np.float64), classes
-        self._layers = _fold_layers(self.state_, self.mean_, self.scale_, len(self.params.hidden_dims))
+        self._forward = FoldedMLP(_fold_layers(self.state_, self.mean_, self.scale_, len(self.params.hidden_dims)),
+                                  self.params.leaky_relu_slope)
         if len(X_ref) > _CENTROID_SAMPLE:
             pick = np.random.default_rng(self.seed).choice(len(X_ref), _CENTROID_SAMPLE, replace=False)
             X_ref, y_ref = X_ref[pick], y_ref[pick]
@@ -404,26 +343,10 @@ class EmbeddingModel:
         return (sums / np.where(norms > 0, norms, 1.0)).astype(np.float32)
 
     # -- inference ------------------------------------------------------------------------
-    def _embed(self, X: np.ndarray) -> np.ndarray:
-        """Folded forward pass on a float32 block; no checks."""
-        slope = np.float32(self.params.leaky_relu_slope)
-        h = X
-        last = len(self._layers) - 1
-        for i, (Wt, b) in enumerate(self._layers):
-            h = h @ Wt
-            h += b
-            if i < last:
-                np.maximum(h, h * slope, out=h)
-        h /= np.maximum(np.linalg.norm(h, axis=1, keepdims=True), np.float32(1e-12))
-        return h
-
     def transform(self, X) -> np.ndarray:
         """Unit-length ``(N, 16)`` float32 embeddings of ADRs ``X`` ``(N, 45)``."""
         X = check_features(X, self.params.input_dim, "ADRs").astype(np.float32)
-        if len(X) <= SMALL_BATCH:
-            with single_blas_thread():
-                return self._embed(X)
-        return np.concatenate([self._embed(X[i:i + _CHUNK]) for i in range(0, len(X), _CHUNK)])
+        return self._forward(X)
 
     def _nearest_centroid(self, X) -> np.ndarray:
         return np.argmax(self.transform(X) @ self.centroids_.T, axis=1)
@@ -469,6 +392,7 @@ class EmbeddingModel:
         model.scale_ = np.asarray(arrays["scale"], dtype=np.float64)
         model.centroids_ = np.asarray(arrays["centroids"], dtype=np.float32)
         model.classes_ = classes
-        model._layers = _fold_layers(model.state_, model.mean_, model.scale_, len(params.hidden_dims))
+        model._forward = FoldedMLP(_fold_layers(model.state_, model.mean_, model.scale_, len(params.hidden_dims)),
+                                   params.leaky_relu_slope)
         model.history_, model.n_epochs_, model.best_epoch_ = [], 0, 0
         return model

@@ -1,4 +1,4 @@
-"""The 10 named models and their numpy inference heads."""
+"""The 10 named models and their inference heads."""
 
 import numpy as np
 import pytest
@@ -8,6 +8,7 @@ from sklearn.svm import SVC
 from perception.classifiers import (MODEL_NAMES, MODEL_SPECS, ONLINE_MODEL_NAMES, ADRClassifier,
                                     KNNClassifier, SVMClassifier, SoftmaxNetClassifier, fit_platt, make_head)
 from perception.embedding import EmbeddingModel
+from perception.kernels import SMALL_BATCH
 from perception.params import ClassifierParams, EmbeddingParams, TrainingSchedule
 
 
@@ -31,9 +32,14 @@ def test_the_ten_names_exactly():
         assert spec.head == {"KNN": "knn", "SVM": "svm", "NN": "net"}[name.rsplit("_", 1)[1]]
 
 
-def test_knn_matches_scikit_learn():
-    X, y = blobs(4, seed=1)
-    Xq = np.random.default_rng(2).normal(size=(80, 5)) * 2
+# 80 query rows take the numpy path, SMALL_BATCH + 200 the batched torch one
+QUERY_SIZES = [80, SMALL_BATCH + 200]
+
+
+@pytest.mark.parametrize("n_queries", QUERY_SIZES)
+def test_knn_matches_scikit_learn(n_queries):
+    X, y = blobs(4, n=150, seed=1)
+    Xq = np.random.default_rng(2).normal(size=(n_queries, 5)) * 2
     ours = KNNClassifier(5).fit(X, y)
     ref = KNeighborsClassifier(5).fit(X, y)
     np.testing.assert_allclose(ours.predict_proba(Xq), ref.predict_proba(Xq))
@@ -41,10 +47,11 @@ def test_knn_matches_scikit_learn():
     assert list(ours.classes_) == list(ref.classes_)
 
 
+@pytest.mark.parametrize("n_queries", QUERY_SIZES)
 @pytest.mark.parametrize("n_classes", [2, 3, 5])
-def test_svm_decision_values_match_libsvm(n_classes):
+def test_svm_decision_values_match_libsvm(n_classes, n_queries):
     X, y = blobs(n_classes, seed=n_classes)
-    Xq = np.random.default_rng(9).normal(size=(60, 5)) * 2
+    Xq = np.random.default_rng(9).normal(size=(n_queries, 5)) * 2
     ours = SVMClassifier(seed=0).fit(X, y)
     ref = SVC(decision_function_shape="ovo").fit(X, y)
     dec = ref.decision_function(Xq).reshape(len(Xq), -1)
