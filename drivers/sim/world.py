@@ -275,6 +275,12 @@ class World:
         self._told_facing: list[np.ndarray] = []
         self._told_vehicle: list[np.ndarray] = []
         self._facing_forgot = False
+        # One-entry memo of the divers' motion at the last instant asked for:
+        # a tick asks for the same instant several times (camera culling,
+        # posing, telling the vehicle's position). Keyed by time and a count
+        # of changes to the facing history, so a new tell invalidates it.
+        self._history_version = 0
+        self._motion_memo: tuple | None = None
         head_clearance = self._rest_position[:, 2] - (self._stature - self._centre_height)
         for diver, clearance in zip(self.divers, head_clearance):
             if clearance < m.bob_amplitude_m:
@@ -454,8 +460,10 @@ class World:
                              f"{times[-1]:g} s)", "World.tell_vehicle t")
         if times and t == times[-1]:
             self._told_vehicle[-1] = where
+            self._history_version += 1
             return
-        facing = self._facing(t, self._sway(t))  # where the turn so far got
+        _, _, facing = self._motion(t)  # where the turn so far got
+        self._history_version += 1
         times.append(t)
         self._told_facing.append(facing)
         self._told_vehicle.append(where)
@@ -482,13 +490,24 @@ class World:
         step = self.motion.turn_rate_rad * (t - self._told_times[k])
         return np.where(near, facing + np.clip(turn, -step, step), facing)
 
-    def centres(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Torso centres ``(D, 3)`` (NED) and headings ``(D,)`` at ``t``,
-        cheaply (no postures): what a camera needs to cull divers out of view."""
-        t = float(t)
+    def _motion(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(wave, torso centres, facing before the wander)`` at ``t`` (memoised, read-only)."""
+        key = (t, self._history_version)
+        memo = self._motion_memo
+        if memo is not None and memo[0] == key:
+            return memo[1]
         wave = self._sway(t)
         position = self._rest_position + wave[:, :3] * self._amplitude
         facing = self._facing(t, wave) if self._told_times else self._rest_heading
+        for a in (wave, position, facing):
+            a.setflags(write=False)
+        self._motion_memo = (key, (wave, position, facing))
+        return wave, position, facing
+
+    def centres(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Torso centres ``(D, 3)`` (NED) and headings ``(D,)`` at ``t``,
+        cheaply (no postures): what a camera needs to cull divers out of view."""
+        wave, position, facing = self._motion(float(t))
         return position, facing + self.motion.heading_wander_rad * wave[:, 3]
 
     def state(self, t: float, index: Sequence[int] | np.ndarray | None = None) -> WorldState:
