@@ -15,7 +15,9 @@ Three ways to turn F per-frame ADR vectors into one decision
 the default (:attr:`perception.params.IdentifyParams.method`) is the best
 measured. For the mission, :meth:`Identifier.evidence` accumulates frames as
 they are collected (per-frame work done on arrival), so the decision itself
-takes microseconds even with the 0.7 M multiply-add embedding per frame. Open-set rejection: when the confidence is below
+takes microseconds even with the 0.7 M multiply-add embedding per frame.
+
+Open-set rejection: when the confidence is below
 ``IdentifyParams.reject_threshold`` the answer is "none of the known
 people" (``label=None``).
 """
