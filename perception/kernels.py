@@ -136,7 +136,18 @@ def tensor(a: np.ndarray):
     return torch_module().from_numpy(np.ascontiguousarray(a, dtype=np.float32))
 
 
-class FoldedMLP:
+class _SizeDispatch:
+    """Runs ``_numpy`` on at most :data:`SMALL_BATCH` rows (one BLAS thread), ``_torch`` on more."""
+
+    def __call__(self, X: np.ndarray, *args) -> np.ndarray:
+        X = np.ascontiguousarray(X, dtype=np.float32)
+        if len(X) <= SMALL_BATCH:
+            with single_blas_thread():
+                return self._numpy(X, *args)
+        return self._torch(X, *args)
+
+
+class FoldedMLP(_SizeDispatch):
     """``[(W^T, b), ...]`` as Linear–LeakyReLU–…–Linear, then rows scaled to unit length.
 
     At most :data:`SMALL_BATCH` rows run in numpy on one BLAS thread (a
@@ -150,13 +161,6 @@ class FoldedMLP:
         self.slope = float(slope)
         self.output_dim = self.layers[-1][0].shape[1]
         self._torch_layers = None
-
-    def __call__(self, X: np.ndarray) -> np.ndarray:
-        X = np.ascontiguousarray(X, dtype=np.float32)
-        if len(X) <= SMALL_BATCH:
-            with single_blas_thread():
-                return self._numpy(X)
-        return self._torch(X)
 
     def _numpy(self, X: np.ndarray) -> np.ndarray:
         slope = np.float32(self.slope)
@@ -189,7 +193,7 @@ class FoldedMLP:
         return out
 
 
-class NeighbourIndex:
+class NeighbourIndex(_SizeDispatch):
     """Exact Euclidean k-nearest-neighbour search over fixed reference rows.
 
     Small queries run in numpy (one ``argpartition`` over every reference);
@@ -206,13 +210,9 @@ class NeighbourIndex:
 
     def query(self, X: np.ndarray, k: int) -> np.ndarray:
         """Indices ``(N, k)`` of the ``k`` nearest references to each row of ``X`` (any order)."""
-        X = np.ascontiguousarray(X, dtype=np.float32)
-        if len(X) <= SMALL_BATCH:
-            with single_blas_thread():
-                return self._query_numpy(X, k)
-        return self._query_torch(X, k)
+        return self(X, k)
 
-    def _query_numpy(self, X: np.ndarray, k: int) -> np.ndarray:
+    def _numpy(self, X: np.ndarray, k: int) -> np.ndarray:
         out = np.empty((len(X), k), dtype=np.int64)
         for start in range(0, len(X), HEAD_BLOCK):
             d = X[start:start + HEAD_BLOCK] @ self.refs.T
@@ -231,7 +231,7 @@ class NeighbourIndex:
         self._padded = (blocks, tensor(padded.T), tensor(sq))
         return self._padded
 
-    def _query_torch(self, X: np.ndarray, k: int) -> np.ndarray:
+    def _torch(self, X: np.ndarray, k: int) -> np.ndarray:
         torch = torch_module()
         blocks, refs_t, sq = self._padded or self._pad()
         kb = min(k, blocks)
@@ -251,7 +251,7 @@ class NeighbourIndex:
         return out
 
 
-class RBFExpansion:
+class RBFExpansion(_SizeDispatch):
     """``intercept + exp(-gamma |x - c|^2) @ coef`` per row — an RBF SVM's decision values.
 
     ``centres`` ``(n, d)``, ``coef`` ``(n, outputs)``; evaluated in float32
@@ -266,13 +266,6 @@ class RBFExpansion:
         self.coef = np.ascontiguousarray(coef, dtype=np.float32)
         self.intercept = np.asarray(intercept, dtype=np.float64)
         self._torch_arrays = None
-
-    def __call__(self, X: np.ndarray) -> np.ndarray:
-        X = np.ascontiguousarray(X, dtype=np.float32)
-        if len(X) <= SMALL_BATCH:
-            with single_blas_thread():
-                return self._numpy(X)
-        return self._torch(X)
 
     def _numpy(self, X: np.ndarray) -> np.ndarray:
         out = np.tile(self.intercept, (len(X), 1))
