@@ -69,10 +69,12 @@ class torch_threads:
 class single_blas_thread:
     """Context manager: numpy's BLAS on one thread (no-op without threadpoolctl).
 
-    Switching costs ~2 µs, so it can wrap every small inference call.
+    Switching costs a few µs, so it can wrap every small inference call;
+    nested uses cost nothing (the outermost one switches and restores).
     """
 
     _controllers = None
+    _depth = 0  # active (outermost-switching or nested) contexts
 
     def __init__(self, active: bool = True):
         self.active = active
@@ -91,13 +93,17 @@ class single_blas_thread:
 
     def __enter__(self):
         if self.active:
-            for c in self._blas():
-                if c.num_threads != 1:
-                    self._saved.append((c, c.num_threads))
-                    c.set_num_threads(1)
+            if single_blas_thread._depth == 0:
+                for c in self._blas():
+                    if c.num_threads != 1:
+                        self._saved.append((c, c.num_threads))
+                        c.set_num_threads(1)
+            single_blas_thread._depth += 1
         return self
 
     def __exit__(self, *exc):
+        if self.active:
+            single_blas_thread._depth -= 1
         for c, n in self._saved:
             c.set_num_threads(n)
         self._saved.clear()

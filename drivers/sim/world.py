@@ -451,7 +451,7 @@ class World:
             return
         t = float(t)
         where = np.asarray(position, dtype=float).reshape(-1)[:2]
-        if where.shape != (2,) or not np.all(np.isfinite(where)) or not math.isfinite(t):
+        if where.shape != (2,) or not all(map(math.isfinite, (*where.tolist(), t))):
             raise InputError(f"is {position!r} at t={t!r} (expected finite north, east metres "
                              "at a finite time)", "World.tell_vehicle position")
         times = self._told_times
@@ -460,10 +460,10 @@ class World:
                              f"{times[-1]:g} s)", "World.tell_vehicle t")
         if times and t == times[-1]:
             self._told_vehicle[-1] = where
-            self._history_version += 1
+            self._history_changed(t)
             return
         _, _, facing = self._motion(t)  # where the turn so far got
-        self._history_version += 1
+        self._history_changed(t)
         times.append(t)
         self._told_facing.append(facing)
         self._told_vehicle.append(where)
@@ -471,6 +471,14 @@ class World:
             for history in (times, self._told_facing, self._told_vehicle):
                 del history[:len(history) - FACING_HISTORY]
             self._facing_forgot = True
+
+    def _history_changed(self, t: float) -> None:
+        """A tell at ``t`` changed the facing history: the memo holds only for ``t``
+        itself (a new turn starts there, so the headings at ``t`` are unchanged)."""
+        self._history_version += 1
+        memo = self._motion_memo
+        if memo is not None and memo[0][0] == t:
+            self._motion_memo = ((t, self._history_version), memo[1])
 
     def _sway(self, t: float) -> np.ndarray:
         return np.sin(self._omega * float(t) + self._phase)  # (D, 4): sway N, sway E, bob, heading
@@ -481,14 +489,21 @@ class World:
         k = bisect.bisect_right(self._told_times, t) - 1
         if k < 0:  # before the vehicle was first told (or before the oldest time kept)
             return self._told_facing[0] if self._facing_forgot else self._rest_heading
-        facing, vehicle = self._told_facing[k], self._told_vehicle[k]
-        position = self._rest_position[:, :2] + wave[:, :2] * self._amplitude[:2]
-        offset = vehicle - position
-        near = np.hypot(offset[:, 0], offset[:, 1]) <= self.motion.attention_range_m
-        turn = np.remainder(np.arctan2(offset[:, 1], offset[:, 0]) - facing + np.pi,
-                            2 * np.pi) - np.pi
+        # Plain float arithmetic over the few divers: it runs every tick, and
+        # numpy's per-call overhead on (D,) arrays cost 6x as much.
+        vehicle_n, vehicle_e = self._told_vehicle[k].tolist()
         step = self.motion.turn_rate_rad * (t - self._told_times[k])
-        return np.where(near, facing + np.clip(turn, -step, step), facing)
+        reach = self.motion.attention_range_m
+        amp_n, amp_e = self._amplitude[:2].tolist()
+        out = []
+        for heading, (rest_n, rest_e), (wave_n, wave_e) in zip(
+                self._told_facing[k].tolist(), self._rest_position[:, :2].tolist(), wave[:, :2].tolist()):
+            off_n, off_e = vehicle_n - (rest_n + wave_n * amp_n), vehicle_e - (rest_e + wave_e * amp_e)
+            if math.hypot(off_n, off_e) <= reach:
+                turn = (math.atan2(off_e, off_n) - heading + math.pi) % math.tau - math.pi
+                heading += min(max(turn, -step), step)
+            out.append(heading)
+        return np.array(out)
 
     def _motion(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(wave, torso centres, facing before the wander)`` at ``t`` (memoised, read-only)."""
