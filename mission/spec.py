@@ -179,6 +179,10 @@ class PerceptionSpec:
                               CAMERA_PRESETS["1080p"].horizontal_fov_deg,
                               "Horizontal field of view of a real camera (mediapipe/onnx), "
                               "for the DRP; default: the 1080p robot camera underwater.")
+    camera_pitch_deg: float = param(Float(-90, 90, unit="deg"), 0.0,
+                                    "Tilt of a real camera on the vehicle, positive up (a "
+                                    "BlueROV2's camera tilts on a servo), for the DRP's "
+                                    "elevation; the simulator's is simulator.camera_pitch_deg.")
     pose_model: str | None = param(Nullable(Str(what="an .onnx file")), None,
                                    "The onnx backend's pose model (relative to this file).")
     camera_rate: float = param(Float(exclusive_minimum=0, maximum=240, unit="Hz"), 15.0,

@@ -56,6 +56,8 @@ class CameraPerception(TrackedPosesFeatures):
         stale_after_s: the DRP is stale this long after the last sighting.
         horizontal_fov_deg: the camera's horizontal field of view, for the
             DRP estimator's intrinsics at the frames' size.
+        mount_pitch_deg: the camera's tilt on the vehicle, positive up (the
+            DRP's elevation is measured from the vehicle's horizontal).
         live: the source is a camera device (frames stamped with the clock);
             otherwise a recording replayed from ``start_time``.
         start_time: mission clock time at which a recording's time 0 plays.
@@ -65,7 +67,7 @@ class CameraPerception(TrackedPosesFeatures):
 
     def __init__(self, source, backend, pose_filter, clock: Clock, *, rate_hz: float,
                  stale_after_s: float, horizontal_fov_deg: float, live: bool,
-                 start_time: float | None = None,
+                 mount_pitch_deg: float = 0.0, start_time: float | None = None,
                  vehicle_yaw: Callable[[], float | None] | None = None):
         self.source = source
         self.backend = backend
@@ -74,6 +76,7 @@ class CameraPerception(TrackedPosesFeatures):
         self.period = 1.0 / float(rate_hz)
         self.stale_after_s = float(stale_after_s)
         self.horizontal_fov_deg = float(horizontal_fov_deg)
+        self.mount_pitch_rad = math.radians(float(mount_pitch_deg))
         self.live = live
         self.start_time = clock.now() if start_time is None else float(start_time)
         self.vehicle_yaw = vehicle_yaw
@@ -170,7 +173,8 @@ class CameraPerception(TrackedPosesFeatures):
 
             camera = PinholeCamera.from_fov(width, height, self.horizontal_fov_deg)
             previous = self.estimator
-            self.estimator = DRPEstimator.from_camera(camera, stale_after_s=self.stale_after_s)
+            self.estimator = DRPEstimator.from_camera(camera, stale_after_s=self.stale_after_s,
+                                                      mount_pitch_rad=self.mount_pitch_rad)
             if previous is not None:  # a new frame size (mixed image folder): keep exclusions
                 self.estimator.exclusions_ = list(previous.exclusions_)
             self._size = (width, height)
@@ -249,6 +253,7 @@ def build_camera_perception(spec: MissionSpec, clock: Clock, shared: dict, *,
                             rate_hz=spec.perception.camera_rate,
                             stale_after_s=spec.perception.drp_stale_after,
                             horizontal_fov_deg=spec.perception.camera_fov,
+                            mount_pitch_deg=spec.perception.camera_pitch_deg,
                             live=isinstance(source, CameraDeviceSource),
                             vehicle_yaw=_vehicle_yaw(shared))
 

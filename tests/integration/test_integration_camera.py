@@ -201,3 +201,75 @@ def test_broken_frames_and_source_are_counted_not_fatal():
     assert port.take_features().shape == (0, 45)
     port.close()
     assert source.closed
+
+
+class _CentredPersonBackend:
+    """Finds one upright person whose torso centre sits at the image centre."""
+
+    # (x, y) of the 17 COCO keypoints of a person facing the camera, 1080p, ~3 m away
+    _POSE = np.array([[960, 330], [950, 320], [970, 320], [940, 325], [980, 325],
+                      [1000, 400], [920, 400], [1010, 480], [910, 480], [1015, 550], [905, 550],
+                      [985, 560], [935, 560], [985, 680], [935, 680], [985, 790], [935, 790]], float)
+
+    def detect(self, frame):
+        from perception.pose.base import PersonDetection
+
+        if not hasattr(self, "_kps"):
+            torso = self._POSE[[5, 6, 11, 12]].mean(axis=0)
+            xy = self._POSE + np.array([frame.width / 2, frame.height / 2]) - torso
+            self._kps = np.column_stack([xy, np.full(17, 0.9)])
+        xy = self._kps[:, :2]
+        box = (*np.nanmin(xy, axis=0), *np.nanmax(xy, axis=0))
+        return [PersonDetection(box, 0.9, self._kps, frame.timestamp, (frame.width, frame.height))]
+
+    def close(self):
+        pass
+
+
+class _StillSource:
+    underwater = True
+    fps = 10.0
+
+    def __init__(self):
+        from drivers.camera import SourceStats
+        self.stats = SourceStats()
+
+    def __iter__(self):
+        from perception.pose.base import Frame
+        for index in range(5):
+            self.stats.read += 1
+            yield Frame(index / self.fps, 1920, 1080, np.zeros((4, 4, 3), np.uint8), index=index)
+
+    def close(self):
+        pass
+
+
+@pytest.mark.parametrize("pitch_deg", [0.0, 20.0, -15.0])
+def test_camera_pitch_turns_the_drp_elevation(pitch_deg):
+    """A diver at the image centre is on the camera's axis: the DRP's elevation is
+    the camera's tilt on the vehicle (perception.camera_pitch_deg)."""
+    from mission.integration.camera import CameraPerception
+    from perception.filtering import PoseFilter
+
+    clock = SimClock(0.0)
+    port = CameraPerception(_StillSource(), _CentredPersonBackend(), PoseFilter(), clock, rate_hz=10.0,
+                            stale_after_s=1.0, horizontal_fov_deg=75.0, live=False,
+                            mount_pitch_deg=pitch_deg)
+    clock.sleep_until(0.3)
+    port.update(clock.now())
+    drp = port.drp(clock.now())
+    assert drp is not None
+    assert np.degrees(drp.elevation) == pytest.approx(pitch_deg, abs=1.0)
+    assert abs(drp.bearing) < 0.01
+
+
+def test_camera_pitch_is_a_validated_mission_parameter():
+    from perception.errors import InputErrors
+
+    text = _mission_text("dive.mp4")
+    spec = load_mission_text(text.replace("camera_rate:", "camera_pitch_deg: 25\n  camera_rate:"),
+                             source="pitch.yaml", model_check=None)
+    assert spec.perception.camera_pitch_deg == 25.0
+    with pytest.raises(InputErrors, match="perception.camera_pitch_deg"):
+        load_mission_text(text.replace("camera_rate:", "camera_pitch_deg: 120\n  camera_rate:"),
+                          source="pitch.yaml", model_check=None)
