@@ -5,7 +5,6 @@ shipped pre-trained models."""
 
 from __future__ import annotations
 
-import importlib.util
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,10 +13,7 @@ import pytest
 from mission.cli import main
 from mission.log import read_log
 
-_spec = importlib.util.spec_from_file_location("integration_helpers",
-                                              Path(__file__).with_name("integration_helpers.py"))
-helpers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(helpers)
+import integration_helpers as helpers
 OFFLINE = helpers.OFFLINE
 
 

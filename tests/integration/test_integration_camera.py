@@ -8,13 +8,13 @@ DRP estimator, pose filter and ADRs; the vehicle is the scripted one.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+
+import photos  # tests/data (pytest pythonpath)
 
 from drivers.clock import SimClock
 from mission.cli import main
@@ -25,16 +25,6 @@ REPO = Path(__file__).resolve().parents[2]
 SCRIPTED = REPO / "mission" / "missions" / "offline_scripted.yaml"
 VIDEO_FPS = 30.0
 VIDEO_FRAMES = 60
-
-
-def _photos():
-    name = "diverid_test_photos"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, REPO / "tests" / "data" / "photos.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
 
 
 def _mission_text(camera: str) -> str:
@@ -52,7 +42,6 @@ def _mission_text(camera: str) -> str:
 def video(tmp_path_factory) -> Path:
     """2 s of one standing person at 30 fps (MJPG .avi)."""
     pytest.importorskip("mediapipe")
-    photos = _photos()
     path = photos.cached_photo("bus.jpg")
     if path is None:
         pytest.skip("tests/data/.cache/bus.jpg missing: run tests/data/fetch_photos.sh")

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 
 from drivers.sim.autopilot import NEUTRAL_INPUT
 from drivers.vehicle import NEUTRAL
@@ -12,10 +10,7 @@ from mission.log import MissionLog
 from mission.spec import load_mission
 from mission.wiring import build_parts
 
-_spec = importlib.util.spec_from_file_location("integration_helpers",
-                                              Path(__file__).with_name("integration_helpers.py"))
-_helpers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_helpers)
+import integration_helpers as _helpers
 
 
 def test_link_lost_during_approach_aborts_with_neutral_and_a_record(tmp_path):

@@ -2,18 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
 from mission.cli import main
 
-_spec = importlib.util.spec_from_file_location("integration_helpers",
-                                              Path(__file__).with_name("integration_helpers.py"))
-_helpers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_helpers)
+import integration_helpers as _helpers
 FIRST, NEXT, OFFLINE, PLACED, MODELS = (_helpers.FIRST, _helpers.NEXT, _helpers.OFFLINE,
                                         _helpers.PLACED, _helpers.MODELS)
 

@@ -4,10 +4,8 @@ adapters, the subjects file, the simulated divers, first-run training."""
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,10 +22,7 @@ from perception.features import adr
 from perception.filtering import PoseFilter
 from perception.synth import SynthConfig, generate
 
-_spec = importlib.util.spec_from_file_location("integration_helpers",
-                                              Path(__file__).with_name("integration_helpers.py"))
-_helpers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_helpers)
+import integration_helpers as _helpers
 MODELS = _helpers.MODELS
 
 

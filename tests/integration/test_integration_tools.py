@@ -2,19 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
 from mission.cli import main
 from mission.trials import classify, plan_trials, prediction_accuracy
 
-_spec = importlib.util.spec_from_file_location("integration_helpers",
-                                              Path(__file__).with_name("integration_helpers.py"))
-_helpers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_helpers)
+import integration_helpers as _helpers
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -4,10 +4,8 @@ A deliberately simple model of a person standing upright and facing the
 camera: per-subject segment lengths (mm), per-frame arm/leg angles, a scale
 (pixels per mm, i.e. distance) and translation, and keypoint noise
 proportional to the person's size. Enough to make classes separable but not
-trivially so, and fast to generate. Tests run with
-``--import-mode=importlib``, so they load this module by path::
-
-    spec = importlib.util.spec_from_file_location("learning_fakes", Path(__file__).with_name("learning_fakes.py"))
+trivially so, and fast to generate. ``import learning_fakes`` works from any
+test: pyproject.toml puts the test helper folders on pytest's ``pythonpath``.
 """
 
 from __future__ import annotations

@@ -1,8 +1,5 @@
 """The triplet-loss embedding network: structure, training, determinism, numpy inference."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
@@ -12,9 +9,7 @@ from perception.features import adr
 from perception.filtering import PoseFilter
 from perception.params import EmbeddingParams, TrainingSchedule
 
-_spec = importlib.util.spec_from_file_location("learning_fakes", Path(__file__).with_name("learning_fakes.py"))
-fakes = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(fakes)
+import learning_fakes as fakes
 
 TINY = EmbeddingParams(hidden_dims=(32, 16))
 

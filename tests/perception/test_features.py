@@ -1,17 +1,12 @@
 """Anthropometric distances and ratios: order, names, invariance."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from perception.features import ADR_NAMES, ADR_PAIRS, AD_NAMES, NUM_ADRS, adr, anthropometric_distances
 from perception.keypoints import KP
 
-_spec = importlib.util.spec_from_file_location("learning_fakes", Path(__file__).with_name("learning_fakes.py"))
-fakes = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(fakes)
+import learning_fakes as fakes
 
 
 def test_ad_order_is_documented_order():

@@ -1,9 +1,7 @@
 """Model directories: save/load round trips, corrupt or mismatched directories, on-line training."""
 
-import importlib.util
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,9 +13,7 @@ from perception.models import MANIFEST, ModelSet
 from perception.params import EmbeddingParams, PaperParams
 from perception.training import extract_features, train_all, train_online_models
 
-_spec = importlib.util.spec_from_file_location("learning_fakes", Path(__file__).with_name("learning_fakes.py"))
-fakes = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(fakes)
+import learning_fakes as fakes
 
 TINY = PaperParams(embedding=EmbeddingParams(hidden_dims=(32, 16)))
 

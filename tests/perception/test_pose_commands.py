@@ -222,18 +222,13 @@ def test_missing_mediapipe_is_reported_with_the_install_step(folder, tmp_path, c
 
 @pytest.mark.skipif(importlib.util.find_spec("mediapipe") is None, reason="mediapipe is not installed")
 def test_extract_with_mediapipe_on_a_video_of_a_real_photo(tmp_path, capsys):
-    from pathlib import Path
-    name = "diverid_test_photos"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).resolve().parents[1] / "data" / "photos.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    photo = sys.modules[name].cached_photo("bus.jpg")
+    import photos
+
+    photo = photos.cached_photo("bus.jpg")
     if photo is None:
         pytest.skip("tests/data/.cache/bus.jpg missing: run tests/data/fetch_photos.sh")
     bus = cv2.imread(str(photo))
-    x0, y0, x1, y1 = sys.modules[name].BUS_PEOPLE["black_coat"]
+    x0, y0, x1, y1 = photos.BUS_PEOPLE["black_coat"]
     person = bus[int(y0) - 20:int(y1) + 20, int(x0) + 20:int(x1) + 40]
     clip = tmp_path / "clip.mp4"
     writer = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*"mp4v"), 30, (640, 560))

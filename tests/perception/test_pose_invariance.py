@@ -16,12 +16,12 @@ ratios differ by about 10 % on average.
 """
 
 import importlib.util
-import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+
+import photos  # tests/data (pytest pythonpath)
 
 from perception.features import adr
 from perception.keypoints import ID_INDICES
@@ -38,17 +38,6 @@ INTRA_TOLERANCE = 0.12
 #: Shifts of each crop's (x0, y0, x1, y1), as fractions of the box size.
 CROP_JITTER = ((0, 0, 0, 0), (-0.04, -0.02, 0.04, 0.02), (0.03, 0.02, -0.03, -0.02),
                (-0.03, 0.03, 0, 0), (0, -0.03, 0.03, 0))
-
-
-def _photos():
-    name = "diverid_test_photos"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(
-            name, Path(__file__).resolve().parents[1] / "data" / "photos.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
 
 
 def _contrast(image, gain):
@@ -76,7 +65,6 @@ def distance(a, b):
 @pytest.fixture(scope="module")
 def log_adrs():
     """{(person, condition): median log-ADR (45,)} over the jittered crops."""
-    photos = _photos()
     path = photos.cached_photo("bus.jpg")
     if path is None:
         pytest.skip("tests/data/.cache/bus.jpg missing: run tests/data/fetch_photos.sh")

@@ -5,11 +5,12 @@ mediapipe and runs tests/data/fetch_photos.sh)."""
 import importlib.util
 import sys
 import types
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+
+import photos  # tests/data (pytest pythonpath)
 
 from perception.errors import InputError
 from perception.keypoints import COCO_KEYPOINTS, ID_INDICES, KP
@@ -19,21 +20,6 @@ from perception.pose.mediapipe_backend import BLAZEPOSE_TO_COCO, _check_model_pr
 
 HAVE_MEDIAPIPE = importlib.util.find_spec("mediapipe") is not None
 needs_mediapipe = pytest.mark.skipif(not HAVE_MEDIAPIPE, reason="mediapipe is not installed (optional pose extra)")
-
-
-def load_photos_module():
-    """tests/data/photos.py (tests/ is not a package)."""
-    name = "diverid_test_photos"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(
-            name, Path(__file__).resolve().parents[1] / "data" / "photos.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-photos = load_photos_module()
 
 
 @pytest.fixture(scope="module")

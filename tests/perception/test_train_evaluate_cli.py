@@ -1,10 +1,8 @@
 """``train`` and ``evaluate`` through the command line, including every bad-input path."""
 
-import importlib.util
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,9 +11,7 @@ from perception.cli import main
 from perception.classifiers import MODEL_NAMES
 from perception.datasets import write_keypoint_csv
 
-_spec = importlib.util.spec_from_file_location("learning_fakes", Path(__file__).with_name("learning_fakes.py"))
-fakes = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(fakes)
+import learning_fakes as fakes
 
 
 @pytest.fixture(scope="module")
