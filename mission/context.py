@@ -55,6 +55,7 @@ class IdentityDecision:
     is_target: bool
     probabilities: dict[str, float] = field(default_factory=dict)
     track: str | None = None
+    novelty: float | None = None
 
 
 @dataclass

@@ -383,7 +383,7 @@ class Engine:
                          "position": c.position, "label": c.label, "unusable": c.unusable}
                         for c in ctx.divers_checked],
             "decisions": [{"time": d.time, "diver": d.diver, "label": d.label,
-                           "confidence": d.confidence, "target": d.target,
+                           "confidence": d.confidence, "novelty": d.novelty, "target": d.target,
                            "is_target": d.is_target, "track": d.track}
                           for d in ctx.decisions],
         }

@@ -96,9 +96,10 @@ def format_summary(summary: dict) -> str:
     for d in decisions:
         confidence = d.get("confidence")
         conf = f"{confidence:.2f}" if confidence is not None else "-"
+        novelty = f", novelty {d['novelty']:.2f}" if d.get("novelty") is not None else ""
         verdict = "TARGET" if d.get("is_target") else "not the target"
         lines.append(f"  {d['diver']}: identified as {d.get('label') or 'unknown'} "
-                     f"(confidence {conf}, target {d.get('target')}): {verdict}")
+                     f"(confidence {conf}{novelty}, target {d.get('target')}): {verdict}")
     if not decisions:
         lines.append("identity decisions: none")
     return "\n".join(lines)

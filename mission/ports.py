@@ -67,11 +67,15 @@ class Identification:
         confidence: in [0, 1], the models' confidence in ``label`` (or in
             their best guess when rejected).
         probabilities: label → probability over the known divers.
+        novelty: how far the batch lies from every known diver, in the models'
+            calibration radii (None when the models have no calibration);
+            above ``parameters.reject_novelty`` the batch is rejected.
     """
 
     label: str | None
     confidence: float
     probabilities: dict[str, float] = field(default_factory=dict)
+    novelty: float | None = None
 
 
 class PerceptionPort(Protocol):

@@ -118,6 +118,11 @@ class Parameters:
     reject_threshold: float = param(Float(0, 1), IdentifyParams.reject_threshold,
                                     "A diver is the target only when identified with at least "
                                     "this confidence.")
+    reject_novelty: float | None = param(Nullable(Float(exclusive_minimum=0)),
+                                         IdentifyParams.reject_novelty,
+                                         "A batch farther than this many calibration radii from "
+                                         "every known diver is nobody the models know (open set, "
+                                         "perception.novelty); null turns the distance rule off.")
     tick_rate: float = param(Float(exclusive_minimum=0, maximum=1000, unit="Hz"), 20.0,
                              "Rate of the engine's tick loop (states step, setpoints sent).")
     seed: int = param(Int(minimum=0), 0, "Seed of every random choice (random target, simulated "

@@ -80,6 +80,7 @@ class Instance:
     confidence: float
     is_target: bool
     kind: str
+    novelty: float | None = None
 
 
 @dataclass
@@ -179,7 +180,7 @@ def score_mission(engine, result, plan: TrialPlan, framework: str) -> TrialResul
     else:
         target_truth = target
     instances = [Instance(d.diver, d.track, d.label, float(d.confidence), bool(d.is_target),
-                          classify(d.is_target, d.track, target_truth))
+                          classify(d.is_target, d.track, target_truth), d.novelty)
                  for d in engine.ctx.decisions]
     return TrialResult(plan.trial, plan.seed, scene, target, target_truth,
                        target_truth in scene, result.outcome, result.reason, float(result.time),

@@ -24,8 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .embedding import EmbeddingModel, check_features, encode_labels
-from .kernels import SMALL_BATCH, NeighbourIndex, RBFExpansion, single_blas_thread, torch_threads
 from .features import NUM_ADRS
+from .kernels import SMALL_BATCH, NeighbourIndex, RBFExpansion, single_blas_thread, torch_threads
+from .novelty import CentroidNovelty
 from .params import ClassifierParams
 
 
@@ -426,12 +427,17 @@ class ADRClassifier:
         head: the classifier (KNN, SVM or softmax net).
         embedding: a fitted :class:`EmbeddingModel`, or None for raw ADRs.
         name: the model's name (e.g. ``"All_NN_SVM"``).
+        novelty: an unfitted :class:`~perception.novelty.CentroidNovelty`,
+            calibrated by :meth:`fit` on the head's training features (open-set
+            rejection by distance); None leaves only rejection by confidence.
     """
 
-    def __init__(self, head: _Head, embedding: EmbeddingModel | None = None, name: str = ""):
+    def __init__(self, head: _Head, embedding: EmbeddingModel | None = None, name: str = "",
+                 novelty: CentroidNovelty | None = None):
         self.head = head
         self.embedding = embedding
         self.name = name
+        self.novelty = novelty
 
     @property
     def classes_(self) -> np.ndarray:
@@ -443,13 +449,22 @@ class ADRClassifier:
         return X if self.embedding is None else self.embedding.transform(X)
 
     def fit(self, X, y) -> "ADRClassifier":
-        self.head.fit(self.features(X), y)
+        Z = self.features(X)
+        self.head.fit(Z, y)
+        if self.novelty is not None:
+            _, yi = encode_labels(y)
+            self.novelty.fit(Z, yi, len(self.classes_))
         return self
+
+    def predict_proba_and_features(self, X) -> tuple[np.ndarray, np.ndarray]:
+        """``(N, C)`` class probabilities and the ``(N, d)`` features they came from."""
+        with single_blas_thread(np.shape(X)[0] <= SMALL_BATCH if np.ndim(X) == 2 else True):
+            Z = self.features(X)
+            return self.head.predict_proba(Z), Z
 
     def predict_proba(self, X) -> np.ndarray:
         """``(N, C)`` class probabilities, columns in :attr:`classes_` order."""
-        with single_blas_thread(np.shape(X)[0] <= SMALL_BATCH if np.ndim(X) == 2 else True):
-            return self.head.predict_proba(self.features(X))
+        return self.predict_proba_and_features(X)[0]
 
     def predict(self, X) -> np.ndarray:
         return self.classes_[np.argmax(self.predict_proba(X), axis=1)]

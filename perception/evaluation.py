@@ -8,9 +8,10 @@
   into consecutive non-overlapping windows of F frames; each window is one
   decision. Measured for every decision method of :mod:`perception.identify`.
 - Open set: the Diver models never saw the swimmers; their windows should be
-  rejected ("none of the known divers"). Reported as the rejection rate at
-  the identification threshold, next to the rate at which known people are
-  wrongly rejected.
+  rejected ("none of the known divers"). Reported as the rejection rate of
+  the identifier (confidence below ``reject_threshold`` or novelty above
+  ``reject_novelty``), and of each rule alone, next to the rates at which
+  known people are wrongly rejected.
 
 :func:`evaluate` returns a JSON-ready dict; :func:`format_tables` prints it;
 :func:`save_plots` draws the t-SNE of the embeddings and accuracy vs F.
@@ -65,6 +66,28 @@ def _scores(model, proba: np.ndarray, X: np.ndarray, idx: np.ndarray, method: st
     return (winners[..., None] == np.arange(proba.shape[1])).mean(axis=1)
 
 
+def _novelty(model, features: np.ndarray | None, X: np.ndarray, idx: np.ndarray, method: str):
+    """Window novelty ``(W,)`` (None for an uncalibrated model), as the identifier computes it."""
+    novelty = getattr(model, "novelty", None)
+    if features is None or novelty is None:
+        return None
+    if method == "aggregate":
+        return novelty.score_means(model.features(np.median(X[idx], axis=1)))
+    return novelty.score(features[idx])
+
+
+def _rejections(scores: np.ndarray, novelty, threshold: float, reject_novelty) -> dict:
+    by_confidence = scores.max(axis=1) < threshold
+    out = {"by_confidence": float(by_confidence.mean())}
+    if novelty is not None and reject_novelty is not None:
+        by_novelty = novelty > reject_novelty
+        out.update(by_novelty=float(by_novelty.mean()), rate=float((by_confidence | by_novelty).mean()),
+                   novelty_median=float(np.median(novelty)))
+    else:
+        out.update(by_novelty=None, rate=out["by_confidence"], novelty_median=None)
+    return out
+
+
 def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
              method: str | None = None) -> dict:
     """Score every model of ``models`` on ``test``.
@@ -94,8 +117,9 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
     all_rows = np.arange(len(feats))
     id_frames = params.identify.frames
     threshold = params.identify.reject_threshold
+    reject_novelty = params.identify.reject_novelty
     result = {"data": test.source, "decision_method": method, "frame_counts": list(frame_counts),
-              "identify_frames": id_frames, "reject_threshold": threshold,
+              "identify_frames": id_frames, "reject_threshold": threshold, "reject_novelty": reject_novelty,
               "filter": feats.report.to_dict(), "embeddings": {}, "models": {}}
     for set_name, emb in models.embeddings.items():
         rows = np.isin(feats.subject, emb.classes_)
@@ -114,8 +138,10 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
         result["models"][name] = entry
         if not known.any():
             continue
-        # per-frame probabilities once, for every row (known and unknown)
-        proba = model.predict_proba(feats.adrs)
+        # per-frame probabilities (and features, for the novelty) once, for every row
+        proba, features = model.predict_proba_and_features(feats.adrs)
+        if model.novelty is None:
+            features = None
         truth = np.searchsorted(classes, feats.subject[rows])
         entry["frame_accuracy"] = float(np.mean(np.argmax(proba[rows], axis=1) == truth))
         for f in frame_counts:
@@ -137,7 +163,10 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
             scores = _scores(model, proba, feats.adrs, idx, method)
             correct = np.argmax(scores, axis=1) == np.searchsorted(classes, owner)
             entry["subject_accuracy"] = {s: float(correct[owner == s].mean()) for s in np.unique(owner)}
-            entry["known_rejection_rate"] = float(np.mean(scores.max(axis=1) < threshold))
+            known_rej = _rejections(scores, _novelty(model, features, feats.adrs, idx, method),
+                                    threshold, reject_novelty)
+            entry["known_rejection_rate"] = known_rej["rate"]
+            entry["known_rejection"] = known_rej
         subj = entry["subject_accuracy"]
         entry["all_subjects_identified"] = bool(subj) and all(v == 1.0 for v in subj.values())
         # open set: people this model was not trained on
@@ -145,10 +174,13 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
         if len(others):
             idx, owner = window_indices(feats, others, id_frames)
             if len(idx):
-                conf = _scores(model, proba, feats.adrs, idx, method).max(axis=1)
+                rej = _rejections(_scores(model, proba, feats.adrs, idx, method),
+                                  _novelty(model, features, feats.adrs, idx, method), threshold, reject_novelty)
                 entry["open_set"] = {"unknown_subjects": sorted(set(owner.tolist())),
-                                     "windows": int(len(idx)),
-                                     "rejection_rate": float(np.mean(conf < threshold))}
+                                     "windows": int(len(idx)), "rejection_rate": rej["rate"],
+                                     "rejection_by_confidence": rej["by_confidence"],
+                                     "rejection_by_novelty": rej["by_novelty"],
+                                     "novelty_median": rej["novelty_median"]}
     result["method_comparison"] = _method_comparison(result, frame_counts)
     result["summary"] = _summary(result)
     return result
@@ -223,12 +255,16 @@ def format_tables(result: dict) -> str:
     lines.append("")
     open_rows = [(n, e) for n, e in result["models"].items() if "open_set" in e]
     if open_rows:
-        lines.append(f"Open set at F={result['identify_frames']}, threshold {result['reject_threshold']}: "
-                     "unknown people rejected / known people rejected (%)")
+        lines.append(f"Open set at F={result['identify_frames']} (confidence < {result['reject_threshold']} "
+                     f"or novelty > {result.get('reject_novelty')}): people rejected (%)")
+        lines.append(f"  {'model':<13}{'unknown':>8}{'known':>8}   unknown by confidence / by distance   "
+                     "known by confidence / by distance")
         for name, e in open_rows:
-            lines.append(f"  {name:<13}{_pct(e['open_set']['rejection_rate']):>8}"
-                         f"{_pct(e.get('known_rejection_rate')):>8}   unknown: "
-                         + ", ".join(e["open_set"]["unknown_subjects"]))
+            o, k = e["open_set"], e.get("known_rejection", {})
+            lines.append(f"  {name:<13}{_pct(o['rejection_rate']):>8}{_pct(e.get('known_rejection_rate')):>8}"
+                         f"   {_pct(o.get('rejection_by_confidence')):>8} / {_pct(o.get('rejection_by_novelty')):<8}"
+                         f"{'':14}{_pct(k.get('by_confidence')):>8} / {_pct(k.get('by_novelty'))}")
+        lines.append("  unknown: " + ", ".join(open_rows[0][1]["open_set"]["unknown_subjects"]))
         lines.append("")
     s = result["summary"]
     if "raw" in s and "embedded" in s:

@@ -17,9 +17,11 @@ measured. For the mission, :meth:`Identifier.evidence` accumulates frames as
 they are collected (per-frame work done on arrival), so the decision itself
 takes microseconds even with the 0.7 M multiply-add embedding per frame.
 
-Open-set rejection: when the confidence is below
-``IdentifyParams.reject_threshold`` the answer is "none of the known
-people" (``label=None``).
+Open-set rejection: the answer is "none of the known people"
+(``label=None``) when the confidence is below
+``IdentifyParams.reject_threshold``, or when the window lies farther than
+``IdentifyParams.reject_novelty`` calibration radii from every known
+person (:mod:`perception.novelty`; for models calibrated at training).
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ class Identification:
         probabilities: score of every known label (sums to 1).
         method: the decision method used.
         best: the best-scoring known label, even when rejected.
+        novelty: distance of the frames to the nearest known person, in
+            calibration radii (None for a model without the calibration).
     """
 
     label: str | None
@@ -53,6 +57,7 @@ class Identification:
     probabilities: dict[str, float] = field(default_factory=dict)
     method: str = ""
     best: str | None = None
+    novelty: float | None = None
 
     @property
     def known(self) -> bool:
@@ -68,19 +73,38 @@ def window_scores(model, windows, method: str) -> np.ndarray:
         windows: ``(W, F, 45)`` ADRs, F frames per decision.
         method: one of :data:`METHODS`.
     """
+    return _window_scores(model, windows, method, with_novelty=False)[0]
+
+
+def _novelty_model(model):
+    novelty = getattr(model, "novelty", None)
+    return novelty if novelty is not None and hasattr(novelty, "radius_") else None
+
+
+def _window_scores(model, windows, method: str, with_novelty: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """Class scores ``(W, C)`` and, if asked and the model is calibrated, novelty ``(W,)``."""
     windows = np.asarray(windows, dtype=float)
     if windows.ndim != 3 or windows.shape[2] != NUM_ADRS or windows.shape[1] < 1:
         raise ValueError(f"windows must have shape (W, F>=1, {NUM_ADRS}), got {windows.shape}")
+    if method not in METHODS:
+        raise ValueError(f"unknown identification method {method!r}; expected one of {METHODS}")
     w, f, _ = windows.shape
+    novelty = _novelty_model(model) if with_novelty else None
     if method == "aggregate":
-        return model.predict_proba(np.median(windows, axis=1))
-    proba = model.predict_proba(windows.reshape(w * f, NUM_ADRS)).reshape(w, f, -1)
+        if novelty is None:
+            return model.predict_proba(np.median(windows, axis=1)), None
+        proba, features = model.predict_proba_and_features(np.median(windows, axis=1))
+        return proba, novelty.score_means(features)
+    flat = windows.reshape(w * f, NUM_ADRS)
+    if novelty is None:
+        proba, scores = model.predict_proba(flat).reshape(w, f, -1), None
+    else:
+        proba, features = model.predict_proba_and_features(flat)
+        proba, scores = proba.reshape(w, f, -1), novelty.score(features.reshape(w, f, -1))
     if method == "mean_proba":
-        return proba.mean(axis=1)
-    if method == "vote":
-        winners = np.argmax(proba, axis=2)
-        return (winners[..., None] == np.arange(proba.shape[2])).mean(axis=1)
-    raise ValueError(f"unknown identification method {method!r}; expected one of {METHODS}")
+        return proba.mean(axis=1), scores
+    winners = np.argmax(proba, axis=2)
+    return (winners[..., None] == np.arange(proba.shape[2])).mean(axis=1), scores
 
 
 class Identifier:
@@ -114,20 +138,31 @@ class Identifier:
         adrs = check_features(adrs, NUM_ADRS, "ADRs")
         if len(adrs) == 0:
             raise ValueError("need at least one frame to identify")
-        return self._identification(window_scores(self.model, adrs[None], self.method)[0])
+        scores, novelty = _window_scores(self.model, adrs[None], self.method, self._uses_novelty)
+        return self._identification(scores[0], None if novelty is None else float(novelty[0]))
+
+    @property
+    def _uses_novelty(self) -> bool:
+        return self.params.reject_novelty is not None and _novelty_model(self.model) is not None
 
     def evidence(self) -> "Evidence":
         """An empty :class:`Evidence` to feed frames into as they are collected."""
         return Evidence(self)
 
-    def _identification(self, scores: np.ndarray) -> Identification:
+    def _accepted(self, confidence, novelty):
+        accepted = np.asarray(confidence) >= self.params.reject_threshold
+        if novelty is not None and self.params.reject_novelty is not None:
+            accepted &= np.asarray(novelty) <= self.params.reject_novelty
+        return accepted
+
+    def _identification(self, scores: np.ndarray, novelty: float | None = None) -> Identification:
         best = int(np.argmax(scores))
         confidence = float(scores[best])
         label = self._labels[best]
-        return Identification(label=label if confidence >= self.params.reject_threshold else None,
+        return Identification(label=label if self._accepted(confidence, novelty) else None,
                               confidence=confidence,
                               probabilities=dict(zip(self._labels, scores.tolist())),
-                              method=self.method, best=label)
+                              method=self.method, best=label, novelty=novelty)
 
     def decide(self, windows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vectorised decisions for ``(W, F, 45)`` windows.
@@ -135,10 +170,15 @@ class Identifier:
         Returns:
             ``(best (W,) int index into labels, confidence (W,), accepted (W,) bool)``.
         """
-        scores = window_scores(self.model, windows, self.method)
+        best, confidence, accepted, _ = self.decide_with_novelty(windows)
+        return best, confidence, accepted
+
+    def decide_with_novelty(self, windows):
+        """:meth:`decide` plus the windows' novelty ``(W,)`` (None for an uncalibrated model)."""
+        scores, novelty = _window_scores(self.model, windows, self.method, self._uses_novelty)
         best = np.argmax(scores, axis=1)
         confidence = scores[np.arange(len(scores)), best]
-        return best, confidence, confidence >= self.params.reject_threshold
+        return best, confidence, self._accepted(confidence, novelty), novelty
 
 
 class Evidence:
@@ -154,6 +194,8 @@ class Evidence:
         self.identifier = identifier
         self._parts: list[np.ndarray] = []
         self._count = 0
+        self._novelty = _novelty_model(identifier.model) if identifier._uses_novelty else None
+        self._feature_sum = None  # running sum of the frames' features (their mean gives the novelty)
 
     def __len__(self) -> int:
         """Frames added so far."""
@@ -165,7 +207,12 @@ class Evidence:
         if self.identifier.method == "aggregate":
             self._parts.append(adrs)  # aggregated at decision time
         else:
-            proba = self.identifier.model.predict_proba(adrs)
+            if self._novelty is None:
+                proba = self.identifier.model.predict_proba(adrs)
+            else:
+                proba, features = self.identifier.model.predict_proba_and_features(adrs)
+                total = features.sum(axis=0)
+                self._feature_sum = total if self._feature_sum is None else self._feature_sum + total
             if self.identifier.method == "vote":
                 proba = (np.argmax(proba, axis=1)[:, None] == np.arange(proba.shape[1])).astype(float)
             self._parts.append(proba)
@@ -174,6 +221,7 @@ class Evidence:
     def clear(self) -> None:
         self._parts.clear()
         self._count = 0
+        self._feature_sum = None
 
     def identify(self) -> Identification:
         """Decide from every frame added so far."""
@@ -182,8 +230,15 @@ class Evidence:
         if len(self._parts) > 1:
             self._parts = [np.concatenate(self._parts)]
         stacked = self._parts[0]
+        novelty = None
         if self.identifier.method == "aggregate":
-            scores = self.identifier.model.predict_proba(np.median(stacked, axis=0)[None])[0]
+            if self._novelty is None:
+                scores = self.identifier.model.predict_proba(np.median(stacked, axis=0)[None])[0]
+            else:
+                proba, features = self.identifier.model.predict_proba_and_features(np.median(stacked, axis=0)[None])
+                scores, novelty = proba[0], float(self._novelty.score_means(features)[0])
         else:
             scores = stacked.mean(axis=0)
-        return self.identifier._identification(scores)
+            if self._novelty is not None:
+                novelty = float(self._novelty.score_means(self._feature_sum / self._count)[0])
+        return self.identifier._identification(scores, novelty)

@@ -8,7 +8,10 @@ cannot execute code::
       embedding_All.npz      embedding network state (numpy arrays) + standardisation + centroids
       embedding_Diver.npz
       All_KNN.npz …          one file per model: its head's arrays (KNN samples, SVM support
-                             vectors and Platt sigmoids, softmax-net weights)
+                             vectors and Platt sigmoids, softmax-net weights) and, when
+                             calibrated, the open-set distance calibration (``novelty_*``,
+                             :mod:`perception.novelty`; a directory without them loads
+                             with rejection by confidence only)
 
 Arrays are read with ``numpy.load(allow_pickle=False)``. Every shape and name
 is checked on load; a missing, corrupt or mismatched file raises
@@ -30,6 +33,7 @@ from .embedding import EmbeddingModel
 from .errors import InputError
 from .features import NUM_ADRS
 from .identify import Identifier
+from .novelty import ARRAY_KEYS as NOVELTY_ARRAYS, CentroidNovelty
 from .params import ClassifierParams, EmbeddingParams, FilterParams, IdentifyParams, PaperParams
 
 MANIFEST = "manifest.json"
@@ -125,7 +129,10 @@ class ModelSet:
             manifest["embeddings"][set_name] = {"file": file}
         for name, model in self.models.items():
             file = f"{name}.npz"
-            np.savez_compressed(directory / file, **model.head.to_arrays())
+            arrays = model.head.to_arrays()
+            if model.novelty is not None and hasattr(model.novelty, "radius_"):
+                arrays.update(model.novelty.to_arrays())
+            np.savez_compressed(directory / file, **arrays)
             emb_name = next((k for k, v in self.embeddings.items() if v is model.embedding), None)
             manifest["models"][name] = {"file": file, "head": model.head.kind, "embedding": emb_name}
         tmp = directory / (MANIFEST + ".tmp")
@@ -187,15 +194,22 @@ class ModelSet:
             if spec.embedded != (emb_name is not None) or (emb_name is not None and emb_name not in embeddings):
                 raise InputError(f"model {name!r} refers to embedding {emb_name!r} "
                                  f"(available: {sorted(embeddings)}; raw-ADR models use none)", where)
+            arrays = _load_arrays(path)
             try:
-                head = HEAD_TYPES[kind].from_arrays(_load_arrays(path))
+                head = HEAD_TYPES[kind].from_arrays(arrays)
             except ValueError as exc:
                 raise InputError(f"{exc} ({kind} head of {name})", str(path)) from None
             expected_dim = params.embedding.output_dim if emb_name else NUM_ADRS
             if head.n_features_in_ != expected_dim:
                 raise InputError(f"model {name!r} takes {head.n_features_in_} features "
                                  f"(expected {expected_dim})", str(path))
-            models[name] = ADRClassifier(head, embeddings.get(emb_name), name)
+            novelty = None
+            if any(key in arrays for key in NOVELTY_ARRAYS):
+                try:
+                    novelty = CentroidNovelty.from_arrays(arrays, expected_dim, len(head.classes_))
+                except ValueError as exc:
+                    raise InputError(f"{exc} (open-set calibration of {name})", str(path)) from None
+            models[name] = ADRClassifier(head, embeddings.get(emb_name), name, novelty)
         info = manifest.get("info", {})
         return cls(embeddings, models, params, info if isinstance(info, dict) else {})
 

@@ -165,6 +165,17 @@ class IdentifyParams:
     reject_threshold: float = 0.5
     """Open-set rejection: below this confidence the answer is "none of the
     known divers"."""
+    reject_novelty: float | None = 2.0
+    """Open-set rejection by distance (:mod:`perception.novelty`): a window
+    whose mean feature lies farther than this many calibration radii from
+    every known person's centroid is "none of the known divers" too; None
+    turns it off. One radius = the ``novelty_quantile`` of the people's own
+    (bootstrapped) training windows; on the default synthetic set known
+    people's test windows, from another session, reach 1.9 radii and
+    unknown people's start at 1.5 (embedded models) and 2.6 (raw ADRs)."""
+    novelty_quantile: float = 0.99
+    """Calibration radius of the distance rejection: this quantile of the
+    nearest-centroid distances of random F-frame training windows."""
     method: str = "mean_proba"
     """How the F frames become one decision: ``"vote"`` (majority of per-frame
     predictions), ``"mean_proba"`` (average of per-frame probabilities) or
@@ -246,9 +257,13 @@ def override(params: PaperParams, assignments, option: str = "--param") -> Paper
         if section not in sections:
             raise InputError(f"unknown section {section!r}, expected one of {sorted(sections)}", where)
         part = getattr(params, section)
-        fields = {f.name for f in dataclasses.fields(part)}
+        fields = {f.name: f for f in dataclasses.fields(part)}
         if name not in fields:
             raise InputError(f"unknown field {name!r} of {section}, expected one of {sorted(fields)}", where)
-        value = _convert(text.strip(), getattr(part, name), where)
+        current, text = getattr(part, name), text.strip()
+        if "None" in str(fields[name].type) and text.lower() == "none":  # optional fields: "none" turns off
+            value = None
+        else:
+            value = _convert(text, 0.0 if current is None else current, where)
         params = dataclasses.replace(params, **{section: dataclasses.replace(part, **{name: value})})
     return params

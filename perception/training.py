@@ -24,6 +24,7 @@ from .errors import InputError
 from .features import NUM_ADRS, adr
 from .filtering import FilterReport, PoseFilter
 from .models import ModelSet
+from .novelty import CentroidNovelty
 from .params import PaperParams, TrainingSchedule
 
 MIN_FRAMES_PER_SUBJECT = 10
@@ -81,6 +82,11 @@ def _check_subjects(features: FeatureSet, data: KeypointDataset, minimum: int) -
         shown = ", ".join(f"{s}: {n}" for s, n in sorted(few.items()))
         raise InputError(f"subject(s) with too few poses left after filtering ({shown}; expected at least "
                          f"{minimum} each). Rejections per rule: {features.report.rejections}", data.source)
+
+
+def novelty_calibration(params: PaperParams, seed: int = 0) -> CentroidNovelty:
+    """The open-set distance calibration a model is fitted with (F-frame windows)."""
+    return CentroidNovelty(frames=params.identify.frames, quantile=params.identify.novelty_quantile, seed=seed)
 
 
 def train_all(train: KeypointDataset, params: PaperParams = PaperParams(),
@@ -142,7 +148,8 @@ def train_all(train: KeypointDataset, params: PaperParams = PaperParams(),
         spec = MODEL_SPECS[step]
         rows = sets[spec.training_set]
         model = ADRClassifier(make_head(spec.head, params.classifier, seed),
-                              embeddings[spec.training_set] if spec.embedded else None, step)
+                              embeddings[spec.training_set] if spec.embedded else None, step,
+                              novelty_calibration(params, seed))
         model.fit(feats.adrs[rows], feats.subject[rows])
         models[step] = model
         acc = model.score(feats.adrs[rows], feats.subject[rows])
@@ -182,7 +189,8 @@ def train_online_models(adrs, labels, pretrained: ModelSet, params: PaperParams 
     for name in ONLINE_MODEL_NAMES:
         spec = MODEL_SPECS[name]
         emb = pretrained.embeddings[spec.training_set] if spec.embedded else None
-        models[name] = ADRClassifier(make_head(spec.head, params.classifier, seed), emb, name).fit(X, y)
+        models[name] = ADRClassifier(make_head(spec.head, params.classifier, seed), emb, name,
+                                     novelty_calibration(params, seed)).fit(X, y)
     info = {"online": True, "subjects": {s: "diver" for s in np.unique(y).tolist()},
             "frames": {s: int(n) for s, n in zip(*np.unique(y, return_counts=True))}}
     return ModelSet(pretrained.embeddings, models, params, info)

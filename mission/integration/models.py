@@ -43,6 +43,8 @@ SUBJECTS_VERSION = 1
 SUBJECT_COLUMN = "ansur_subject_id"
 
 _CACHE: dict[tuple[str, int], object] = {}
+FROM_MODELS = object()
+"""Default of ``reject_novelty``: whatever the model set's parameters say."""
 _LOCK = threading.Lock()
 
 
@@ -56,6 +58,10 @@ class ModelSetIdentity:
         name: which model (e.g. ``All_NN_SVM``).
         reject_threshold: open-set rejection: below this confidence the
             batch is "none of the known divers".
+        reject_novelty: open-set rejection by distance, in calibration
+            radii (None: off; default: the set's own
+            :attr:`perception.params.IdentifyParams.reject_novelty`; see
+            :mod:`perception.novelty`).
         method: how F frames become one decision (default: the set's
             :attr:`perception.params.IdentifyParams.method`).
 
@@ -63,8 +69,12 @@ class ModelSetIdentity:
         labels: the people the model knows.
     """
 
-    def __init__(self, models, name: str, reject_threshold: float, method: str | None = None):
-        identify = dataclasses.replace(models.params.identify, reject_threshold=reject_threshold)
+    def __init__(self, models, name: str, reject_threshold: float, method: str | None = None,
+                 reject_novelty: float | None | object = FROM_MODELS):
+        changes = {"reject_threshold": reject_threshold}
+        if reject_novelty is not FROM_MODELS:
+            changes["reject_novelty"] = reject_novelty
+        identify = dataclasses.replace(models.params.identify, **changes)
         self.model_set = models
         self.name = name
         self.identifier = models.identifier(name, identify, method)
@@ -103,7 +113,8 @@ class StreamingEvidence:
 
 def _as_mission_identification(result) -> Identification:
     return Identification(result.label, float(result.confidence),
-                          {str(k): float(v) for k, v in result.probabilities.items()})
+                          {str(k): float(v) for k, v in result.probabilities.items()},
+                          None if result.novelty is None else float(result.novelty))
 
 
 class OnlineTrainer:
@@ -114,12 +125,16 @@ class OnlineTrainer:
         model: the online model the mission identifies with (e.g. ``All_NN_SVM``).
         reject_threshold: the trained models' open-set rejection threshold.
         seed: seed of the classifiers' random steps.
+        reject_novelty: their open-set rejection by distance (None: off;
+            default: the pre-trained set's).
     """
 
-    def __init__(self, pretrained, model: str, reject_threshold: float, seed: int = 0):
+    def __init__(self, pretrained, model: str, reject_threshold: float, seed: int = 0,
+                 reject_novelty: float | None | object = FROM_MODELS):
         self.pretrained = pretrained
         self.model = model
         self.reject_threshold = reject_threshold
+        self.reject_novelty = reject_novelty
         self.seed = seed
 
     def train_online(self, features_by_diver: dict[str, np.ndarray]) -> ModelSetIdentity:
@@ -130,7 +145,8 @@ class OnlineTrainer:
         adrs = np.concatenate([np.asarray(features_by_diver[n], dtype=float) for n in names])
         labels = np.concatenate([np.full(len(features_by_diver[n]), n) for n in names])
         trained = train_online_models(adrs, labels, self.pretrained, seed=self.seed)
-        return ModelSetIdentity(trained, self.model, self.reject_threshold)
+        return ModelSetIdentity(trained, self.model, self.reject_threshold,
+                                reject_novelty=self.reject_novelty)
 
 
 # --------------------------------------------------------------------------- loading

@@ -322,7 +322,8 @@ def build_pretrained_models(spec: MissionSpec, clock: Clock, shared: dict):
         raise InputError(f"found {spec.parameters.model!r}, expected one of the models in "
                          f"{spec.models_path}: {', '.join(models.models)}",
                          spec.where("parameters.model"))
-    return ModelSetIdentity(models, spec.parameters.model, spec.parameters.reject_threshold)
+    return ModelSetIdentity(models, spec.parameters.model, spec.parameters.reject_threshold,
+                            reject_novelty=spec.parameters.reject_novelty)
 
 
 def build_online_trainer(spec: MissionSpec, clock: Clock, shared: dict):
@@ -331,7 +332,8 @@ def build_online_trainer(spec: MissionSpec, clock: Clock, shared: dict):
 
     ensure_pretrained(spec.models_path)
     return OnlineTrainer(load_model_set(spec.models_path), spec.parameters.model,
-                         spec.parameters.reject_threshold, seed=spec.parameters.seed)
+                         spec.parameters.reject_threshold, seed=spec.parameters.seed,
+                         reject_novelty=spec.parameters.reject_novelty)
 
 
 def register() -> None:

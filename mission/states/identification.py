@@ -32,13 +32,14 @@ class IdentificationState(State):
                      and result.confidence >= ctx.params.reject_threshold)
         diver = f"#{len(ctx.divers_checked) + 1}"
         track = ctx.drp.track if ctx.drp is not None else None
+        novelty = getattr(result, "novelty", None)
         decision = IdentityDecision(ctx.elapsed, diver, result.label, float(result.confidence),
-                                    ctx.target, is_target, dict(result.probabilities), track)
+                                    ctx.target, is_target, dict(result.probabilities), track, novelty)
         ctx.decisions.append(decision)
         ctx.record_checked(diver, label=result.label)
         ctx.log.record("identity", ctx.elapsed, diver=diver, label=result.label,
-                       confidence=result.confidence, target=ctx.target, is_target=is_target,
-                       frames=len(adrs), track=track)
+                       confidence=result.confidence, novelty=novelty, target=ctx.target,
+                       is_target=is_target, frames=len(adrs), track=track)
         if is_target:
             ctx.identified = decision
             return "target_found"

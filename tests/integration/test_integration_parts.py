@@ -71,6 +71,28 @@ def test_streaming_evidence_decides_like_the_whole_batch():
     assert streamed.probabilities == pytest.approx(batch.probabilities, abs=1e-5)
 
 
+def test_strangers_in_the_water_are_nobody_the_models_know():
+    """Open set in the simulated water: ANSUR people the models never saw lie
+    farther from every known diver than the divers the models were trained on;
+    the raw-ADR model rejects all of them and none of its divers."""
+    subjects = load_subjects(MODELS)
+    divers = [subjects[f"diver_{i}"]["ansur_subject_id"] for i in range(1, 5)]
+    strangers = draw_people(5, np.random.default_rng(5), {s["ansur_subject_id"] for s in subjects.values()})
+    for name in ("Diver_SVM", "Diver_NN_SVM"):
+        models = ModelSetIdentity(load_model_set(MODELS), name, 0.5)
+        assert models.identifier.params.reject_novelty == 2.0  # the model set's own parameter
+        known = [models.identify(filtered_adrs(p, 3, 50)) for p in divers]
+        unknown = [models.identify(filtered_adrs(p, 3, 50)) for p in strangers]
+        assert [r.label for r in known] == ["diver_1", "diver_2", "diver_3", "diver_4"]
+        assert np.median([r.novelty for r in unknown]) > max(r.novelty for r in known)
+        if name == "Diver_SVM":
+            assert all(r.label is None for r in unknown)  # four of them by distance alone
+            assert sum(r.novelty > 2.0 for r in unknown) >= 4
+    lenient = ModelSetIdentity(load_model_set(MODELS), "Diver_SVM", 0.5, reject_novelty=None)
+    assert lenient.identifier.params.reject_novelty is None
+    assert lenient.identify(filtered_adrs(strangers[0], 3, 50)).novelty is None
+
+
 def test_online_trainer_learns_the_divers_met_on_the_pretrained_embedding():
     people = draw_people(3, np.random.default_rng(0), set())
     trainer = OnlineTrainer(load_model_set(MODELS), "All_NN_SVM", 0.5, seed=0)

@@ -1,0 +1,161 @@
+"""Open-set rejection by distance: calibration, decisions, streaming, persistence."""
+
+import shutil
+
+import numpy as np
+import pytest
+
+from perception.errors import InputError
+from perception.identify import METHODS
+from perception.models import ModelSet
+from perception.novelty import ARRAY_KEYS, CentroidNovelty
+from perception.params import EmbeddingParams, PaperParams, override
+from perception.training import extract_features, train_all, train_online_models
+
+import learning_fakes as fakes
+
+TINY = PaperParams(embedding=EmbeddingParams(hidden_dims=(32, 16)))
+
+
+def clusters(n_per, centres, spread, rng):
+    X = np.concatenate([c + spread * rng.normal(size=(n_per, len(c))) for c in centres])
+    return X, np.repeat(np.arange(len(centres)), n_per)
+
+
+def test_known_windows_score_low_and_a_stranger_high():
+    rng = np.random.default_rng(0)
+    centres = rng.normal(0, 3, (3, 8))
+    X, y = clusters(400, centres, 1.0, rng)
+    nov = CentroidNovelty(frames=20).fit(X, y, 3)
+    known = np.stack([centres[1] + rng.normal(size=(20, 8)) for _ in range(50)])
+    stranger = np.stack([rng.normal(0, 3, 8) + rng.normal(size=(20, 8)) for _ in range(50)])
+    assert np.quantile(nov.score(known), 0.95) < 1.5
+    assert np.median(nov.score(stranger)) > 3.0
+    # the calibration radius is the 99 % quantile of training windows: ~1 % of them score above 1
+    train_windows = np.stack([X[y == 0][rng.integers(0, 400, 20)] for _ in range(400)])
+    assert 0.0 < np.mean(nov.score(train_windows) > 1.0) < 0.05
+
+
+def test_a_few_frames_per_person_still_calibrate():
+    """Online: ~F frames per diver; the bootstrap still gives a positive radius."""
+    rng = np.random.default_rng(1)
+    X, y = clusters(50, rng.normal(0, 3, (3, 16)), 0.5, rng)
+    nov = CentroidNovelty(frames=50).fit(X, y, 3)
+    assert nov.radius_ > 0 and np.isfinite(nov.radius_)
+    assert nov.score(X[y == 2][None]).item() < 0.5  # the person's own frames sit on the centroid
+
+
+def test_arrays_round_trip_and_bad_arrays_are_named():
+    rng = np.random.default_rng(2)
+    X, y = clusters(30, rng.normal(0, 3, (2, 4)), 1.0, rng)
+    nov = CentroidNovelty(frames=10).fit(X, y, 2)
+    arrays = nov.to_arrays()
+    assert set(arrays) == set(ARRAY_KEYS)
+    back = CentroidNovelty.from_arrays(arrays, 4, 2)
+    windows = X[:40].reshape(4, 10, 4)
+    np.testing.assert_array_equal(back.score(windows), nov.score(windows))
+    with pytest.raises(ValueError, match="novelty_centroids"):
+        CentroidNovelty.from_arrays(arrays, 4, 3)
+    with pytest.raises(ValueError, match="positive"):
+        CentroidNovelty.from_arrays({**arrays, "novelty_radius": np.array(0.0)}, 4, 2)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    train, test = fakes.same_split(seed=3, n_per_train=80, n_per_test=80, noise=0.004)
+    models = train_all(train, TINY, epochs=3, progress=False)
+    directory = models.save(tmp_path_factory.mktemp("models") / "set")
+    return models, directory, extract_features(test, TINY)
+
+
+def _frames(feats, subject, n=50):
+    return feats.adrs[feats.subject == subject][:n]
+
+
+@pytest.mark.parametrize("name", ["Diver_SVM", "Diver_NN_KNN"])
+def test_identifier_rejects_a_stranger_by_distance_not_a_known_diver(trained, name):
+    models, _, test = trained
+    ident = models.identifier(name)
+    swimmer, diver = _frames(test, "S0"), _frames(test, "D1")
+    out = ident.identify(swimmer)
+    assert out.novelty is not None and out.novelty > models.params.identify.reject_novelty
+    assert out.label is None and out.best in ("D0", "D1", "D2")
+    known = ident.identify(diver)
+    assert known.label == "D1" and known.novelty < models.params.identify.reject_novelty
+    # the rule is a parameter: off, the stranger is (wrongly) taken for its best match
+    off = models.identifier(name, override(models.params, ["identify.reject_novelty=none"]).identify)
+    lenient = off.identify(swimmer)
+    assert lenient.novelty is None
+    assert lenient.label == out.best or lenient.confidence < off.params.reject_threshold
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_streaming_evidence_gives_the_same_novelty(trained, method):
+    models, _, test = trained
+    ident = models.identifier("Diver_NN_SVM", method=method)
+    frames = _frames(test, "S1")
+    evidence = ident.evidence()
+    for row in frames:
+        evidence.add(row)
+    streamed, batch = evidence.identify(), ident.identify(frames)
+    assert streamed.label == batch.label
+    assert streamed.novelty == pytest.approx(batch.novelty, rel=1e-6)
+    assert streamed.confidence == pytest.approx(batch.confidence, rel=1e-6)
+
+
+def test_decide_matches_identify_window_by_window(trained):
+    models, _, test = trained
+    ident = models.identifier("Diver_KNN")
+    windows = np.stack([_frames(test, s, 40) for s in ("D0", "S0", "D2", "S1")])
+    best, confidence, accepted, novelty = ident.decide_with_novelty(windows)
+    for w in range(len(windows)):
+        one = ident.identify(windows[w])
+        assert one.novelty == pytest.approx(novelty[w]) and (one.label is not None) == accepted[w]
+    assert list(accepted) == [True, False, True, False]
+
+
+def test_calibration_survives_save_and_load(trained):
+    models, directory, test = trained
+    loaded = ModelSet.load(directory)
+    frames = _frames(test, "S0")
+    for name in ("Diver_SVM", "All_NN", "Diver_NN_SVM"):
+        assert loaded[name].novelty is not None
+        assert loaded.identifier(name).identify(frames).novelty == pytest.approx(
+            models.identifier(name).identify(frames).novelty, rel=1e-6)
+
+
+def test_models_without_calibration_load_with_confidence_rejection_only(trained, tmp_path):
+    models, directory, test = trained
+    old = tmp_path / "old"
+    shutil.copytree(directory, old)
+    with np.load(old / "Diver_SVM.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files if k not in ARRAY_KEYS}
+    np.savez(old / "Diver_SVM.npz", **arrays)
+    loaded = ModelSet.load(old)
+    assert loaded["Diver_SVM"].novelty is None
+    out = loaded.identifier("Diver_SVM").identify(_frames(test, "D0"))
+    assert out.novelty is None and out.label == "D0"
+
+
+def test_corrupt_calibration_is_named(trained, tmp_path):
+    _, directory, _ = trained
+    bad = tmp_path / "bad"
+    shutil.copytree(directory, bad)
+    with np.load(bad / "All_NN.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    arrays["novelty_centroids"] = arrays["novelty_centroids"][:, :3]
+    np.savez(bad / "All_NN.npz", **arrays)
+    with pytest.raises(InputError, match="open-set calibration of All_NN") as err:
+        ModelSet.load(bad)
+    assert "All_NN.npz" in str(err.value)
+
+
+def test_online_models_are_calibrated_on_the_frames_met(trained):
+    models, _, test = trained
+    divers = ["D0", "D1", "D2"]
+    X = np.concatenate([_frames(test, d) for d in divers])
+    y = np.repeat(divers, 50)
+    online = train_online_models(X, y, models)
+    for name in online.names:
+        assert online[name].novelty is not None
+        assert online.identifier(name).identify(_frames(test, "D2")).label == "D2"
