@@ -14,6 +14,8 @@ import numpy as np
 
 from perception.datasets import KeypointDataset
 from perception.keypoints import KP, empty_keypoints
+from perception.params import EmbeddingParams, PaperParams
+from perception.training import extract_features, train_all
 
 # Joint-centre segment means and SDs in mm (roughly ANSUR II derived).
 SEGMENT_MEANS = {"shoulder": 330.0, "hip": 175.0, "upper_arm": 320.0, "forearm": 255.0,
@@ -82,3 +84,17 @@ def same_split(seed: int = 0, n_per_train: int = 60, n_per_test: int = 60, **kw)
     full = dataset(n_per=n_per_train + n_per_test, seed=seed, **kw)
     first = full.frame < n_per_train
     return full.select(first), full.select(~first)
+
+
+TINY_PARAMS = PaperParams(embedding=EmbeddingParams(hidden_dims=(32, 16)))
+"""The paper's parameters with a small embedding network (fast to train in tests)."""
+
+
+def trained_set(directory, seed: int, n_per: int):
+    """All 10 models trained on a fake split (3 embedding epochs), saved to ``directory``.
+
+    Returns ``(models, saved directory, test-split features)``.
+    """
+    train, test = same_split(seed=seed, n_per_train=n_per, n_per_test=n_per, noise=0.004)
+    models = train_all(train, TINY_PARAMS, epochs=3, progress=False)
+    return models, models.save(directory), extract_features(test, TINY_PARAMS)

@@ -10,20 +10,16 @@ from perception.classifiers import MODEL_NAMES, ONLINE_MODEL_NAMES
 from perception.errors import InputError
 from perception.identify import Identification
 from perception.models import MANIFEST, ModelSet
-from perception.params import EmbeddingParams, PaperParams
 from perception.training import extract_features, train_all, train_online_models
 
 import learning_fakes as fakes
 
-TINY = PaperParams(embedding=EmbeddingParams(hidden_dims=(32, 16)))
+TINY = fakes.TINY_PARAMS
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    train, test = fakes.same_split(seed=2, n_per_train=60, n_per_test=60, noise=0.004)
-    models = train_all(train, TINY, epochs=3, progress=False)
-    directory = models.save(tmp_path_factory.mktemp("models") / "set")
-    return models, directory, extract_features(test, TINY)
+    return fakes.trained_set(tmp_path_factory.mktemp("models") / "set", seed=2, n_per=60)
 
 
 @pytest.fixture

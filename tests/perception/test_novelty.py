@@ -9,12 +9,10 @@ from perception.errors import InputError
 from perception.identify import METHODS
 from perception.models import ModelSet
 from perception.novelty import ARRAY_KEYS, CentroidNovelty
-from perception.params import EmbeddingParams, PaperParams, override
-from perception.training import extract_features, train_all, train_online_models
+from perception.params import override
+from perception.training import train_online_models
 
 import learning_fakes as fakes
-
-TINY = PaperParams(embedding=EmbeddingParams(hidden_dims=(32, 16)))
 
 
 def clusters(n_per, centres, spread, rng):
@@ -62,10 +60,7 @@ def test_arrays_round_trip_and_bad_arrays_are_named():
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    train, test = fakes.same_split(seed=3, n_per_train=80, n_per_test=80, noise=0.004)
-    models = train_all(train, TINY, epochs=3, progress=False)
-    directory = models.save(tmp_path_factory.mktemp("models") / "set")
-    return models, directory, extract_features(test, TINY)
+    return fakes.trained_set(tmp_path_factory.mktemp("models") / "set", seed=3, n_per=80)
 
 
 def _frames(feats, subject, n=50):
