@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import photos  # tests/data (pytest pythonpath)
+import pose_fakes  # tests/perception
 
 from drivers.clock import SimClock
 from mission.cli import main
@@ -195,18 +196,13 @@ def test_broken_frames_and_source_are_counted_not_fatal():
 class _CentredPersonBackend:
     """Finds one upright person whose torso centre sits at the image centre."""
 
-    # (x, y) of the 17 COCO keypoints of a person facing the camera, 1080p, ~3 m away
-    _POSE = np.array([[960, 330], [950, 320], [970, 320], [940, 325], [980, 325],
-                      [1000, 400], [920, 400], [1010, 480], [910, 480], [1015, 550], [905, 550],
-                      [985, 560], [935, 560], [985, 680], [935, 680], [985, 790], [935, 790]], float)
-
     def detect(self, frame):
         from perception.pose.base import PersonDetection
 
         if not hasattr(self, "_kps"):
-            torso = self._POSE[[5, 6, 11, 12]].mean(axis=0)
-            xy = self._POSE + np.array([frame.width / 2, frame.height / 2]) - torso
-            self._kps = np.column_stack([xy, np.full(17, 0.9)])
+            kps = pose_fakes.pose(scale=2.0)  # ~600 px tall: ~3 m away at 1080p
+            kps[:, :2] += np.array([frame.width / 2, frame.height / 2]) - kps[[5, 6, 11, 12], :2].mean(axis=0)
+            self._kps = kps
         xy = self._kps[:, :2]
         box = (*np.nanmin(xy, axis=0), *np.nanmax(xy, axis=0))
         return [PersonDetection(box, 0.9, self._kps, frame.timestamp, (frame.width, frame.height))]

@@ -9,24 +9,9 @@ from perception.annotate import (KEPT_COLOR, REJECTED_COLOR, AnnotatedWriter, Fr
 from perception.drp import DRP, DRPEstimator
 from perception.errors import InputError
 from perception.filtering import PoseFilter
-from perception.keypoints import KP, empty_keypoints
 from perception.pose.base import Frame, PersonDetection
 
-GOOD_POSE = {
-    "nose": (100, 60), "left_eye": (105, 55), "right_eye": (95, 55), "left_ear": (110, 58),
-    "right_ear": (90, 58), "left_shoulder": (120, 100), "right_shoulder": (80, 100),
-    "left_elbow": (125, 145), "right_elbow": (75, 145), "left_wrist": (127, 182),
-    "right_wrist": (73, 182), "left_hip": (112, 180), "right_hip": (88, 180),
-    "left_knee": (110, 250), "right_knee": (90, 250), "left_ankle": (110, 320), "right_ankle": (90, 320),
-}
-
-
-def pose(shift=(0, 0), scale=1.0, drop=()):
-    kps = empty_keypoints(1)[0]
-    for name, (x, y) in GOOD_POSE.items():
-        if name not in drop:
-            kps[KP[name]] = (x * scale + shift[0], y * scale + shift[1], 0.9)
-    return kps
+from pose_fakes import pose
 
 
 def detection(kps, t=0.0, size=(320, 360)):

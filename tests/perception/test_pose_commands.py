@@ -15,26 +15,12 @@ import pytest
 
 from mission.cli import main
 from perception.datasets import HEADER, read_keypoint_csv
-from perception.keypoints import KP, empty_keypoints
+from perception.keypoints import KP
 from perception.pose import registry
 from perception.pose.base import PersonDetection
 from perception.pose.registry import register_backend
 
-GOOD_POSE = {
-    "nose": (100, 60), "left_eye": (105, 55), "right_eye": (95, 55), "left_ear": (110, 58),
-    "right_ear": (90, 58), "left_shoulder": (120, 100), "right_shoulder": (80, 100),
-    "left_elbow": (125, 145), "right_elbow": (75, 145), "left_wrist": (127, 182),
-    "right_wrist": (73, 182), "left_hip": (112, 180), "right_hip": (88, 180),
-    "left_knee": (110, 250), "right_knee": (90, 250), "left_ankle": (110, 320), "right_ankle": (90, 320),
-}
-
-
-def pose(drop=(), shift=0.0, scale=1.0):
-    kps = empty_keypoints(1)[0]
-    for name, (x, y) in GOOD_POSE.items():
-        if name not in drop:
-            kps[KP[name]] = (x * scale + shift, y * scale, 0.9)
-    return kps
+from pose_fakes import pose
 
 
 class ScriptedBackend:
@@ -50,7 +36,7 @@ class ScriptedBackend:
         level = float(frame.image[:8, :8].mean())
         size = (frame.width, frame.height)
         if level > 150:  # the bystander comes first: the subject is picked by size, not order
-            return [PersonDetection((200, 10, 230, 80), 0.6, pose(shift=150, scale=0.2), frame.timestamp, size),
+            return [PersonDetection((200, 10, 230, 80), 0.6, pose(shift=(150, 0), scale=0.2), frame.timestamp, size),
                     PersonDetection((60, 40, 140, 330), 0.9, pose(), frame.timestamp, size)]
         if level > 60:
             return [PersonDetection((60, 40, 140, 330), 0.8, pose(drop=("left_knee",)), frame.timestamp, size)]
