@@ -28,6 +28,7 @@ from .datasets import KeypointDataset
 from .errors import InputError
 from .identify import METHODS
 from .models import ModelSet
+from .novelty import calibration_of
 from .training import FeatureSet, extract_features
 
 FRAME_COUNTS: tuple[int, ...] = (1, 10, 25, 50, 100)
@@ -66,10 +67,10 @@ def _scores(model, proba: np.ndarray, X: np.ndarray, idx: np.ndarray, method: st
     return (winners[..., None] == np.arange(proba.shape[1])).mean(axis=1)
 
 
-def _novelty(model, features: np.ndarray | None, X: np.ndarray, idx: np.ndarray, method: str):
+def _novelty(model, features: np.ndarray, X: np.ndarray, idx: np.ndarray, method: str):
     """Window novelty ``(W,)`` (None for an uncalibrated model), as the identifier computes it."""
-    novelty = getattr(model, "novelty", None)
-    if features is None or novelty is None:
+    novelty = calibration_of(model)
+    if novelty is None:
         return None
     if method == "aggregate":
         return novelty.score_means(model.features(np.median(X[idx], axis=1)))
@@ -140,8 +141,6 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
             continue
         # per-frame probabilities (and features, for the novelty) once, for every row
         proba, features = model.predict_proba_and_features(feats.adrs)
-        if model.novelty is None:
-            features = None
         truth = np.searchsorted(classes, feats.subject[rows])
         entry["frame_accuracy"] = float(np.mean(np.argmax(proba[rows], axis=1) == truth))
         for f in frame_counts:

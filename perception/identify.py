@@ -32,6 +32,7 @@ import numpy as np
 
 from .embedding import check_features
 from .features import NUM_ADRS
+from .novelty import calibration_of
 from .params import IdentifyParams
 
 METHODS: tuple[str, ...] = ("vote", "mean_proba", "aggregate")
@@ -76,11 +77,6 @@ def window_scores(model, windows, method: str) -> np.ndarray:
     return _window_scores(model, windows, method, with_novelty=False)[0]
 
 
-def _novelty_model(model):
-    novelty = getattr(model, "novelty", None)
-    return novelty if novelty is not None and hasattr(novelty, "radius_") else None
-
-
 def _window_scores(model, windows, method: str, with_novelty: bool) -> tuple[np.ndarray, np.ndarray | None]:
     """Class scores ``(W, C)`` and, if asked and the model is calibrated, novelty ``(W,)``."""
     windows = np.asarray(windows, dtype=float)
@@ -89,7 +85,7 @@ def _window_scores(model, windows, method: str, with_novelty: bool) -> tuple[np.
     if method not in METHODS:
         raise ValueError(f"unknown identification method {method!r}; expected one of {METHODS}")
     w, f, _ = windows.shape
-    novelty = _novelty_model(model) if with_novelty else None
+    novelty = calibration_of(model) if with_novelty else None
     if method == "aggregate":
         if novelty is None:
             return model.predict_proba(np.median(windows, axis=1)), None
@@ -143,7 +139,7 @@ class Identifier:
 
     @property
     def _uses_novelty(self) -> bool:
-        return self.params.reject_novelty is not None and _novelty_model(self.model) is not None
+        return self.params.reject_novelty is not None and calibration_of(self.model) is not None
 
     def evidence(self) -> "Evidence":
         """An empty :class:`Evidence` to feed frames into as they are collected."""
@@ -194,7 +190,7 @@ class Evidence:
         self.identifier = identifier
         self._parts: list[np.ndarray] = []
         self._count = 0
-        self._novelty = _novelty_model(identifier.model) if identifier._uses_novelty else None
+        self._novelty = calibration_of(identifier.model) if identifier._uses_novelty else None
         self._feature_sum = None  # running sum of the frames' features (their mean gives the novelty)
 
     def __len__(self) -> int:

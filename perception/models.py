@@ -33,7 +33,7 @@ from .embedding import EmbeddingModel
 from .errors import InputError
 from .features import NUM_ADRS
 from .identify import Identifier
-from .novelty import ARRAY_KEYS as NOVELTY_ARRAYS, CentroidNovelty
+from .novelty import ARRAY_KEYS as NOVELTY_ARRAYS, CentroidNovelty, calibration_of
 from .params import ClassifierParams, EmbeddingParams, FilterParams, IdentifyParams, PaperParams
 
 MANIFEST = "manifest.json"
@@ -130,7 +130,7 @@ class ModelSet:
         for name, model in self.models.items():
             file = f"{name}.npz"
             arrays = model.head.to_arrays()
-            if model.novelty is not None and hasattr(model.novelty, "radius_"):
+            if calibration_of(model) is not None:
                 arrays.update(model.novelty.to_arrays())
             np.savez_compressed(directory / file, **arrays)
             emb_name = next((k for k, v in self.embeddings.items() if v is model.embedding), None)

@@ -30,6 +30,12 @@ ARRAY_KEYS = ("novelty_mean", "novelty_scale", "novelty_centroids", "novelty_rad
 """Names of the arrays :meth:`CentroidNovelty.to_arrays` writes (stored beside a model's head)."""
 
 
+def calibration_of(model) -> "CentroidNovelty | None":
+    """``model``'s fitted open-set calibration (its ``novelty`` attribute), or None."""
+    novelty = getattr(model, "novelty", None)
+    return novelty if novelty is not None and hasattr(novelty, "radius_") else None
+
+
 class CentroidNovelty:
     """Distance of a window's mean feature to the nearest known centroid, in calibration radii.
 

@@ -32,7 +32,7 @@ class IdentificationState(State):
                      and result.confidence >= ctx.params.reject_threshold)
         diver = f"#{len(ctx.divers_checked) + 1}"
         track = ctx.drp.track if ctx.drp is not None else None
-        novelty = getattr(result, "novelty", None)
+        novelty = result.novelty
         decision = IdentityDecision(ctx.elapsed, diver, result.label, float(result.confidence),
                                     ctx.target, is_target, dict(result.probabilities), track, novelty)
         ctx.decisions.append(decision)
