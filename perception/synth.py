@@ -83,18 +83,64 @@ class SessionSpec:
             raise InputError(f"is {self.azimuth_deg} (expected 0..80 degrees)", f"{where}.azimuth_deg")
 
 
-#: The GoPro sessions of the training data: hand-held by a diver, close.
-TRAIN_SESSION = SessionSpec(camera="720p", distance=(1.0, 3.5), camera_height=(0.6, 1.6),
-                            azimuth_deg=20.0, aim_jitter_deg=3.0, roll_sd_deg=3.0)
-#: The robot's camera: farther, lower and steadier.
+#: The GoPro sessions of the training data: hand-held by a diver, close, on
+#: three days (each session draws every person's habits afresh): near, farther
+#: and filmed from lower down. Several sessions let ``diverid train`` calibrate
+#: its decisions and its open-set radius across sessions (leave one out).
+TRAIN_SESSIONS: tuple[SessionSpec, ...] = (
+    SessionSpec(camera="720p", distance=(1.0, 2.5), camera_height=(0.6, 1.6),
+                azimuth_deg=20.0, aim_jitter_deg=3.0, roll_sd_deg=3.0),
+    SessionSpec(camera="720p", distance=(2.0, 3.5), camera_height=(0.6, 1.6),
+                azimuth_deg=20.0, aim_jitter_deg=3.0, roll_sd_deg=3.0),
+    SessionSpec(camera="720p", distance=(1.5, 3.5), camera_height=(0.4, 1.0),
+                azimuth_deg=25.0, aim_jitter_deg=3.0, roll_sd_deg=3.0),
+)
+#: The robot's camera: farther, lower and steadier (the dive is another session).
 TEST_SESSION = SessionSpec(camera="1080p", distance=(3.0, 6.0), camera_height=(0.5, 1.2),
                            azimuth_deg=15.0, aim_jitter_deg=2.0, roll_sd_deg=1.0)
 
 
 @dataclass(frozen=True)
+class SynthPreset:
+    """A named difficulty: the pose estimator's noise and failure rates.
+
+    Sessions stay the same across presets (so their figures compare noise
+    with noise); only the observation model changes. ``diverid synth
+    --preset NAME`` and ``benchmarks/bench_perception.py`` use them.
+
+    Attributes:
+        name: the preset's name.
+        noise_scale: :attr:`ObservationModel.noise_scale` (keypoint noise, in
+            COCO OKS units).
+        failure_scale: multiplies every failure rate of the default
+            :class:`ObservationModel` (fast arms, swaps, misses, garbage).
+        summary: what a user gets, measured (``diverid evaluate``, medians
+            over seeds; README, "Difficulty presets").
+    """
+
+    name: str
+    noise_scale: float
+    failure_scale: float
+    summary: str
+
+
+PRESETS: dict[str, SynthPreset] = {p.name: p for p in (
+    SynthPreset("clean", 0.1, 1.0, "a careful estimator on clear footage: per-frame accuracy about 0.8"),
+    SynthPreset("realistic", 0.2, 1.0, "underwater footage: per-frame accuracy about 0.5, "
+                                       "a third of the poses filtered out"),
+    SynthPreset("harsh", 0.3, 1.5, "murky water, a weak estimator: per-frame accuracy about 0.35, "
+                                   "two thirds of the poses filtered out"),
+)}
+"""The named difficulty presets, easiest first."""
+DEFAULT_PRESET = "clean"
+
+
+@dataclass(frozen=True)
 class SynthConfig:
-    """What :func:`generate` builds. Defaults mirror UDI's size (8 people,
-    ≈ 16,000 frames, 80/20 train/test).
+    """What :func:`generate` builds. Defaults: UDI's 8 people and its 1,600
+    training frames per person (in three sessions), and 1,500 test frames per
+    person in the robot's session — more than UDI's 400, so that F = 50
+    decisions are measured on ~25 independent windows per person.
 
     Attributes:
         n_divers, n_swimmers: people per role (divers wear gear).
@@ -102,7 +148,9 @@ class SynthConfig:
         seed: fixes everything; each split and the choice of people use their
             own random streams, so changing one split's size leaves the other
             split unchanged.
-        train, test: the sessions.
+        train, test: the sessions of each split; a split's frames per person
+            are shared out evenly among its sessions (the first sessions get
+            the remainder).
         observation: the pose estimator's noise and failures.
         sex: draw only ``"male"`` or ``"female"`` people, or anyone (``None``).
         camera_smoothness: frame-to-frame correlation of the camera path.
@@ -112,10 +160,10 @@ class SynthConfig:
     n_divers: int = 4
     n_swimmers: int = 4
     train_frames: int = 1600
-    test_frames: int = 400
+    test_frames: int = 1500
     seed: int = 0
-    train: SessionSpec = TRAIN_SESSION
-    test: SessionSpec = TEST_SESSION
+    train: tuple[SessionSpec, ...] = TRAIN_SESSIONS
+    test: tuple[SessionSpec, ...] = (TEST_SESSION,)
     observation: ObservationModel = field(default_factory=ObservationModel)
     sex: str | None = None
     camera_smoothness: float = 0.9
@@ -131,8 +179,12 @@ class SynthConfig:
             raise InputError("no subjects (expected at least one diver or swimmer)", "n_divers")
         if not 0 <= self.camera_smoothness < 1:
             raise InputError(f"is {self.camera_smoothness} (expected 0 <= x < 1)", "camera_smoothness")
-        self.train.check("train")
-        self.test.check("test")
+        for split in ("train", "test"):
+            sessions = getattr(self, split)
+            if not sessions:
+                raise InputError("has no session (expected at least one)", split)
+            for i, session in enumerate(sessions):
+                session.check(split if len(sessions) == 1 else f"{split}[{i}]")
 
 
 @dataclass(frozen=True)
@@ -234,8 +286,11 @@ def render_split(subjects: list[Subject], frames: int, session: SessionSpec, spl
 def generate(config: SynthConfig = SynthConfig()) -> tuple[KeypointDataset, KeypointDataset]:
     """Build the ``(train, test)`` datasets described by ``config``.
 
-    Rows are subject-major (all frames of ``diver_1``, then ``diver_2`` …);
-    ``extra["ansur_subject_id"]`` names each row's ANSUR II person.
+    Rows are subject-major within each session (all frames of ``diver_1``,
+    then ``diver_2`` …), sessions in order; ``frame`` counts within a
+    session; ``extra["ansur_subject_id"]`` names each row's ANSUR II person.
+    A split of one session labels it ``{split}-{camera}-{band}``, of several
+    ``{split}{i}-{camera}-{band}``.
 
     Raises:
         InputError: for an impossible configuration.
@@ -243,11 +298,30 @@ def generate(config: SynthConfig = SynthConfig()) -> tuple[KeypointDataset, Keyp
     config.check()
     subjects = choose_subjects(config)
     _, train_seed, test_seed = np.random.SeedSequence(config.seed).spawn(3)
-    train = render_split(subjects, int(config.train_frames), config.train, "train", config,
-                         np.random.default_rng(train_seed))
-    test = render_split(subjects, int(config.test_frames), config.test, "test", config,
-                        np.random.default_rng(test_seed))
-    return train, test
+    return (_render_sessions(subjects, int(config.train_frames), config.train, "train", config, train_seed),
+            _render_sessions(subjects, int(config.test_frames), config.test, "test", config, test_seed))
+
+
+def _render_sessions(subjects, frames: int, sessions, split: str, config: SynthConfig,
+                     seed: np.random.SeedSequence) -> KeypointDataset:
+    if len(sessions) == 1:
+        return render_split(subjects, frames, sessions[0], split, config, np.random.default_rng(seed))
+    shares = [frames // len(sessions) + (i < frames % len(sessions)) for i in range(len(sessions))]
+    parts = [render_split(subjects, n, session, f"{split}{i + 1}", config, np.random.default_rng(s))
+             for i, (n, session, s) in enumerate(zip(shares, sessions, seed.spawn(len(sessions))))]
+    return dataclasses.replace(KeypointDataset.concatenate(parts), source=f"<synthetic {split}>")
+
+
+def preset_config(name: str = DEFAULT_PRESET, **changes) -> SynthConfig:
+    """The :class:`SynthConfig` of preset ``name`` (see :data:`PRESETS`), with ``changes``.
+
+    Raises:
+        InputError: an unknown preset name.
+    """
+    if name not in PRESETS:
+        raise InputError(f"unknown preset {name!r} (expected one of {', '.join(PRESETS)})", "preset")
+    preset = PRESETS[name]
+    return with_noise(dataclasses.replace(SynthConfig(), **changes), preset.noise_scale, preset.failure_scale)
 
 
 def with_noise(config: SynthConfig, noise_scale: float | None = None,
@@ -275,5 +349,5 @@ def with_noise(config: SynthConfig, noise_scale: float | None = None,
     return dataclasses.replace(config, observation=dataclasses.replace(obs, **changes))
 
 
-__all__ = ["SessionSpec", "Subject", "SynthConfig", "TEST_SESSION", "TRAIN_SESSION",
-           "choose_subjects", "generate", "render_split", "with_noise"]
+__all__ = ["DEFAULT_PRESET", "PRESETS", "SessionSpec", "Subject", "SynthConfig", "SynthPreset", "TEST_SESSION",
+           "TRAIN_SESSIONS", "choose_subjects", "generate", "preset_config", "render_split", "with_noise"]

@@ -13,65 +13,78 @@ HELP = ("Generate a realistic synthetic keypoint dataset (ANSUR II bodies, postu
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from perception.camera import CAMERA_PRESETS
-    from perception.synth import SynthConfig
+    from perception.synth import DEFAULT_PRESET, PRESETS, SynthConfig
 
     d = SynthConfig()
-    obs = d.observation
     parser.add_argument("--out", required=True, type=Path, metavar="DIR",
                         help="output directory (created if needed)")
+    parser.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET,
+                        help="difficulty: " + "; ".join(f"{p.name}: {p.summary}" for p in PRESETS.values())
+                             + f" (default {DEFAULT_PRESET})")
     parser.add_argument("--divers", type=int, default=d.n_divers, metavar="N",
                         help=f"number of divers, who wear gear (default {d.n_divers})")
     parser.add_argument("--swimmers", type=int, default=d.n_swimmers, metavar="N",
                         help=f"number of swimmers (default {d.n_swimmers})")
     parser.add_argument("--train-frames", type=int, default=d.train_frames, metavar="N",
-                        help=f"training frames per person (default {d.train_frames})")
+                        help=f"training frames per person, shared among the {len(d.train)} training "
+                             f"sessions (default {d.train_frames})")
     parser.add_argument("--test-frames", type=int, default=d.test_frames, metavar="N",
                         help=f"test frames per person (default {d.test_frames})")
-    parser.add_argument("--noise", type=float, default=obs.noise_scale, metavar="X",
+    parser.add_argument("--noise", type=float, default=None, metavar="X",
                         help="keypoint noise SD in units of the COCO OKS scale 2*sigma*s "
-                             f"(default {obs.noise_scale})")
-    parser.add_argument("--failures", type=float, default=1.0, metavar="X",
+                             "(default: the preset's)")
+    parser.add_argument("--failures", type=float, default=None, metavar="X",
                         help="multiply every pose-estimator failure rate (fast arms, swaps, missed "
-                             "points, garbage poses) by X; 0 turns failures off (default 1)")
+                             "points, garbage poses) by X; 0 turns failures off (default: the preset's)")
     parser.add_argument("--seed", type=int, default=d.seed, metavar="S",
                         help=f"random seed (default {d.seed})")
     parser.add_argument("--sex", choices=("male", "female"), default=None,
                         help="draw only men or only women (default: anyone)")
     cams = sorted(CAMERA_PRESETS)
-    parser.add_argument("--train-camera", choices=cams, default=d.train.camera,
-                        help=f"camera of the training session (default {d.train.camera})")
-    parser.add_argument("--test-camera", choices=cams, default=d.test.camera,
-                        help=f"camera of the test session (default {d.test.camera})")
-    parser.add_argument("--train-distance", type=float, nargs=2, default=d.train.distance,
-                        metavar=("MIN", "MAX"),
-                        help="training camera distance band in metres (default %(default)s)")
-    parser.add_argument("--test-distance", type=float, nargs=2, default=d.test.distance,
-                        metavar=("MIN", "MAX"),
-                        help="test camera distance band in metres (default %(default)s)")
+    parser.add_argument("--train-camera", choices=cams, default=None,
+                        help=f"camera of every training session (default {d.train[0].camera})")
+    parser.add_argument("--test-camera", choices=cams, default=None,
+                        help=f"camera of the test session (default {d.test[0].camera})")
+    parser.add_argument("--train-distance", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
+                        help="camera distance band of every training session in metres (default: "
+                             + ", ".join(f"{s.distance[0]:g}-{s.distance[1]:g}" for s in d.train) + ")")
+    parser.add_argument("--test-distance", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
+                        help="test camera distance band in metres (default "
+                             + ", ".join(f"{s.distance[0]:g}-{s.distance[1]:g}" for s in d.test) + ")")
+
+
+def _sessions(sessions, camera, distance):
+    changes = {}
+    if camera is not None:
+        changes["camera"] = camera
+    if distance is not None:
+        changes["distance"] = tuple(distance)
+    return tuple(dataclasses.replace(s, **changes) for s in sessions)
 
 
 def run(args: argparse.Namespace) -> int:
     from perception.datasets import write_keypoint_csv
     from perception.errors import InputError
-    from perception.synth import SynthConfig, generate, with_noise
+    from perception.synth import SynthConfig, generate, preset_config, with_noise
 
     base = SynthConfig()
-    config = dataclasses.replace(
-        base, n_divers=args.divers, n_swimmers=args.swimmers, train_frames=args.train_frames,
-        test_frames=args.test_frames, seed=args.seed, sex=args.sex,
-        train=dataclasses.replace(base.train, camera=args.train_camera,
-                                  distance=tuple(args.train_distance)),
-        test=dataclasses.replace(base.test, camera=args.test_camera,
-                                 distance=tuple(args.test_distance)))
     try:
+        config = preset_config(
+            args.preset, n_divers=args.divers, n_swimmers=args.swimmers, train_frames=args.train_frames,
+            test_frames=args.test_frames, seed=args.seed, sex=args.sex,
+            train=_sessions(base.train, args.train_camera, args.train_distance),
+            test=_sessions(base.test, args.test_camera, args.test_distance))
         config = with_noise(config, noise_scale=args.noise, failure_scale=args.failures)
         train, test = generate(config)
     except InputError as exc:  # name the command-line option, not the config field
+        location = exc.location or ""
+        split = location.split("[")[0].split(".")[0]
         option = {"n_divers": "--divers", "n_swimmers": "--swimmers", "train_frames": "--train-frames",
-                  "test_frames": "--test-frames", "train.distance": "--train-distance",
-                  "test.distance": "--test-distance", "noise": "--noise",
-                  "failures": "--failures"}.get(exc.location or "", exc.location)
-        raise InputError(exc.problem, option) from None
+                  "test_frames": "--test-frames", "noise": "--noise", "failures": "--failures",
+                  "preset": "--preset"}.get(location)
+        if option is None and location.endswith(".distance") and split in ("train", "test"):
+            option = f"--{split}-distance"
+        raise InputError(exc.problem, option or location) from None
     out: Path = args.out
     if out.exists() and not out.is_dir():
         raise InputError("exists and is not a directory (expected an output directory)", str(out))
@@ -81,5 +94,6 @@ def run(args: argparse.Namespace) -> int:
         write_keypoint_csv(path, data)
         sessions = ",".join(sorted(set(data.session.tolist())))
         print(f"{path}: {len(data)} rows, {len(data.subjects)} subjects "
-              f"({config.n_divers} divers, {config.n_swimmers} swimmers), session {sessions}")
+              f"({config.n_divers} divers, {config.n_swimmers} swimmers), preset {args.preset}, "
+              f"session{'s' if ',' in sessions else ''} {sessions}")
     return 0

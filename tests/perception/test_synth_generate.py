@@ -8,7 +8,7 @@ import pytest
 from perception.datasets import read_keypoint_csv
 from perception.errors import InputError
 from perception.keypoints import ID_INDICES, KP
-from perception.synth import SynthConfig, choose_subjects, generate, with_noise
+from perception.synth import PRESETS, SynthConfig, choose_subjects, generate, preset_config, with_noise
 
 SMALL = SynthConfig(train_frames=300, test_frames=150)
 
@@ -47,13 +47,14 @@ def test_subjects_roles_labels_and_ansur_ids(small):
     for data in small:
         for label, sid in ids.items():
             assert set(data.extra["ansur_subject_id"][data.subject == label]) == {sid}
-    frames = train.frame[train.subject == "diver_1"]
-    assert (frames == np.arange(300)).all()
+    frames = train.frame[train.subject == "diver_1"]  # counted within each of the 3 sessions
+    assert (frames == np.concatenate([np.arange(100)] * 3)).all()
 
 
 def test_train_and_test_come_from_different_sessions(small):
     train, test = small
-    assert set(train.session) == {"train-720p-1-3.5m"} and set(test.session) == {"test-1080p-3-6m"}
+    assert set(train.session) == {"train1-720p-1-2.5m", "train2-720p-2-3.5m", "train3-720p-1.5-3.5m"}
+    assert set(test.session) == {"test-1080p-3-6m"}
     assert set(train.width) == {1280} and set(test.width) == {1920}
     # Farther away, people fill less of the image despite the narrower lens.
     def torso_fraction(d):
@@ -126,9 +127,15 @@ def test_bad_configurations_raise_input_errors():
     with pytest.raises(InputError, match="n_divers"):
         generate(dataclasses.replace(SMALL, n_divers=0, n_swimmers=0))
     with pytest.raises(InputError, match="test.distance"):
-        generate(dataclasses.replace(SMALL, test=dataclasses.replace(SMALL.test, distance=(6.0, 3.0))))
+        generate(dataclasses.replace(SMALL, test=(dataclasses.replace(SMALL.test[0], distance=(6.0, 3.0)),)))
     with pytest.raises(InputError, match="camera"):
-        generate(dataclasses.replace(SMALL, train=dataclasses.replace(SMALL.train, camera="8k")))
+        generate(dataclasses.replace(SMALL, train=(dataclasses.replace(SMALL.train[0], camera="8k"),)))
+    with pytest.raises(InputError, match=r"train\[1\].distance"):
+        generate(dataclasses.replace(SMALL, train=(SMALL.train[0], dataclasses.replace(SMALL.train[1], distance=(2, 1)))))
+    with pytest.raises(InputError, match="no session"):
+        generate(dataclasses.replace(SMALL, test=()))
+    with pytest.raises(InputError, match="unknown preset 'murky'"):
+        preset_config("murky")
     with pytest.raises(InputError, match="noise"):
         with_noise(SMALL, noise_scale=-1)
     with pytest.raises(InputError, match="failures"):
@@ -173,3 +180,26 @@ def test_synth_command_reports_bad_options_without_traceback(tmp_path, capsys):
                  "--test-frames", "2"]) == 2
     err = capsys.readouterr().err
     assert "not a directory" in err and "Traceback" not in err
+
+
+def test_presets_differ_only_in_the_estimator_and_get_harder_in_order():
+    configs = [preset_config(name, train_frames=60, test_frames=30) for name in PRESETS]
+    assert [c.observation.noise_scale for c in configs] == sorted(c.observation.noise_scale for c in configs)
+    assert len({c.train for c in configs}) == 1 and len({c.test for c in configs}) == 1
+    from perception.filtering import PoseFilter
+
+    kept = [PoseFilter().mask(generate(c)[0].keypoints).mean() for c in configs]
+    assert kept == sorted(kept, reverse=True) and kept[0] - kept[-1] > 0.3
+
+
+def test_synth_command_preset_and_session_options(tmp_path, capsys):
+    from mission.cli import main
+
+    out = tmp_path / "data"
+    assert main(["synth", "--out", str(out), "--preset", "harsh", "--divers", "2", "--swimmers", "0",
+                 "--train-frames", "9", "--test-frames", "3", "--train-distance", "2", "3"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert "preset harsh" in lines[0] and "train1-720p-2-3m,train2-720p-2-3m,train3-720p-2-3m" in lines[0]
+    with pytest.raises(SystemExit) as exit_info:  # argparse's own choice check
+        main(["synth", "--out", str(out), "--preset", "murky"])
+    assert exit_info.value.code == 2 and "invalid choice: 'murky'" in capsys.readouterr().err
