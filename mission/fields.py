@@ -49,10 +49,81 @@ _TAG_NAMES = {
     "tag:yaml.org,2002:timestamp": "a date",
 }
 
+_MAP_TAG = "tag:yaml.org,2002:map"
+_SEQ_TAG = "tag:yaml.org,2002:seq"
+_STR_TAG = "tag:yaml.org,2002:str"
+_INT_TAG = "tag:yaml.org,2002:int"
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_BOOL_TAG = "tag:yaml.org,2002:bool"
+#: The tag of a scalar the composer already reported (its kind stays silent).
+REPORTED_TAG = "tag:diverid,2024:reported"
+
+# ------------------------------------------------------------------ limits of a mission file
+#: Bigger mission files are refused before parsing (a mission is a few KB).
+MAX_FILE_CHARS = 1_000_000
+#: Deepest nesting of mappings and lists (a mission nests about 6 levels).
+MAX_DEPTH = 50
+#: Most values (nodes) a document may hold, aliases counted expanded: an
+#: "alias bomb" (aliases of aliases of ...) is refused, not expanded.
+MAX_NODES = 20_000
+#: Longest scalar (characters).
+MAX_SCALAR_CHARS = 10_000
+#: Integers are 64-bit.
+INT_LIMIT = 2 ** 63
+
+_CONSTRUCT = yaml.constructor.SafeConstructor()
+_RESOLVER = yaml.resolver.Resolver()
+_SCALAR_TAGS = {_STR_TAG: "str", _INT_TAG: "int", _FLOAT_TAG: "float", _BOOL_TAG: "bool",
+                "tag:yaml.org,2002:null": "null", "tag:yaml.org,2002:timestamp": "timestamp"}
+# YAML 1.1 forms PyYAML resolves to numbers that YAML 1.2 (and every reader) would not:
+_SURPRISING_INT = [
+    (re.compile(r"[-+]?0x[0-9a-fA-F_]+"), "a hexadecimal integer"),
+    (re.compile(r"[-+]?0b[01_]+"), "a binary integer"),
+    (re.compile(r"[-+]?0[0-7_]+"), "an octal integer"),
+    (re.compile(r"[-+]?[0-9][0-9_]*(?::[0-5]?[0-9])+(?:\.[0-9_]*)?"), "a sexagesimal (base 60) number"),
+]
+# YAML 1.2 floats PyYAML leaves as strings (1e3, 1E-9): plain, they are numbers.
+_YAML12_FLOAT = re.compile(r"[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)[eE][-+]?[0-9]+")
+_YAML11_BOOL_WORDS = {"yes", "no", "on", "off"}
+
+
+def abbreviate(text: str, limit: int = 60) -> str:
+    """``text`` cut to ``limit`` characters for a message (with its length)."""
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit - 20]}…{text[-8:]} ({len(text):,} characters)"
+
+
+def _short_tag(tag: str) -> str:
+    return "!!" + tag[len("tag:yaml.org,2002:"):] if tag.startswith("tag:yaml.org,2002:") else tag
+
 
 def construct_scalar(node: ScalarNode) -> Any:
-    """The Python value YAML's safe loader gives a scalar node (1 → int, 'x' → str)."""
-    return yaml.SafeLoader("").construct_object(node, deep=True)
+    """The Python value of a scalar node (1 → int, 'x' → str), read as YAML's
+    safe loader reads it.
+
+    Raises:
+        yaml.constructor.ConstructorError: the node cannot be read (an
+            explicit tag its text does not fit, a tag no loader constructs,
+            or a value the composer already reported).
+    """
+    kind = _SCALAR_TAGS.get(node.tag)
+    if node.tag == REPORTED_TAG or kind is None:
+        raise yaml.constructor.ConstructorError(
+            None, None, "already reported" if node.tag == REPORTED_TAG
+            else f"the tag {_short_tag(node.tag)}", node.start_mark)
+    if kind == "str":
+        return node.value
+    try:
+        return getattr(_CONSTRUCT, f"construct_yaml_{kind}")(node)
+    except Exception:  # ValueError, KeyError, AttributeError: the text does not fit the tag
+        raise yaml.constructor.ConstructorError(
+            None, None, f"not {_TAG_NAMES[node.tag]}", node.start_mark) from None
+
+
+def is_reported(node: Node | None) -> bool:
+    """True for a value whose problem the composer already reported."""
+    return node is not None and node.tag == REPORTED_TAG
 
 
 def describe_node(node: Node | None, with_type: bool = False) -> str:
@@ -66,10 +137,18 @@ def describe_node(node: Node | None, with_type: bool = False) -> str:
     try:
         value = construct_scalar(node)
     except yaml.YAMLError:
-        return repr(node.value)
+        return repr(abbreviate(node.value))
     if value is None:
         return "nothing (null)"
-    text = repr(value) if isinstance(value, str) else yaml.safe_dump(value).split("\n")[0]
+    if (isinstance(value, bool) and node.style is None
+            and node.value.lower() in _YAML11_BOOL_WORDS):
+        # YAML 1.1 reads yes/no/on/off as booleans: say so, where text was meant.
+        return (f"{node.value} (which YAML reads as the boolean {str(value).lower()}; quote it, "
+                f"'{node.value}', for the text)")
+    if isinstance(value, str):
+        text = repr(abbreviate(value))
+    else:
+        text = abbreviate(yaml.safe_dump(value).split("\n")[0])
     if with_type:
         text += f" ({_TAG_NAMES.get(node.tag, node.tag)})"
     return text
@@ -84,12 +163,16 @@ class Checker:
             (``--set`` overrides); their errors are located at that text.
     """
 
-    def __init__(self, source: str, origins: Mapping[int, str] | None = None):
+    def __init__(self, source: str, origins: Mapping[int, str] | None = None,
+                 location: str | None = None):
         self.source = source
         self.origins = dict(origins or {})
+        self.location = location
         self.errors: list[InputError] = []
 
     def where(self, node: Node | None) -> str:
+        if self.location is not None:  # every node of a ``--set`` value is at the --set
+            return self.location
         if node is None:
             return self.source
         origin = self.origins.get(id(node))
@@ -99,6 +182,10 @@ class Checker:
         return f"{self.source}:{mark.line + 1}:{mark.column + 1}"
 
     def error(self, node: Node | None, path: str, found: str, expected: str) -> None:
+        if is_reported(node):
+            return  # the composer reported this value already
+        if len(path) > 120:
+            path = f"{path[:70]}…{path[-40:]}"
         location = self.where(node) + (f": {path}" if path else "")
         self.errors.append(InputError(f"found {found}, expected {expected}", location))
 
@@ -108,6 +195,225 @@ class Checker:
         if match and not (error.location or "").startswith("--set"):
             return (1, int(match.group(1)), int(match.group(2)))
         return (0, 0, 0)
+
+
+class _Fatal(Exception):
+    """The document cannot be composed further (too deep, too big, recursive)."""
+
+
+def compose(text: str, ck: Checker, path: str = "") -> tuple[Node | None, bool]:
+    """Compose YAML text into a node tree, safely: ``(root, ok)``.
+
+    Like ``yaml.compose`` but iterative and bounded, so that no input makes
+    it recurse, hang or eat memory; every problem goes to ``ck`` as
+    ``location: key.path: found X, expected Y`` (``path`` prefixes the key
+    paths, for ``--set`` values):
+
+    - nesting deeper than :data:`MAX_DEPTH`, more than :data:`MAX_NODES`
+      values with aliases expanded (an alias bomb), an alias of a value that
+      contains it, a second document: fatal (``ok`` is False);
+    - a tag no mission value has (``!foo``, ``!!python/...``, ``!!set``), an
+      explicit tag its text does not fit (``!!int abc``), YAML 1.1's
+      surprising numbers (``1:30`` is 90, ``0x32`` is 50, ``010`` is 8), an
+      integer beyond 64 bits, a scalar longer than :data:`MAX_SCALAR_CHARS`:
+      reported, and the value is marked (:data:`REPORTED_TAG`) so that the
+      schema check does not report it twice.
+
+    Aliases are expanded into copies, so the tree is a tree. YAML 1.2 floats
+    written with an exponent only (``1e3``) are numbers, as in YAML 1.2.
+
+    Raises:
+        yaml.YAMLError: the text is not well-formed YAML (the caller locates it).
+    """
+    events = yaml.parse(text, Loader=yaml.SafeLoader)
+    budget = [MAX_NODES]
+    anchors: dict[str, Node] = {}
+    open_anchors: set[str] = set()
+    # stack entries: [node, path, pending key node (mappings), anchor]
+    stack: list[list] = []
+    root: Node | None = None
+    documents = 0
+
+    def count(node: Node, n: int = 1) -> None:
+        budget[0] -= n
+        if budget[0] < 0:
+            ck.error(node, path, f"more than {MAX_NODES:,} values (with its aliases expanded: "
+                     "an alias bomb?)", f"a mission file of at most {MAX_NODES:,} values")
+            raise _Fatal
+
+    def child_path() -> str:
+        if not stack:
+            return path
+        parent, parent_path, key, _ = stack[-1]
+        if isinstance(parent, SequenceNode):
+            return join_path(parent_path, len(parent.value))
+        if key is None:  # the key itself
+            return parent_path
+        return join_path(parent_path, key.value) if isinstance(key, ScalarNode) else parent_path
+
+    def attach(node: Node) -> None:
+        nonlocal root
+        if not stack:
+            root = node
+            return
+        entry = stack[-1]
+        parent = entry[0]
+        if isinstance(parent, SequenceNode):
+            parent.value.append(node)
+        elif entry[2] is None:
+            entry[2] = node
+        else:
+            parent.value.append((entry[2], node))
+            entry[2] = None
+
+    def copy(node: Node) -> Node:
+        """A deep copy of a composed (acyclic) subtree, counted against the budget."""
+        def clone(n: Node) -> Node:
+            count(n)
+            return type(n)(n.tag, n.value if isinstance(n, ScalarNode) else [], n.start_mark,
+                           n.end_mark, **({"style": n.style} if isinstance(n, ScalarNode)
+                                          else {"flow_style": n.flow_style}))
+        top = clone(node)
+        work = [(node, top)]
+        while work:
+            src, dst = work.pop()
+            if isinstance(src, SequenceNode):
+                for item in src.value:
+                    c = clone(item)
+                    dst.value.append(c)
+                    work.append((item, c))
+            elif isinstance(src, MappingNode):
+                for k, v in src.value:
+                    ck_, cv = clone(k), clone(v)
+                    dst.value.append((ck_, cv))
+                    work.extend([(k, ck_), (v, cv)])
+        return top
+
+    def collection_tag(event, kind: type, default: str) -> str:
+        tag = event.tag
+        if tag is None or tag == "!":
+            return default
+        if tag != default:
+            node = kind(tag, [], event.start_mark, event.end_mark)
+            ck.error(node, child_path(), f"the tag {_short_tag(tag)}",
+                     f"a plain {'mapping' if kind is MappingNode else 'list'} (no tags)")
+        return default
+
+    try:
+        for event in events:
+            if isinstance(event, yaml.DocumentStartEvent):
+                documents += 1
+                if documents > 1:
+                    node = ScalarNode(_STR_TAG, "", event.start_mark, event.end_mark)
+                    ck.error(node, path, "a second YAML document",
+                             "one mission per file (no second ---)")
+                    raise _Fatal
+            elif isinstance(event, yaml.AliasEvent):
+                node = ScalarNode(_STR_TAG, "", event.start_mark, event.end_mark)
+                if event.anchor in open_anchors:
+                    ck.error(node, child_path(), f"the alias *{event.anchor} inside the value it "
+                             "names (a recursive alias)", "an alias of a value defined before it")
+                    raise _Fatal
+                if event.anchor not in anchors:
+                    ck.error(node, child_path(), f"the undefined alias *{event.anchor}",
+                             f"an anchor &{event.anchor} defined before it")
+                    raise _Fatal
+                attach(copy(anchors[event.anchor]))
+            elif isinstance(event, yaml.ScalarEvent):
+                is_key = bool(stack) and isinstance(stack[-1][0], MappingNode) \
+                    and stack[-1][2] is None
+                node = _scalar(event, ck, join_path(stack[-1][1], event.value) if is_key
+                               else child_path())
+                if is_key and is_reported(node):
+                    node.tag = _STR_TAG  # reported; the key still names its value
+                count(node)
+                if event.anchor is not None:
+                    anchors[event.anchor] = node
+                attach(node)
+            elif isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
+                is_map = isinstance(event, yaml.MappingStartEvent)
+                kind = MappingNode if is_map else SequenceNode
+                tag = collection_tag(event, kind, _MAP_TAG if is_map else _SEQ_TAG)
+                node = kind(tag, [], event.start_mark, None, flow_style=event.flow_style)
+                count(node)
+                if len(stack) >= MAX_DEPTH:
+                    ck.error(node, child_path(), f"values nested more than {MAX_DEPTH} levels "
+                             "deep", f"at most {MAX_DEPTH} levels of mappings and lists")
+                    raise _Fatal
+                node_path = child_path() if not (stack and isinstance(stack[-1][0], MappingNode)
+                                                 and stack[-1][2] is None) else stack[-1][1]
+                if event.anchor is not None:
+                    if event.anchor in open_anchors:
+                        ck.error(node, node_path, f"the anchor &{event.anchor} inside a value "
+                                 "of the same anchor", "each anchor once")
+                        raise _Fatal
+                    open_anchors.add(event.anchor)
+                attach(node)
+                stack.append([node, node_path, None, event.anchor])
+            elif isinstance(event, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
+                node, _, _, anchor = stack.pop()
+                node.end_mark = event.end_mark
+                if anchor is not None:
+                    open_anchors.discard(anchor)
+                    anchors[anchor] = node
+    except _Fatal:
+        return None, False
+    return root, True
+
+
+def _scalar(event: yaml.ScalarEvent, ck: Checker, path: str) -> ScalarNode:
+    """The node of a scalar event, its tag resolved and its text checked."""
+    value, tag = event.value, event.tag
+    explicit = tag is not None and tag != "!"
+    if not explicit:
+        tag = _RESOLVER.resolve(ScalarNode, value, event.implicit)
+        if tag == "tag:yaml.org,2002:value":  # a plain '=' is text
+            tag = _STR_TAG
+    node = ScalarNode(tag, value, event.start_mark, event.end_mark, style=event.style)
+    plain = event.style is None and not explicit
+
+    def reported(found: str, expected: str) -> ScalarNode:
+        ck.error(node, path, found, expected)
+        node.tag = REPORTED_TAG
+        return node
+
+    if len(value) > MAX_SCALAR_CHARS:
+        return reported(f"a value of {len(value):,} characters",
+                        f"at most {MAX_SCALAR_CHARS:,} characters")
+    if tag == "tag:yaml.org,2002:merge" and not explicit:
+        return reported("the merge key <<", "plain keys (merge keys are not supported: write "
+                        "the keys out)")
+    if tag not in _SCALAR_TAGS:
+        return reported(f"the tag {_short_tag(tag)} on {abbreviate(value)!r}",
+                        "a plain value (no tags; quote text)")
+    if plain and tag == _STR_TAG and _YAML12_FLOAT.fullmatch(value):
+        node.tag = tag = _FLOAT_TAG
+    if plain and tag in (_INT_TAG, _FLOAT_TAG):
+        digits = value.lstrip("+-").replace("_", "")
+        for pattern, what in _SURPRISING_INT:
+            if pattern.fullmatch(value) and digits != "0":
+                try:
+                    read = construct_scalar(node)
+                except yaml.YAMLError:
+                    read = None
+                as_read = f" (YAML 1.1 reads it as {read})" if read is not None else ""
+                return reported(f"{abbreviate(value)}, {what}{as_read}",
+                                "a decimal number (or quote it for text: "
+                                f"'{abbreviate(value)}')")
+    if tag == _INT_TAG:
+        digits = value.lstrip("+-").replace("_", "")
+        if len(digits) > 19:
+            return reported(f"an integer of {len(digits):,} digits ({value[:12]}…)",
+                            f"an integer between -2^63 and 2^63 - 1")
+    try:
+        read = construct_scalar(node)
+    except yaml.YAMLError as exc:
+        return reported(f"{abbreviate(value)!r} tagged {_short_tag(tag)}, which is "
+                        f"{exc.problem}", f"{_TAG_NAMES[tag]} or no tag")
+    if isinstance(read, int) and not isinstance(read, bool) and not -INT_LIMIT <= read < INT_LIMIT:
+        return reported(f"{abbreviate(value)}, beyond 64 bits",
+                        "an integer between -2^63 and 2^63 - 1")
+    return node
 
 
 def join_path(path: str, key: str | int) -> str:
@@ -150,8 +456,9 @@ class _Scalar(Kind):
             return INVALID
         try:
             value = construct_scalar(node)
-        except yaml.YAMLError as exc:
-            ck.error(node, path, f"{node.value!r} ({exc.problem or 'unreadable'})", self.expected())
+        except yaml.YAMLError as exc:  # (silent for a value the composer reported)
+            ck.error(node, path, f"{abbreviate(node.value)!r} ({exc.problem or 'unreadable'})",
+                     self.expected())
             return INVALID
         return self.check_value(value, node, path, ck)
 
@@ -239,14 +546,20 @@ class Float(_Number):
     integer = False
 
 
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f]")
+
+
 class Str(_Scalar):
-    """A string, optionally one of ``choices`` or matching ``pattern`` (full match)."""
+    """A string, optionally one of ``choices`` or matching ``pattern`` (full match),
+    of at most ``max_length`` characters and without control characters (tabs
+    and newlines excepted)."""
 
     def __init__(self, choices: tuple[str, ...] | Callable[[], tuple[str, ...]] | None = None,
-                 pattern: str | None = None, what: str = "a string"):
+                 pattern: str | None = None, what: str = "a string", max_length: int = 1000):
         self._choices = choices
         self.pattern = pattern
         self.what = what
+        self.max_length = max_length
 
     @property
     def choices(self) -> tuple[str, ...] | None:
@@ -261,6 +574,19 @@ class Str(_Scalar):
         if not isinstance(value, str) or not value:
             ck.error(node, path, describe_node(node, True), self.expected())
             return INVALID
+        if len(value) > self.max_length:
+            ck.error(node, path, f"a text of {len(value):,} characters",
+                     f"{self.expected()} of at most {self.max_length:,} characters")
+            return INVALID
+        control = _CONTROL.search(value)
+        if control:
+            ck.error(node, path, f"{abbreviate(value)!r}, with the control character "
+                     f"{control.group()!r}", f"{self.expected()} without control characters")
+            return INVALID
+        return self.check_text(value, node, path, ck)
+
+    def check_text(self, value: str, node: Node, path: str, ck: Checker) -> Any:
+        """Check a string of acceptable length and characters."""
         if self.choices is not None and value not in self.choices:
             close = difflib.get_close_matches(value, self.choices, n=1)
             hint = f" (did you mean {close[0]}?)" if close else ""
@@ -272,12 +598,30 @@ class Str(_Scalar):
         return value
 
     def json_schema(self) -> dict:
-        schema: dict = {"type": "string", "minLength": 1}
+        schema: dict = {"type": "string", "minLength": 1, "maxLength": self.max_length}
         if self.choices is not None:
             schema["enum"] = list(self.choices)
         if self.pattern is not None:
             schema["pattern"] = f"^(?:{self.pattern})$"
         return schema
+
+
+class PathStr(Str):
+    """A file-system path: at most 4,096 characters, each part at most 255
+    (what Linux accepts), no NUL or other control characters."""
+
+    def __init__(self, what: str = "a path"):
+        super().__init__(what=what, max_length=4096)
+
+    def check_text(self, value, node, path, ck):
+        long_part = next((part for part in re.split(r"[/\\]", value) if len(part.encode(
+            "utf-8", "surrogatepass")) > 255), None)
+        if long_part is not None:
+            ck.error(node, path, f"a path with a part of {len(long_part):,} characters "
+                     f"({abbreviate(long_part, 40)!r})",
+                     f"{self.what} whose every part is at most 255 bytes")
+            return INVALID
+        return super().check_text(value, node, path, ck)
 
 
 class Nullable(Kind):
@@ -346,7 +690,12 @@ def mapping_items(node: MappingNode, path: str, ck: Checker,
     items: list[tuple[str, Node, Node]] = []
     seen: dict[str, Node] = {}
     for key_node, value_node in node.value:
-        key = construct_scalar(key_node) if isinstance(key_node, ScalarNode) else None
+        if is_reported(key_node):
+            continue
+        try:
+            key = construct_scalar(key_node) if isinstance(key_node, ScalarNode) else None
+        except yaml.YAMLError:
+            key = None
         if not isinstance(key, str):
             ck.error(key_node, path, f"the key {describe_node(key_node, True)}",
                      "a string key")

@@ -31,6 +31,7 @@ import dataclasses
 import difflib
 import os
 import re
+import stat
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -45,8 +46,9 @@ from perception.camera import CAMERA_PRESETS
 from perception.errors import InputError, InputErrors
 from perception.params import FilterParams, IdentifyParams
 
-from .fields import (INVALID, Bool, Checker, Float, Int, ListOf, MapOf, Nullable, RawNode,
-                     Section, Str, construct_scalar, describe_node, join_path, param)
+from .fields import (INVALID, MAX_DEPTH, MAX_FILE_CHARS, Bool, Checker, Float, Int, ListOf,
+                     MapOf, Nullable, PathStr, RawNode, Section, Str, abbreviate, compose,
+                     construct_scalar, describe_node, join_path, param)
 
 FRAMEWORKS = ("offline", "online")
 
@@ -98,11 +100,11 @@ class Parameters:
     F: int = param(Int(minimum=1), IdentifyParams.frames,
                    "Filtered poses (45 ADRs each) collected per diver before deciding "
                    "(paper §III-B).")
-    approach_distance: float = param(Float(exclusive_minimum=0, unit="m"), 2.0,
+    approach_distance: float = param(Float(exclusive_minimum=0, maximum=100, unit="m"), 2.0,
                                      "Distance to hold from the diver during data collection.")
     approach_tolerance: float = param(Float(exclusive_minimum=0, unit="m"), 0.3,
                                       "The distance is held while within this of approach_distance.")
-    hold_time: float = param(Float(minimum=0, unit="s"), 2.0,
+    hold_time: float = param(Float(minimum=0, maximum=3600, unit="s"), 2.0,
                              "How long the distance must be held before collecting.")
     divers: int = param(Int(minimum=1, maximum=26), 3,
                         "Number of divers in the scene; the robot knows it a priori (paper §IV-C).")
@@ -112,7 +114,7 @@ class Parameters:
                                "the robot meets them.")
     model: str = param(Str(choices=MODEL_NAMES), "All_NN_SVM",
                        "Which of the paper's models identifies the divers.")
-    models_dir: str = param(Str(what="a directory path"), "models",
+    models_dir: str = param(PathStr(what="a directory path"), "models",
                             "Directory of trained models; relative paths are relative to the "
                             "mission file.")
     reject_threshold: float = param(Float(0, 1), IdentifyParams.reject_threshold,
@@ -123,14 +125,17 @@ class Parameters:
                                          "A batch farther than this many calibration radii from "
                                          "every known diver is nobody the models know (open set, "
                                          "perception.novelty); null turns the distance rule off.")
-    tick_rate: float = param(Float(exclusive_minimum=0, maximum=1000, unit="Hz"), 20.0,
-                             "Rate of the engine's tick loop (states step, setpoints sent).")
+    tick_rate: float = param(Float(1, 1000, unit="Hz"), 20.0,
+                             "Rate of the engine's tick loop (states step, setpoints sent); "
+                             "1 to 1000 Hz (the simulator steps 1/tick_rate s at a time).")
     seed: int = param(Int(minimum=0), 0, "Seed of every random choice (random target, simulated "
                       "world): same seed, same mission.")
-    max_duration: float = param(Float(exclusive_minimum=0, unit="s"), 900.0,
-                                "Failsafe: the mission aborts (neutral setpoint) after this long.")
-    log_rate: float = param(Float(minimum=0, unit="Hz"), 2.0,
-                            "Rate of vehicle/DRP samples in the mission log (0: transitions only).")
+    max_duration: float = param(Float(exclusive_minimum=0, maximum=86_400, unit="s"), 900.0,
+                                "Failsafe: the mission aborts (neutral setpoint) after this long "
+                                "(at most a day).")
+    log_rate: float = param(Float(0, 1000, unit="Hz"), 2.0,
+                            "Rate of vehicle/DRP samples in the mission log (0: transitions only; "
+                            "at most 1000 Hz).")
     clock: str = param(Str(choices=("auto", "simulated", "real")), "auto",
                        "Time source: 'simulated' runs as fast as the CPU allows; 'auto' is "
                        "simulated for the scripted vehicle, real otherwise.")
@@ -177,7 +182,7 @@ class PerceptionSpec:
 
     backend: str = param(Str(choices=_perception_backends), "sim",
                          "Pose backend: sim, mediapipe, onnx, or scripted (test world).")
-    camera: str = param(Str(what="a camera device, video file or 'sim'"), "sim",
+    camera: str = param(PathStr(what="a camera device, video file or 'sim'"), "sim",
                         "Frame source: 'sim', or for mediapipe/onnx a video file, a folder "
                         "of images (relative to this file) or a camera (camera:0, /dev/video0).")
     camera_fov: float = param(Float(exclusive_minimum=0, maximum=179, unit="deg"),
@@ -188,11 +193,11 @@ class PerceptionSpec:
                                     "Tilt of a real camera on the vehicle, positive up (a "
                                     "BlueROV2's camera tilts on a servo), for the DRP's "
                                     "elevation; the simulator's is simulator.camera_pitch_deg.")
-    pose_model: str | None = param(Nullable(Str(what="an .onnx file")), None,
+    pose_model: str | None = param(Nullable(PathStr(what="an .onnx file")), None,
                                    "The onnx backend's pose model (relative to this file).")
-    camera_rate: float = param(Float(exclusive_minimum=0, maximum=240, unit="Hz"), 15.0,
-                               "Frames per second processed.")
-    drp_stale_after: float = param(Float(exclusive_minimum=0, unit="s"), 1.0,
+    camera_rate: float = param(Float(0.1, 240, unit="Hz"), 15.0,
+                               "Frames per second processed (0.1 to 240).")
+    drp_stale_after: float = param(Float(exclusive_minimum=0, maximum=3600, unit="s"), 1.0,
                                    "The DRP is stale (diver lost) this long after the last "
                                    "sighting.")
     filter: PoseFilterSpec = param(Section(PoseFilterSpec), PoseFilterSpec(),
@@ -203,9 +208,9 @@ class PerceptionSpec:
 class PidGains:
     """One PID loop (simple-pid); the output is a normalised thrust demand."""
 
-    kp: float = param(Float(minimum=0), 0.5, "Proportional gain.")
-    ki: float = param(Float(minimum=0), 0.0, "Integral gain.")
-    kd: float = param(Float(minimum=0), 0.0, "Derivative gain (on measurement).")
+    kp: float = param(Float(0, 1000), 0.5, "Proportional gain.")
+    ki: float = param(Float(0, 1000), 0.0, "Integral gain.")
+    kd: float = param(Float(0, 1000), 0.0, "Derivative gain (on measurement).")
     limit: float = param(Float(exclusive_minimum=0, maximum=1), 0.5,
                          "Output clamp: the demand stays in [-limit, limit].")
 
@@ -302,13 +307,13 @@ class WorldSpec:
                                "Fraction of the poses that pass the anthropometric filter.")
     drp_noise: float = param(Float(minimum=0), 0.02,
                              "Relative standard deviation of the DRP distance.")
-    max_speed: float = param(Float(exclusive_minimum=0, unit="m/s"), 1.0,
+    max_speed: float = param(Float(exclusive_minimum=0, maximum=20, unit="m/s"), 1.0,
                              "Speed at full surge (and sway) demand.")
-    max_yaw_rate_deg: float = param(Float(exclusive_minimum=0, unit="deg/s"), 60.0,
+    max_yaw_rate_deg: float = param(Float(exclusive_minimum=0, maximum=720, unit="deg/s"), 60.0,
                                     "Yaw rate at full yaw demand.")
-    max_heave: float = param(Float(exclusive_minimum=0, unit="m/s"), 0.5,
+    max_heave: float = param(Float(exclusive_minimum=0, maximum=20, unit="m/s"), 0.5,
                              "Vertical speed at full heave demand.")
-    link_lost_at: float | None = param(Nullable(Float(minimum=0, unit="s")), None,
+    link_lost_at: float | None = param(Nullable(Float(0, 86_400, unit="s")), None,
                                        "Mission time at which the vehicle link drops "
                                        "(failsafe tests).")
 
@@ -390,7 +395,8 @@ class EventSpec:
 class TimeoutSpec:
     """Raise ``outcome`` when the state has run for ``after`` seconds."""
 
-    after: float = param(Float(exclusive_minimum=0, unit="s"), doc="Seconds in the state.")
+    after: float = param(Float(exclusive_minimum=0, maximum=86_400, unit="s"),
+                         doc="Seconds in the state (at most a day).")
     outcome: str = param(Str(pattern=OUTCOME_PATTERN, what="an outcome name"),
                          doc="The outcome raised (map it under transitions).")
 
@@ -412,7 +418,8 @@ class _StateSection:
         Nullable(MapOf(Str(pattern=OUTCOME_PATTERN, what="an outcome name"),
                        Str(pattern=STATE_NAME_PATTERN, what="a state name"))), None,
         "outcome: NEXT_STATE for every outcome the state can raise.")
-    description: str | None = param(Nullable(Str()), None, "What the state is for.")
+    description: str | None = param(Nullable(Str(max_length=10_000)), None,
+                                    "What the state is for.")
 
 
 def _state_section() -> Section:
@@ -430,7 +437,8 @@ class _Document:
     framework: str = param(Str(choices=FRAMEWORKS),
                            doc="offline (pre-trained models) or online (trained during the "
                                "mission).")
-    description: str | None = param(Nullable(Str()), None, "What the mission does.")
+    description: str | None = param(Nullable(Str(max_length=10_000)), None,
+                                    "What the mission does.")
     parameters: Parameters = param(Section(Parameters), Parameters(), Parameters.__doc__)
     vehicle: VehicleSpec = param(Section(VehicleSpec), VehicleSpec(), VehicleSpec.__doc__)
     perception: PerceptionSpec = param(Section(PerceptionSpec), PerceptionSpec(),
@@ -628,12 +636,14 @@ def apply_overrides(root: Node | None, overrides: Sequence[str],
             continue
         path_text, value_text = match.group(1), match.group(2)
         tokens = [int(i) if i else k for k, i in _PATH_TOKEN.findall(path_text)]
-        try:
-            value = yaml.compose(value_text) if value_text.strip() else None
-        except yaml.YAMLError as exc:
-            problem = getattr(exc, "problem", None) or str(exc)
-            errors.append(InputError(f"found a value that is not valid YAML ({problem}), "
-                                     "expected a YAML scalar, list or mapping", origin))
+        if len(tokens) > MAX_DEPTH:
+            errors.append(InputError(f"found a key path of {len(tokens)} parts, expected at "
+                                     f"most {MAX_DEPTH}", origin))
+            continue
+        local = Checker(origin, location=origin)
+        value = _compose(value_text, origin, local, path_text) if value_text.strip() else None
+        if value is _FAILED or local.errors:
+            errors.extend(local.errors)
             continue
         if value is None:
             value = ScalarNode("tag:yaml.org,2002:null", "", start_mark=_mark(origin))
@@ -730,6 +740,38 @@ def _reserved(outcome: str) -> bool:
     return outcome in RESERVED_OUTCOMES or outcome.startswith(RESERVED_OUTCOME_PREFIXES)
 
 
+_FAILED: Any = object()
+
+
+def _compose(text: str, source: str, ck: Checker, path: str = "") -> Node | None:
+    """The node tree of YAML text (:func:`mission.fields.compose`), or
+    :data:`_FAILED` with the problems in ``ck`` (a YAML syntax error
+    located at its line and column)."""
+    try:
+        root, ok = compose(text, ck, path)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        if ck.location is not None:
+            where = ck.location
+        else:
+            where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
+        problem = exc.problem or "unreadable YAML"
+        if ck.location is not None:  # a --set value
+            ck.errors.append(InputError(f"found a value that is not valid YAML ({problem}), "
+                                        "expected a YAML scalar, list or mapping", where))
+            return _FAILED
+        if exc.context:
+            problem = f"{exc.context}, {problem}"
+        ck.errors.append(InputError(f"found invalid YAML ({problem}), expected well-formed "
+                                    "YAML", where))
+        return _FAILED
+    except yaml.YAMLError as exc:
+        ck.errors.append(InputError(f"found invalid YAML ({exc}), expected well-formed YAML",
+                                    ck.location or source))
+        return _FAILED
+    return root if ok else _FAILED
+
+
 def load_mission(path: str | Path, overrides: Sequence[str] = (), *,
                  model_check: ModelCheck | None | object = _USE_WIRING) -> MissionSpec:
     """Read, override and validate a mission file.
@@ -747,6 +789,16 @@ def load_mission(path: str | Path, overrides: Sequence[str] = (), *,
     path = Path(path)
     source = str(path)
     try:
+        info = path.stat()
+        if stat.S_ISDIR(info.st_mode):
+            raise IsADirectoryError
+        if not stat.S_ISREG(info.st_mode):  # a FIFO or a device would block or never end
+            raise InputErrors([InputError("found a special file (a pipe or a device), expected "
+                                          "a regular mission YAML file", source)])
+        if info.st_size > 4 * MAX_FILE_CHARS:
+            raise InputErrors([InputError(f"found a file of {info.st_size:,} bytes, expected a "
+                                          f"mission file of at most {MAX_FILE_CHARS:,} "
+                                          "characters", source)])
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputErrors([InputError("found no such file, expected a mission YAML file",
@@ -758,8 +810,9 @@ def load_mission(path: str | Path, overrides: Sequence[str] = (), *,
         raise InputErrors([InputError(f"found bytes that are not UTF-8 text (at byte "
                                       f"{exc.start}), expected a YAML text file",
                                       source)]) from None
-    except OSError as exc:
-        raise InputErrors([InputError(f"found an unreadable file ({exc.strerror}), expected a "
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
+        problem = getattr(exc, "strerror", None) or str(exc)
+        raise InputErrors([InputError(f"found an unreadable file ({problem}), expected a "
                                       "readable mission YAML file", source)]) from None
     return load_mission_text(text, source=source, base_dir=path.parent, overrides=overrides,
                              model_check=model_check)
@@ -769,24 +822,19 @@ def load_mission_text(text: str, *, source: str = "<mission>", base_dir: Path | 
                       overrides: Sequence[str] = (),
                       model_check: ModelCheck | None | object = _USE_WIRING) -> MissionSpec:
     """:func:`load_mission` on YAML text (``source`` names it in errors)."""
-    try:
-        root = yaml.compose(text)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
-        problem = exc.problem or "unreadable YAML"
-        if exc.context:
-            problem = f"{exc.context}, {problem}"
-        raise InputErrors([InputError(f"found invalid YAML ({problem}), expected well-formed "
-                                      "YAML", where)]) from None
-    except yaml.YAMLError as exc:
-        raise InputErrors([InputError(f"found invalid YAML ({exc}), expected well-formed YAML",
-                                      source)]) from None
+    if len(text) > MAX_FILE_CHARS:
+        raise InputErrors([InputError(f"found a text of {len(text):,} characters, expected a "
+                                      f"mission file of at most {MAX_FILE_CHARS:,}", source)])
+    ck = Checker(source)
+    root = _compose(text, source, ck)
+    if root is _FAILED:
+        raise InputErrors(sorted(ck.errors, key=ck.sort_key))
     origins: dict[int, str] = {}
     errors: list[InputError] = []
     root = apply_overrides(root, overrides, origins, errors)
+    composed = ck.errors
     ck = Checker(source, origins)
-    ck.errors.extend(errors)
+    ck.errors.extend(composed + errors)
     if root is None or _is_null(root):
         ck.error(None, "", "an empty document",
                  "a mission: a mapping with mission, framework and states")
@@ -799,6 +847,16 @@ def load_mission_text(text: str, *, source: str = "<mission>", base_dir: Path | 
     return spec
 
 
+def _plain_value(node: Node | None) -> Any:
+    """The value of a scalar node, or None (not a scalar, or unreadable)."""
+    if not isinstance(node, ScalarNode):
+        return None
+    try:
+        return construct_scalar(node)
+    except yaml.YAMLError:
+        return None
+
+
 def _partial_checks(root: Node, ck: Checker, base_dir: Path) -> None:
     """When the document has errors, still check the states' classes and graph
     so that every error is reported in one run."""
@@ -806,7 +864,7 @@ def _partial_checks(root: Node, ck: Checker, base_dir: Path) -> None:
     if not isinstance(states, MappingNode):
         return None
     framework_node = _find(root, "framework")
-    framework = construct_scalar(framework_node) if isinstance(framework_node, ScalarNode) else None
+    framework = _plain_value(framework_node)
     if framework not in FRAMEWORKS:
         framework = "offline"
     sections: dict[str, _StateSection] = {}
@@ -818,8 +876,7 @@ def _partial_checks(root: Node, ck: Checker, base_dir: Path) -> None:
     names = [k.value for k, _ in states.value if isinstance(k, ScalarNode)]
     if sections:
         initial_node = _find(root, "initial")
-        initial = (construct_scalar(initial_node) if isinstance(initial_node, ScalarNode)
-                   else None) or names[0]
+        initial = _plain_value(initial_node) or names[0]
         _check_states(sections, framework, initial if isinstance(initial, str) else None,
                       root, ck, base_dir, all_names=names)
     return None
