@@ -67,7 +67,8 @@ ARDUSUB_MODES = ("STABILIZE", "ACRO", "ALT_HOLD", "AUTO", "GUIDED", "CIRCLE", "S
 LABEL_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]*"
 STATE_NAME_PATTERN = r"[A-Za-z][A-Za-z0-9_]*"
 OUTCOME_PATTERN = r"[a-z][a-z0-9_]*"
-CLASS_PATTERN = r"[A-Za-z_][A-Za-z0-9_]*|[A-Za-z_][\w.]*:[A-Za-z_]\w*"
+CLASS_PATTERN = (r"[A-Za-z_][A-Za-z0-9_]*|[A-Za-z_][\w.]*:[A-Za-z_]\w*"
+                 r"|[\w./~-]*\.py:[A-Za-z_]\w*")
 #: Outcome names the state machine library uses itself on its model.
 RESERVED_OUTCOMES = ("state", "trigger")
 RESERVED_OUTCOME_PREFIXES = ("may_", "is_", "to_")
@@ -406,10 +407,13 @@ class _StateSection:
     """One state of the machine."""
 
     class_: str = param(Str(pattern=CLASS_PATTERN,
-                            what="a built-in state class or package.module:Class"),
+                            what="a built-in state class, package.module:Class or "
+                                 "file.py:Class"),
                         doc="Built-in short name (Init, Search, Approach, DataCollection, "
-                            "AngleYaw, ModelTraining, Identification, Conclusion) or an import "
-                            "path package.module:Class.")
+                            "AngleYaw, ModelTraining, Identification, Conclusion), an installed "
+                            "module's class package.module:Class, or a file next to the mission "
+                            "file, file.py:Class. A custom class is code: its module runs when "
+                            "the mission is loaded (validate too).")
     params: Any = param(Nullable(RawNode(what="a mapping of the class's parameters")), None,
                         "Parameters of the state class.")
     timeout: TimeoutSpec | None = param(Nullable(Section(TimeoutSpec)), None,
@@ -693,17 +697,26 @@ def _locations(root: Node, ck: Checker) -> dict[str, str]:
 
 def resolve_state_class(name: str, search_dir: Path | None = None
                         ) -> tuple[type | None, str | None]:
-    """``(class, None)`` for a built-in short name or ``package.module:Class``,
-    else ``(None, what is wrong)``.
+    """``(class, None)`` for a built-in short name or an import path, else
+    ``(None, what is wrong)``.
 
-    Modules are imported from ``sys.path`` and, first, from ``search_dir``
-    (the mission file's directory), so a ``my_states.py`` next to the file works.
+    A mission that names its own classes is code: the module it names runs
+    when the mission is loaded (``diverid validate`` too). Only that module
+    runs, and only once it is known to define the class:
+
+    - ``file.py:Class`` (or ``dir/file.py:Class``) is a file relative to the
+      mission file's directory (``search_dir``);
+    - ``package.module:Class`` is an installed module (on ``sys.path``), or,
+      when none is installed under that name, ``package/module.py`` next to
+      the mission file. A name that is both is refused (write the file form).
+
+    The module's source is read first, without running it: it must define
+    (or import) ``Class`` at its top level, so ``os:system`` or ``this:x``
+    import nothing. A file next to the mission is loaded under a private
+    module name and the mission's folder is never put on ``sys.path``, so it
+    can shadow no installed module.
     """
-    import importlib
-    import sys
-
     from .states import BUILTIN_STATES
-    from .states.base import State
 
     if ":" not in name:
         path = BUILTIN_STATES.get(name)
@@ -712,27 +725,191 @@ def resolve_state_class(name: str, search_dir: Path | None = None
             hint = f" (did you mean {close[0]}?)" if close else ""
             return None, ("a built-in state class (" + ", ".join(BUILTIN_STATES)
                           + ") or package.module:Class" + hint)
-        name = path
-    module_name, _, attr = name.partition(":")
-    extra = str(search_dir.resolve()) if search_dir is not None else None
-    if extra is not None:
-        sys.path.insert(0, extra)
+        module_name, _, attr = path.partition(":")
+        import importlib
+        return _check_state_class(getattr(importlib.import_module(module_name), attr, None),
+                                  name, module_name, attr)
+    module_name, _, attr = name.rpartition(":")
+    if module_name.endswith(".py") or "/" in module_name:
+        file = Path(module_name).expanduser()
+        if not file.is_absolute():
+            file = (search_dir or Path(".")) / file
+        try:
+            found = file.is_file()
+        except (OSError, ValueError):
+            found = False
+        if not found:
+            return None, f"a Python file {module_name} (relative to the mission file's folder)"
+        origin, installed = file, False
+    else:
+        installed_origin = _installed_module_file(module_name)
+        sidecar = (search_dir or Path(".")) / (module_name.replace(".", "/") + ".py")
+        try:
+            sidecar_origin = sidecar if sidecar.is_file() else None
+        except (OSError, ValueError):
+            sidecar_origin = None
+        if installed_origin is not None and sidecar_origin is not None \
+                and _same_file(installed_origin, sidecar_origin) is False:
+            return None, (f"one module {module_name}: both {sidecar.name} next to the mission "
+                          f"file and the installed module {module_name} exist (write "
+                          f"'{sidecar.name}:{attr}' for the file)")
+        if installed_origin is None and sidecar_origin is None:
+            return None, (f"an importable module: {module_name.replace('.', '/')}.py next to "
+                          f"the mission file, or an installed module {module_name} (found "
+                          "neither)")
+        installed = installed_origin is not None
+        origin = installed_origin if installed else sidecar_origin
+    if origin == "built-in":
+        return None, (f"a state class defined in Python source ({module_name} is a built-in "
+                      "module)")
+    problem = _defines_class(Path(origin), attr)
+    if problem is not None:
+        return None, problem
     try:
-        module = importlib.import_module(module_name)
-    except Exception as exc:  # any import failure is the user's module's problem
-        return None, (f"an importable module, next to the mission file or on PYTHONPATH "
-                      f"(importing {module_name} failed: {exc})")
-    finally:
-        if extra is not None:
-            sys.path.remove(extra)
-    cls = getattr(module, attr, None)
+        if installed:
+            import importlib
+            module = importlib.import_module(module_name)
+        else:
+            module = _load_file_module(Path(origin))
+    except (Exception, SystemExit) as exc:  # the user's module failed: say how
+        return None, (f"a module that imports ({module_name} failed: "
+                      f"{type(exc).__name__}: {abbreviate(str(exc), 200)})")
+    return _check_state_class(getattr(module, attr, None), name, module_name, attr)
+
+
+def _installed_module_file(module_name: str) -> Path | str | None:
+    """The source file of an installed module, found on ``sys.path`` without
+    importing it or its packages (``"built-in"`` for a module without one)."""
+    import importlib.machinery
+    import importlib.util
+    import sys
+
+    parts = module_name.split(".")
+    if any(not part.isidentifier() for part in parts):
+        return None
+    if module_name in sys.builtin_module_names:
+        return "built-in"
+    locations: list[str] | None = None
+    spec = None
+    for i, part in enumerate(parts):
+        try:
+            # The top level through every finder (editable installs have their
+            # own), which imports nothing; submodules in their package's folders.
+            spec = (importlib.util.find_spec(part) if i == 0 else
+                    importlib.machinery.PathFinder.find_spec(".".join(parts[:i + 1]), locations))
+        except (ImportError, ValueError, OSError):
+            return None
+        if spec is None:
+            return None
+        if i < len(parts) - 1:
+            locations = list(spec.submodule_search_locations or [])
+            if not locations:
+                return None
+    if spec is None or not spec.origin or spec.origin in ("built-in", "frozen"):
+        return "built-in" if spec is not None else None
+    if not spec.origin.endswith(".py"):
+        return "built-in"  # an extension module: no source to read
+    return Path(spec.origin)
+
+
+def _same_file(a: Path | str, b: Path | str) -> bool | None:
+    try:
+        return Path(a).resolve() == Path(b).resolve()
+    except (OSError, ValueError):
+        return None
+
+
+def _defines_class(path: Path, attr: str) -> str | None:
+    """None when the module source at ``path`` defines or imports ``attr`` at
+    its top level; else what was expected. Reads, never runs, the module."""
+    import ast
+
+    try:
+        source = path.read_text(encoding="utf-8")
+        tree = ast.parse(source, filename=str(path))
+    except (OSError, UnicodeDecodeError, SyntaxError, ValueError) as exc:
+        return f"a readable Python module ({path.name}: {type(exc).__name__}: {exc})"
+    for statement in tree.body:
+        if isinstance(statement, ast.ClassDef) and statement.name == attr and statement.bases:
+            return None
+        if isinstance(statement, ast.ImportFrom) and any(
+                (alias.asname or alias.name) == attr for alias in statement.names):
+            return None
+    return (f"a state class {attr} defined in {path.name} (class {attr}(State): ... at its top "
+            "level); the module was not imported")
+
+
+_FILE_MODULES: dict[str, tuple[tuple[int, int], Any]] = {}
+
+
+def _load_file_module(path: Path):
+    """Run the Python file ``path`` as a module of a private name (never one an
+    installed module could have), once per version of the file."""
+    import hashlib
+    import importlib.util
+    import sys
+
+    path = path.resolve()
+    info = path.stat()
+    stamp = (info.st_mtime_ns, info.st_size)
+    key = str(path)
+    cached = _FILE_MODULES.get(key)
+    if cached is not None and cached[0] == stamp:
+        return cached[1]
+    digest = hashlib.sha1(key.encode("utf-8", "surrogatepass")).hexdigest()[:12]
+    stem = re.sub(r"\W", "_", path.stem)
+    private = f"_diverid_mission_states_{digest}_{stem}"
+    spec = importlib.util.spec_from_file_location(private, path)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"cannot load {path}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[private] = module  # dataclasses look their module up while it runs
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(private, None)
+        raise
+    _FILE_MODULES[key] = (stamp, module)
+    return module
+
+
+def _check_state_class(cls: Any, name: str, module_name: str, attr: str
+                       ) -> tuple[type | None, str | None]:
+    """Is ``cls`` a state class the engine can construct and run?"""
+    import inspect
+
+    from .states.base import State
+
     if cls is None:
         return None, f"a class {attr} in module {module_name}"
     if not (isinstance(cls, type) and issubclass(cls, State)):
         return None, f"a subclass of mission.states.base.State ({name} is not)"
-    bad = [o for o in cls.outcomes if not re.fullmatch(OUTCOME_PATTERN, o) or _reserved(o)]
+    if inspect.isabstract(cls):
+        missing = ", ".join(sorted(getattr(cls, "__abstractmethods__", ())))
+        return None, f"a state class that defines {missing}() ({name} does not)"
+    outcomes = getattr(cls, "outcomes", None)
+    if not isinstance(outcomes, (tuple, list)) or not all(isinstance(o, str) for o in outcomes):
+        return None, f"a state class whose outcomes are a tuple of names ({name}: {outcomes!r})"
+    bad = [o for o in outcomes if not re.fullmatch(OUTCOME_PATTERN, o) or _reserved(o)]
     if bad:
         return None, f"a state class whose outcomes are valid names ({name} declares {bad})"
+    params = getattr(cls, "Params", None)
+    if not (isinstance(params, type) and dataclasses.is_dataclass(params)):
+        return None, f"a state class whose Params is a dataclass ({name}.Params is not)"
+    undeclared = [f.name for f in dataclasses.fields(params)
+                  if f.init and "kind" not in f.metadata]
+    if undeclared:
+        return None, (f"Params fields declared with mission.fields.param() ({name}.Params."
+                      f"{undeclared[0]} is not)")
+    for framework in FRAMEWORKS:
+        try:
+            raised = tuple(cls.outcomes_for(framework))
+        except Exception as exc:  # the user's classmethod failed
+            return None, (f"a state class whose outcomes_for({framework!r}) works ({name}: "
+                          f"{type(exc).__name__}: {abbreviate(str(exc), 200)})")
+        if not set(raised) <= set(outcomes) or not all(isinstance(o, str) for o in raised):
+            return None, (f"outcomes_for({framework!r}) within the class's outcomes ({name} "
+                          f"gives {list(raised)})")
     return cls, None
 
 
@@ -1053,9 +1230,12 @@ def _build(doc: _Document, root: Node, ck: Checker, source: str, base_dir: Path,
     spec = MissionSpec(doc.mission, doc.framework, doc.description, p, doc.vehicle,
                        doc.perception, doc.control, doc.world, doc.events, initial or "",
                        states, source, base_dir, _locations(root, ck), doc.simulator)
+    preflight = model_check is _USE_WIRING
     if model_check is _USE_WIRING:
         from . import wiring
         model_check = wiring.model_check_for(spec)
+    if preflight:  # what building the parts would refuse, checked before anything is built
+        ck.errors.extend(wiring.preflight(spec))
     if model_check is not None:
         problem = model_check(spec.models_path, p.model, doc.framework)
         if problem is not None:

@@ -15,8 +15,13 @@ camera, or a simulator's vehicle and camera).
 
 from __future__ import annotations
 
+import importlib.util
+import json
+import os
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from drivers.clock import Clock, RealClock, SimClock
@@ -24,6 +29,7 @@ from drivers.vehicle import Vehicle
 from perception.errors import InputError
 
 from .ports import IdentityModels, ModelTrainer, PerceptionPort
+from .fields import abbreviate
 from .spec import MissionSpec, ModelCheck, manifest_model_check
 
 VehicleBuilder = Callable[[MissionSpec, Clock, dict], Vehicle]
@@ -74,8 +80,297 @@ def perception_backend_names() -> tuple[str, ...]:
 
 
 def model_check_for(spec: MissionSpec) -> ModelCheck | None:
-    """The models-directory check of the mission's perception backend."""
-    return MODEL_CHECKS.get(spec.perception.backend, manifest_model_check)
+    """The models-directory check of the mission's perception backend.
+
+    A backend that uses a models directory needs one that exists, in both
+    frameworks (online missions train on its embeddings): a mission never
+    trains or writes models of its own accord, wherever its path points.
+    """
+    check = MODEL_CHECKS.get(spec.perception.backend, manifest_model_check)
+    if check is None:
+        return None
+
+    def existing_then(models_dir: Path, model: str, framework: str):
+        try:
+            exists = models_dir.is_dir() or models_dir.exists()
+        except (OSError, ValueError) as exc:  # too long a name, a NUL byte
+            return (f"{abbreviate(str(models_dir))!r}, which cannot be a path ({exc})",
+                    "a directory of trained models")
+        if not exists:
+            return (f"{abbreviate(os.path.normpath(models_dir))!r}, which does not exist",
+                    "a directory of trained models: the repository's models/ (give its path), "
+                    "or make one as models/README.md says (diverid synth --out synth; diverid "
+                    "train --data synth/train.csv --out DIR; python -m "
+                    "mission.integration.models subjects synth/train.csv DIR)")
+        try:
+            return check(models_dir, model, framework)
+        except (OSError, ValueError) as exc:
+            return (f"{abbreviate(str(models_dir))!r}, which cannot be read ({exc})",
+                    "a readable directory of trained models")
+
+    return existing_then
+
+
+# --------------------------------------------------------------------------- preflight
+
+#: Checks :func:`mission.spec.load_mission` runs on a valid mission (so that
+#: ``diverid validate`` rejects everything ``diverid run`` would, before
+#: anything is built): ``check(spec) -> [InputError, ...]``. Each mirrors a
+#: rule a builder enforces when the part is made.
+PREFLIGHT: list[Callable[[MissionSpec], list[InputError]]] = []
+
+
+def register_preflight(check: Callable[[MissionSpec], list[InputError]]) -> None:
+    PREFLIGHT.append(check)
+
+
+def preflight(spec: MissionSpec) -> list[InputError]:
+    """Every problem the registered checks find in a loaded mission."""
+    errors: list[InputError] = []
+    for check in PREFLIGHT:
+        errors.extend(check(spec))
+    return errors
+
+
+def _clock_choice(spec: MissionSpec) -> str:
+    choice = spec.parameters.clock
+    return AUTO_CLOCKS.get(spec.vehicle.driver, "real") if choice == "auto" else choice
+
+
+def _check_available(spec: MissionSpec) -> list[InputError]:
+    """The parts exist in this installation, and go together."""
+    errors = []
+    if spec.vehicle.driver not in VEHICLES:
+        errors.append(_unavailable(spec, "vehicle.driver", spec.vehicle.driver, VEHICLES))
+    backend = spec.perception.backend
+    if backend not in PERCEPTION:
+        errors.append(_unavailable(spec, "perception.backend", backend, PERCEPTION))
+    elif spec.framework == "offline" and backend not in MODELS:
+        errors.append(_unavailable(spec, "perception.backend", backend, MODELS))
+    elif spec.framework == "online" and backend not in TRAINERS:
+        errors.append(_unavailable(spec, "perception.backend", backend, TRAINERS))
+    # mission.integration.sim: the lock-step simulator flies only with the sim camera,
+    # and the sim camera rides only on the (simulated) MAVLink vehicle.
+    if spec.vehicle.driver == "mavlink" and _clock_choice(spec) == "simulated" \
+            and backend != "sim":
+        errors.append(InputError(
+            f"found the simulated clock with perception.backend {backend!r}, expected "
+            "perception.backend: sim (the in-process simulator) or parameters.clock: real for "
+            "a real vehicle", spec.where("parameters.clock")))
+    if backend == "sim" and spec.vehicle.driver != "mavlink":
+        errors.append(InputError(
+            f"found perception.backend sim with vehicle.driver {spec.vehicle.driver!r}, "
+            "expected vehicle.driver: mavlink (the sim camera rides on the simulated vehicle)",
+            spec.where("perception.backend")))
+    return errors
+
+
+_MAX_MANIFEST_BYTES = 10_000_000
+_MAX_LABELS_BYTES = 1_000_000
+
+
+def model_labels(models_dir: Path, model: str) -> tuple[list[str] | None, str | None]:
+    """``(labels, None)``: the people ``model`` of a models directory knows,
+    read from its manifest and the model file's ``classes`` array alone (no
+    heavy array is read); ``(None, problem)`` when they cannot be read."""
+    import numpy as np
+
+    from perception.models import FORMAT, FORMAT_VERSION, MANIFEST
+
+    manifest_path = Path(os.path.normpath(models_dir)) / MANIFEST
+    try:
+        if manifest_path.stat().st_size > _MAX_MANIFEST_BYTES:
+            return None, f"{manifest_path} of more than {_MAX_MANIFEST_BYTES:,} bytes"
+        manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        return None, f"{manifest_path} that cannot be read ({exc})"
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        return None, f"{manifest_path} that is not a {FORMAT} manifest"
+    if manifest.get("version") != FORMAT_VERSION:
+        return None, (f"{manifest_path} of format version {manifest.get('version')!r} (this "
+                      f"installation reads version {FORMAT_VERSION}; retrain)")
+    models = manifest.get("models")
+    if not isinstance(models, dict):
+        return None, f"{manifest_path} without a 'models' object"
+    entry = models.get(model)
+    if entry is None:
+        return None, f"no model {model} in {manifest_path} (it has {', '.join(map(str, models))})"
+    file = entry.get("file") if isinstance(entry, dict) else None
+    if not isinstance(file, str) or Path(file).name != file:
+        return None, f"{manifest_path} whose models.{model}.file is {file!r}"
+    try:
+        with zipfile.ZipFile(manifest_path.parent / file) as archive:
+            info = archive.getinfo("classes.npy")
+            if info.file_size > _MAX_LABELS_BYTES:
+                return None, f"{file} whose classes array has {info.file_size:,} bytes"
+            with archive.open(info) as member:
+                classes = np.lib.format.read_array(member, allow_pickle=False)
+    except KeyError:
+        return None, f"{file} without a classes array"
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        return None, f"{file} that cannot be read ({exc})"
+    if classes.ndim != 1 or classes.dtype.kind not in "US" or not len(classes):
+        return None, f"{file} whose classes are not a list of labels"
+    return [str(c) for c in classes.tolist()], None
+
+
+def _known_labels(spec: MissionSpec) -> tuple[list[str] | None, list[InputError]]:
+    """The labels the offline models of the mission know (None: not known before running)."""
+    if spec.perception.backend == "scripted":
+        from .scripted import default_divers
+        world = spec.world
+        divers = world.divers if world.divers is not None else \
+            default_divers(spec.parameters.divers, spec.parameters.seed)
+        return list(world.known or [d.label for d in divers]), []
+    if MODEL_CHECKS.get(spec.perception.backend, manifest_model_check) is None:
+        return None, []
+    labels, problem = model_labels(spec.models_path, spec.parameters.model)
+    if problem is not None:
+        return None, [InputError(f"found {problem}, expected the trained model "
+                                 f"{spec.parameters.model} (train it with `diverid train`)",
+                                 spec.where("parameters.model"))]
+    return labels, []
+
+
+def _check_targets(spec: MissionSpec) -> list[InputError]:
+    """Offline: the target (and every scheduled one) is someone the models know
+    (what :func:`mission.engine.check_parts` asks of the built models)."""
+    if spec.framework != "offline" or not _models_dir_usable(spec):
+        return []
+    labels, errors = _known_labels(spec)
+    if labels is None:
+        return errors
+    names = ", ".join(sorted(labels))
+    for where, target in [("parameters.target", spec.parameters.target)] + [
+            (f"events[{i}].set.target", e.set.target)
+            for i, e in enumerate(spec.events) if e.set.target]:
+        if target not in labels:
+            errors.append(InputError(f"found {target!r}, expected one of the divers the models "
+                                     f"know: {names}", spec.where(where)))
+    return errors
+
+
+def _models_dir_usable(spec: MissionSpec) -> bool:
+    """False when the models directory check failed (reported already)."""
+    check = model_check_for(spec)
+    return check is None or check(spec.models_path, spec.parameters.model,
+                                  spec.framework) is None
+
+
+def _check_camera(spec: MissionSpec) -> list[InputError]:
+    """mediapipe and onnx (mission.integration.camera): a frame source, a pose
+    model, and the library that runs it."""
+    backend = spec.perception.backend
+    if backend not in ("mediapipe", "onnx"):
+        return []
+    errors = []
+    text = spec.perception.camera.strip()
+    from drivers.camera import parse_device
+    if text == "sim" or not text:
+        errors.append(InputError(
+            f"found {text!r}, expected a video file, a folder of images or a camera device "
+            f"(camera:0, /dev/video0) for perception.backend {backend}",
+            spec.where("perception.camera")))
+    elif parse_device(text) is None:
+        path = Path(text).expanduser()
+        path = path if path.is_absolute() else spec.base_dir / path
+        try:
+            exists = path.exists()
+        except (OSError, ValueError):
+            exists = False
+        if not exists:
+            errors.append(InputError(
+                f"found {text!r}, which does not exist, expected a video file or a folder of "
+                "images (relative to the mission file) or a camera device",
+                spec.where("perception.camera")))
+    if backend == "onnx":
+        model = spec.perception.pose_model
+        if not model:
+            errors.append(InputError("found no pose model, expected perception.pose_model: the "
+                                     ".onnx file of your top-down pose model",
+                                     spec.where("perception.pose_model")))
+        else:
+            path = Path(model).expanduser()
+            path = path if path.is_absolute() else spec.base_dir / path
+            try:
+                is_file = path.is_file()
+            except (OSError, ValueError):
+                is_file = False
+            if not is_file:
+                errors.append(InputError(f"found {model!r}, which is not a file, expected the "
+                                         ".onnx file of your pose model",
+                                         spec.where("perception.pose_model")))
+    library = {"mediapipe": "mediapipe", "onnx": "onnxruntime"}[backend]
+    if importlib.util.find_spec(library) is None:
+        errors.append(InputError(f"found perception.backend {backend} without {library} "
+                                 "installed, expected the pose extra (see the README: Real "
+                                 "cameras and pose estimation)",
+                                 spec.where("perception.backend")))
+    return errors
+
+
+def _check_simulator_divers(spec: MissionSpec) -> list[InputError]:
+    """The sim backend with the models' people (mission.integration.world): each
+    diver named is someone ``subjects.json`` knows, and there are enough."""
+    if spec.perception.backend != "sim" or not _models_dir_usable(spec):
+        return []
+    from .integration.models import load_subjects
+    from .integration.world import body_source
+
+    sim, p = spec.simulator, spec.parameters
+    errors: list[InputError] = []
+    if sim.divers is not None and len(set(sim.divers)) != len(sim.divers):
+        errors.append(InputError(f"found {list(sim.divers)}, expected each diver once",
+                                 spec.where("simulator.divers")))
+    if body_source(spec) != "models":
+        return errors
+    try:
+        known = load_subjects(spec.models_path)
+    except InputError as exc:
+        return errors + [InputError(f"found a models directory whose subjects file {exc}",
+                                    spec.where("parameters.models_dir"))]
+    names = ", ".join(sorted(known))
+
+    def unknown(label: str, where: str) -> None:
+        if label not in known:
+            errors.append(InputError(f"found {label!r}, expected one of the people the models "
+                                     f"were trained on: {names} (simulator.bodies: models)",
+                                     spec.where(where)))
+
+    if spec.world.divers is not None:
+        for i, d in enumerate(spec.world.divers):
+            if d.subject is None:
+                key = "appears_as" if d.appears_as else "label"
+                unknown(d.appears_as or d.label, f"world.divers[{i}].{key}")
+    elif sim.divers is not None:
+        for i, label in enumerate(sim.divers):
+            unknown(label, f"simulator.divers[{i}]")
+    else:
+        pool = sorted(label for label, e in known.items() if e["role"] == "diver")
+        if len(pool) < p.divers:
+            errors.append(InputError(
+                f"found {p.divers} divers, expected at most the {len(pool)} divers the models "
+                f"know ({', '.join(pool)}), or list them in simulator.divers",
+                spec.where("parameters.divers")))
+    return errors
+
+
+def _check_subjects(spec: MissionSpec) -> list[InputError]:
+    """``world.divers[i].subject`` is an ANSUR II subject of the bundled table."""
+    given = [(i, d.subject) for i, d in enumerate(spec.world.divers or ()) if d.subject is not None]
+    if spec.perception.backend != "sim" or not given:
+        return []
+    from perception.body import load_ansur
+
+    ids = {int(s) for s in load_ansur()["subject_id"]}
+    return [InputError(f"found ANSUR II subject {subject}, expected a subject id of the bundled "
+                       f"table (e.g. {min(ids)})", spec.where(f"world.divers[{i}].subject"))
+            for i, subject in given if subject not in ids]
+
+
+for _check in (_check_available, _check_targets, _check_camera, _check_simulator_divers,
+               _check_subjects):
+    register_preflight(_check)
 
 
 def _unavailable(spec: MissionSpec, key: str, name: str, available: dict) -> InputError:

@@ -185,13 +185,16 @@ def test_unknown_state_class():
 
 def test_unknown_state_class_by_import_path():
     bad_module = one_error(MINIMAL.replace("class: Search", "class: no_such_pkg.states:Search"))
-    assert "states.SEARCH.class: found 'no_such_pkg.states:Search', expected an importable " \
-           "module, next to the mission file or on PYTHONPATH (importing no_such_pkg.states " \
-           "failed" in bad_module
+    assert bad_module == (
+        "m.yaml:8:19: states.SEARCH.class: found 'no_such_pkg.states:Search', expected an "
+        "importable module: no_such_pkg/states.py next to the mission file, or an installed "
+        "module no_such_pkg.states (found neither)")
     missing = one_error(MINIMAL.replace("class: Search", "class: mission.states.search:Nope"))
-    assert "expected a class Nope in module mission.states.search" in missing
-    not_a_state = one_error(MINIMAL.replace("class: Search", "class: mission.spec:MissionSpec"))
-    assert "expected a subclass of mission.states.base.State" in not_a_state
+    assert "expected a state class Nope defined in search.py (class Nope(State): ... at its " \
+           "top level); the module was not imported" in missing
+    not_a_state = one_error(MINIMAL.replace("class: Search", "class: mission.fields:Int"))
+    assert "expected a subclass of mission.states.base.State (mission.fields:Int is not)" \
+        in not_a_state
 
 
 def test_custom_state_module_next_to_the_mission_file(tmp_path):
@@ -302,7 +305,11 @@ def test_missing_model_directory_for_an_offline_mission(tmp_path):
     with pytest.raises(InputErrors, match="without manifest.json"):
         load_mission(mission)  # default check of the sim backend
     (tmp_path / "trained" / "manifest.json").write_text("{}")
-    assert load_mission(mission).models_path == tmp_path / "trained"
+    assert load_mission(mission, model_check=manifest_model_check).models_path == \
+        tmp_path / "trained"
+    with pytest.raises(InputErrors, match="parameters.model: found .*manifest.json that is not "
+                                          "a diverid-models manifest"):
+        load_mission(mission)  # what running it would find: no models in that manifest
 
 
 def test_model_check_is_swappable():
