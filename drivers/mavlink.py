@@ -18,7 +18,42 @@ ArduSub vehicle (a BlueROV2-class ROV/AUV or :mod:`drivers.sim`):
   the mission runs;
 * a vehicle silent for ``link_timeout_s`` is a lost link: the driver
   commands neutral at once and :meth:`MavlinkVehicle.update` raises
-  :class:`~drivers.vehicle.LinkLostError`.
+  :class:`~drivers.vehicle.LinkLostError`;
+* every packet goes out through one checked write (:class:`CheckedLink`):
+  pymavlink's own ``write`` swallows socket errors and ignores short writes,
+  so :meth:`MavlinkVehicle.neutral` could not tell whether the neutral went
+  on the wire; here it can, and says so. Nothing non-finite is ever sent: a
+  setpoint with a NaN/inf axis is replaced by neutral (and noted), and a
+  command with a non-finite float field is refused before it is encoded
+  (:func:`non_finite_fields`, the same check the simulator applies to what it
+  receives).
+
+Inputs queued behind a stalled autopilot. When the autopilot's process stops
+(a frozen SITL, a companion computer stuck in I/O) the kernel keeps accepting
+what we send: UDP datagrams wait in the vehicle's receive buffer (~200 KB on
+Linux, minutes of MANUAL_CONTROL), TCP data in its receive window and then
+in our send buffer. Everything streamed during the stall is replayed, in
+order, when it resumes — and a neutral sent when the loss is finally seen
+(``link_timeout_s`` later) sits behind seconds of old demands. A vehicle that
+works through that backlog at its own pace (bytes per loop, a baud-limited
+radio or serial link) flies the old demand for about as long as the stall
+lasted; this is what was measured against ArduSub SITL (3 s stall → the old
+forward command ran 3 s more). Datagrams already in the vehicle's buffer
+cannot be recalled, so the driver stops feeding the queue instead: once the
+vehicle has been quiet (no packet at all) for ``input_timeout_s`` (0.5 s by
+default, well under ``link_timeout_s``), only neutral is streamed until it is
+heard again. What a stall can leave queued is then at most
+``input_timeout_s`` of the old demand followed by neutral — the vehicle ends
+the backlog stopped. On link loss what our side still holds is discarded
+(a serial port's output buffer is flushed) before the neutral is written.
+
+Depth has one source, GLOBAL_POSITION_INT ``relative_alt`` (mm, up): it is
+ArduSub's ``Sub::get_alt_rel()``, the EKF's vertical position relative to
+home (the barometer when the EKF has none), the estimate its depth hold
+controls. VFR_HUD ``alt`` is ``Sub::get_alt_msl()``: above mean sea level,
+so it includes the EKF origin's altitude and reads 0 until an origin exists;
+on ArduSub SITL the two differ by ~9 cm, and writing both made the logged
+depth swing. VFR_HUD is neither requested nor read for depth.
 
 All timing comes from the injected clock. :meth:`update` never blocks; the
 blocking helpers (:meth:`connect`, :meth:`arm`, :meth:`disarm`,
@@ -31,8 +66,12 @@ pump nothing answers, so the waits time out at once instead of hanging.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
+import select
+import socket
+import time
 from collections.abc import Callable, Mapping
 
 from .clock import Clock
@@ -65,9 +104,20 @@ ARDUSUB_MODE_NAMES: dict[int, str] = {number: name for name, number in ARDUSUB_M
 DEFAULT_TELEMETRY_RATES_HZ: dict[str, float] = {
     "ATTITUDE": 20.0,
     "LOCAL_POSITION_NED": 20.0,
-    "VFR_HUD": 10.0,
+    "GLOBAL_POSITION_INT": 10.0,  # depth (relative_alt), see the module docstring
     "SYS_STATUS": 1.0,
 }
+
+#: Where each :class:`~drivers.vehicle.Telemetry` quantity comes from (one message each).
+TELEMETRY_SOURCES: dict[str, str] = {
+    "roll": "ATTITUDE", "pitch": "ATTITUDE", "yaw": "ATTITUDE",
+    "depth": "GLOBAL_POSITION_INT",
+    "position": "LOCAL_POSITION_NED", "velocity": "LOCAL_POSITION_NED",
+    "armed": "HEARTBEAT", "mode": "HEARTBEAT", "heartbeat": "HEARTBEAT",
+    "statustext": "STATUSTEXT",
+}
+
+_log = logging.getLogger(__name__)
 
 MAV_COMP_ID_MISSIONPLANNER = 190
 _TIME_TOLERANCE_S = 1e-6  # float slack when comparing clock times on a grid
@@ -77,6 +127,111 @@ _EARLY_SLACK = 0.2
 
 class CommandError(RuntimeError):
     """The vehicle refused a command or did not confirm it in time."""
+
+
+def non_finite_fields(msg) -> list[str]:
+    """Names of ``msg``'s float fields holding NaN or ±inf (array fields by element).
+
+    The one check of floats at the MAVLink boundary: the driver applies it to
+    what it sends, the simulator to what it receives.
+    """
+    fields = _FLOAT_FIELDS.get(msg.get_msgId())
+    if fields is None:
+        fields = _FLOAT_FIELDS[msg.get_msgId()] = tuple(
+            name for name, ftype in zip(msg.get_fieldnames(), getattr(msg, "fieldtypes", ()))
+            if ftype in ("float", "double"))
+    bad = []
+    for name in fields:
+        value = getattr(msg, name, None)
+        if isinstance(value, (list, tuple)):
+            bad.extend(f"{name}[{i}]" for i, v in enumerate(value)
+                       if isinstance(v, float) and not math.isfinite(v))
+        elif isinstance(value, float) and not math.isfinite(value):
+            bad.append(name)
+    return bad
+
+
+_FLOAT_FIELDS: dict[int, tuple[str, ...]] = {}
+
+
+class CheckedLink:
+    """What pymavlink's encoder writes to (``conn.mav.file``): each packet is
+    written whole or reported as not sent.
+
+    pymavlink's ``mavudp.write`` / ``mavtcp.write`` swallow socket errors and
+    ignore short writes; this writes the bytes itself (``sendto`` to each
+    peer of a UDP link, ``send`` until done on TCP, the device's ``write``
+    otherwise) and records the outcome in :attr:`last_ok` / :attr:`last_error`.
+
+    Attributes:
+        written: packets written whole.
+        failed: packets that did not go out whole.
+    """
+
+    _TCP_FINISH_S = 0.2  # a short write on TCP is finished within this (the frame must stay whole)
+
+    def __init__(self, conn):
+        self.conn = conn
+        self.last_ok = True
+        self.last_error: str | None = None
+        self.written = 0
+        self.failed = 0
+
+    def write(self, buf) -> None:
+        try:
+            error = self._write(bytes(buf))
+        except OSError as exc:
+            error = f"{type(exc).__name__}: {exc}"
+        self.last_ok, self.last_error = error is None, error
+        if error is None:
+            self.written += 1
+        else:
+            self.failed += 1
+
+    def _write(self, buf: bytes) -> str | None:
+        conn = self.conn
+        if isinstance(conn, mavutil.mavudp):
+            if conn.udp_server:
+                peers = list(conn.clients)
+                if not peers:
+                    return "no peer yet (listening UDP link)"
+            else:
+                if conn.destination_addr[0] != conn.resolved_destination_addr:
+                    conn.resolved_destination_addr = conn.destination_addr[0]
+                    conn.destination_addr = (socket.gethostbyname(conn.destination_addr[0]),
+                                             conn.destination_addr[1])
+                peers = [conn.destination_addr]
+            for peer in peers:
+                sent = conn.port.sendto(buf, peer)
+                if sent != len(buf):
+                    return f"short UDP write to {peer[0]}:{peer[1]} ({sent} of {len(buf)} bytes)"
+            return None
+        if isinstance(conn, mavutil.mavtcp):
+            if conn.port is None:
+                return "TCP link closed"
+            view, deadline = memoryview(buf), time.monotonic() + self._TCP_FINISH_S
+            while view:
+                try:
+                    view = view[conn.port.send(view):]
+                except BlockingIOError:
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0 or not select.select([], [conn.port], [], remaining)[1]:
+                        return f"TCP send buffer full ({len(view)} of {len(buf)} bytes not sent)"
+            return None
+        result = conn.write(buf)  # serial and other devices report the bytes written
+        if isinstance(result, int) and result != len(buf):
+            return f"device write failed ({result} of {len(buf)} bytes)"
+        return None
+
+    def discard_output(self) -> None:
+        """Drop what the link still holds unsent (a serial port's output buffer)."""
+        port = getattr(self.conn, "port", None)
+        reset = getattr(port, "reset_output_buffer", None)
+        if callable(reset):
+            try:
+                reset()
+            except (OSError, ValueError):
+                pass
 
 
 def open_connection(url: str, *, source_system: int, source_component: int):
@@ -167,6 +322,10 @@ class MavlinkVehicle:
         gcs_component_id: our component id (190, MAV_COMP_ID_MISSIONPLANNER).
         control_rate_hz: MANUAL_CONTROL stream rate.
         link_timeout_s: vehicle silence (no heartbeat) that counts as a lost link.
+        input_timeout_s: vehicle silence (no packet at all) after which only
+            neutral is streamed until it is heard again, so a stalled
+            autopilot never has more than this much of an old demand queued
+            (see the module docstring); at most ``link_timeout_s``.
         heartbeat_hz: our GCS heartbeat rate.
         telemetry_rates_hz: message name → rate requested on connect
             (defaults to :data:`DEFAULT_TELEMETRY_RATES_HZ`).
@@ -180,11 +339,12 @@ class MavlinkVehicle:
 
     def __init__(self, url: str, *, clock: Clock, gcs_system_id: int = 255,
                  gcs_component_id: int = MAV_COMP_ID_MISSIONPLANNER, control_rate_hz: float = 20.0,
-                 link_timeout_s: float = 3.0, heartbeat_hz: float = 1.0,
+                 link_timeout_s: float = 3.0, input_timeout_s: float = 0.5, heartbeat_hz: float = 1.0,
                  telemetry_rates_hz: Mapping[str, float] | None = None,
                  vehicle_system_id: int | None = None, command_retry_s: float = 1.0,
                  pump: Callable[[], object] | None = None, statustext_history: int = 100):
         for name, value in (("control_rate_hz", control_rate_hz), ("link_timeout_s", link_timeout_s),
+                            ("input_timeout_s", input_timeout_s),
                             ("heartbeat_hz", heartbeat_hz), ("command_retry_s", command_retry_s)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"MavlinkVehicle {name} must be a positive number, got {value!r}")
@@ -196,6 +356,9 @@ class MavlinkVehicle:
             msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}", None)
             if msg_id is None:
                 raise ValueError(f"MavlinkVehicle telemetry_rates_hz: unknown MAVLink message {name!r}")
+            if isinstance(hz, bool) or not isinstance(hz, (int, float)) or not math.isfinite(hz):
+                raise ValueError(f"MavlinkVehicle telemetry_rates_hz[{name!r}] must be a finite "
+                                 f"number of Hz (0 or less: off), got {hz!r}")
             self._rate_requests.append((msg_id, float(hz)))
 
         self.url = url
@@ -205,6 +368,7 @@ class MavlinkVehicle:
         self.control_period_s = 1.0 / control_rate_hz
         self.heartbeat_period_s = 1.0 / heartbeat_hz
         self.link_timeout_s = float(link_timeout_s)
+        self.input_timeout_s = min(float(input_timeout_s), self.link_timeout_s)
         self.command_retry_s = float(command_retry_s)
         self.vehicle_system_id = vehicle_system_id
         self.pump = pump
@@ -212,11 +376,14 @@ class MavlinkVehicle:
 
         self._conn = open_connection(url, source_system=self.gcs_system_id,
                                      source_component=self.gcs_component_id)
-        self._telemetry = Telemetry()
+        self._link = CheckedLink(self._conn)
+        self._conn.mav.file = self._link  # every packet goes through the checked write
+        self._telemetry = Telemetry(sources=dict(TELEMETRY_SOURCES))
         self.target_system: int | None = None
         self.target_component: int | None = None
         self.demand: Setpoint = NEUTRAL
-        """The setpoint currently streamed (neutral when idle or after link loss)."""
+        """The demand asked for (neutral when idle or after link loss); while the
+        vehicle is quiet neutral is streamed instead (:attr:`quiet`)."""
         self.last_control_sent: tuple[int, int, int, int] | None = None
         """MANUAL_CONTROL ``(x, y, z, r)`` last sent."""
         self.last_control_sent_at = -math.inf
@@ -225,6 +392,10 @@ class MavlinkVehicle:
         self._setpoint_since_update = False
         self._last_heartbeat_sent_at = -math.inf
         self._vehicle_heartbeat_at: float | None = None
+        self._vehicle_heard_at: float | None = None
+        self._quiet = False
+        self._finite_setpoints = True
+        self._notices: list[str] = []
         self._connected = False
         self._link_lost = False
         self._acks: dict[int, int] = {}
@@ -245,6 +416,16 @@ class MavlinkVehicle:
         return self._link_lost
 
     @property
+    def quiet(self) -> bool:
+        """Nothing heard from the vehicle for ``input_timeout_s``: neutral is streamed."""
+        return self._quiet
+
+    def take_notices(self) -> list[str]:
+        """What happened that the mission log should record, since the last call."""
+        notices, self._notices = self._notices, []
+        return notices
+
+    @property
     def local_port(self) -> int | None:
         """The local UDP/TCP port of the connection (useful with ``udpin:…:0``)."""
         sock = getattr(self._conn, "port", None)
@@ -255,7 +436,8 @@ class MavlinkVehicle:
 
     @property
     def packets_sent(self) -> int:
-        return self._conn.mav.total_packets_sent
+        """Packets written whole to the link."""
+        return self._link.written
 
     @property
     def packets_received(self) -> int:
@@ -319,9 +501,8 @@ class MavlinkVehicle:
             return
 
         def send() -> None:
-            self._conn.mav.command_long_send(
-                self.target_system, self.target_component, mavlink.MAV_CMD_DO_SET_MODE, 0,
-                mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number, 0, 0, 0, 0, 0)
+            self._command_long(mavlink.MAV_CMD_DO_SET_MODE,
+                               mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number)
 
         self._command_until(send, mavlink.MAV_CMD_DO_SET_MODE, lambda: self._telemetry.mode == key,
                             timeout, f"mode {key}")
@@ -332,8 +513,13 @@ class MavlinkVehicle:
         Called faster than the control rate, the latest demand goes out with the
         next call that is due (or with :meth:`update`'s keep-alive). A changed
         demand right after a keep-alive is sent at once. While the link is lost
-        the demand stays neutral.
+        the demand stays neutral; a setpoint with a NaN or infinite axis is
+        replaced by neutral, and noted (:meth:`take_notices`).
         """
+        finite = setpoint.finite
+        if not finite and self._finite_setpoints:  # noted once per run of bad setpoints
+            self._notice(f"non-finite setpoint {setpoint} replaced by neutral")
+        self._finite_setpoints = finite
         demand = NEUTRAL if self._link_lost else setpoint.clipped()
         changed = demand != self.demand
         self.demand = demand
@@ -341,14 +527,27 @@ class MavlinkVehicle:
         if self.target_system is None:
             return
         now = self.clock.now()
+        self._check_quiet(now)
         if self._control_due(now) or (changed and self._last_control_was_keepalive):
             self._send_control(now)
 
-    def neutral(self) -> None:
-        """Command zero thrust now (and keep streaming it)."""
+    def neutral(self) -> bool:
+        """Command zero thrust now (and keep streaming it).
+
+        Returns:
+            True when the neutral MANUAL_CONTROL was written whole to the link;
+            False when it could not be (no vehicle heard yet, a listening UDP
+            link without a peer, a socket error: :attr:`last_write_error`).
+        """
         self.demand = NEUTRAL
-        if self.target_system is not None:
-            self._send_control(self.clock.now())
+        if self.target_system is None:
+            return False
+        return self._send_control(self.clock.now())
+
+    @property
+    def last_write_error(self) -> str | None:
+        """Why the last packet did not go out whole (None when it did)."""
+        return self._link.last_error
 
     def update(self) -> Telemetry:
         """Process all pending messages and keep the streams alive; never blocks.
@@ -365,10 +564,15 @@ class MavlinkVehicle:
         """
         self.receive()
         now = self.clock.now()
+        self._check_quiet(now)
         if self._connected and not self._link_lost and now - self._vehicle_heartbeat_at > self.link_timeout_s:
             self._link_lost = True
             self.demand = NEUTRAL
-            self._send_control(now)
+            self._link.discard_output()  # nothing older than the neutral may still go out
+            sent = self._send_control(now)
+            self._notice(f"link lost: no heartbeat for {now - self._vehicle_heartbeat_at:.1f} s; "
+                         f"neutral {'sent' if sent else 'could not be sent'}"
+                         + ("" if sent else f" ({self._link.last_error})"))
         self._send_heartbeat_if_due(now)
         if self.target_system is not None and not self._setpoint_since_update and self._control_due(now):
             self._send_control(now, keepalive=True)
@@ -386,6 +590,8 @@ class MavlinkVehicle:
             src = msg.get_srcSystem()
             self.received_from[src] = self.received_from.get(src, 0) + 1
             self._handle(msg, src)
+            if src == self.target_system and self.target_system is not None:
+                self._vehicle_heard_at = self.clock.now()
         return len(messages)
 
     def close(self) -> None:
@@ -420,9 +626,7 @@ class MavlinkVehicle:
             return
 
         def send() -> None:
-            self._conn.mav.command_long_send(
-                self.target_system, self.target_component, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
-                1 if armed else 0, 0, 0, 0, 0, 0, 0)
+            self._command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1 if armed else 0)
 
         self._command_until(send, mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
                             lambda: self._telemetry.armed == armed, timeout,
@@ -456,9 +660,41 @@ class MavlinkVehicle:
     def _request_rates(self) -> None:
         for msg_id, hz in self._rate_requests:
             interval_us = 1e6 / hz if hz > 0 else -1
-            self._conn.mav.command_long_send(
-                self.target_system, self.target_component, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                msg_id, interval_us, 0, 0, 0, 0, 0)
+            self._command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+
+    def _command_long(self, command: int, *params: float) -> bool:
+        params = tuple(params) + (0,) * (7 - len(params))
+        return self._send(self._conn.mav.command_long_encode(
+            self.target_system, self.target_component, command, 0, *params))
+
+    def _send(self, msg) -> bool:
+        """Encode and write one message; True when it went out whole.
+
+        Raises:
+            ValueError: a float field is NaN or infinite (never sent).
+        """
+        bad = non_finite_fields(msg)
+        if bad:
+            raise ValueError(f"refusing to send {msg.get_type()} with non-finite {', '.join(bad)}")
+        self._conn.mav.send(msg)
+        return self._link.last_ok
+
+    def _notice(self, text: str) -> None:
+        _log.warning("%s: %s", self.url, text)
+        self._notices.append(text)
+
+    def _check_quiet(self, now: float) -> None:
+        if self._vehicle_heard_at is None:
+            return
+        quiet = now - self._vehicle_heard_at > self.input_timeout_s + _TIME_TOLERANCE_S
+        if quiet and not self._quiet:
+            self._quiet = True
+            self._notice(f"vehicle quiet for {now - self._vehicle_heard_at:.2f} s: streaming neutral "
+                         "until it is heard again")
+            self._send_control(now)  # the neutral goes out now, not behind more of the old demand
+        elif not quiet and self._quiet:
+            self._quiet = False
+            self._notice("vehicle heard again: streaming the demand")
 
     def _can_send(self) -> bool:
         # A listening UDP socket has nobody to send to until a packet arrives.
@@ -471,8 +707,8 @@ class MavlinkVehicle:
     def _send_heartbeat(self, now: float) -> None:
         if not self._can_send():
             return
-        self._conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                      mavlink.MAV_STATE_ACTIVE)
+        self._send(self._conn.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
+                                                   0, 0, mavlink.MAV_STATE_ACTIVE))
         self._last_heartbeat_sent_at = now
 
     def _control_due(self, now: float) -> bool:
@@ -481,17 +717,18 @@ class MavlinkVehicle:
         # and a faster one is thinned to the control rate on average.
         return now >= self._next_control_due - _EARLY_SLACK * self.control_period_s
 
-    def _send_control(self, now: float, keepalive: bool = False) -> None:
+    def _send_control(self, now: float, keepalive: bool = False) -> bool:
         if not self._can_send() or self.target_system is None:
-            return
-        x, y, z, r = setpoint_to_manual_control(self.demand)
-        self._conn.mav.manual_control_send(self.target_system, x, y, z, r, 0)
+            return False
+        x, y, z, r = setpoint_to_manual_control(NEUTRAL if self._quiet else self.demand)
+        sent = self._send(self._conn.mav.manual_control_encode(self.target_system, x, y, z, r, 0))
         self.last_control_sent = (x, y, z, r)
         self.last_control_sent_at = now
         self._last_control_was_keepalive = keepalive
         period = self.control_period_s
         on_grid = self._next_control_due + period
         self._next_control_due = on_grid if on_grid > now else now + period
+        return sent
 
     def _handle(self, msg, src: int) -> None:
         mtype = msg.get_type()
@@ -509,10 +746,7 @@ class MavlinkVehicle:
             t.position = (msg.x, msg.y, msg.z)
             t.velocity = (msg.vx, msg.vy, msg.vz)
             t.updated["position"] = t.updated["velocity"] = now
-        elif mtype == "VFR_HUD":
-            t.depth = -msg.alt  # ArduSub reports depth as negative altitude
-            t.updated["depth"] = now
-        elif mtype == "GLOBAL_POSITION_INT":
+        elif mtype == "GLOBAL_POSITION_INT":  # the one depth source (module docstring)
             t.depth = -msg.relative_alt / 1000.0
             t.updated["depth"] = now
         elif mtype == "STATUSTEXT":

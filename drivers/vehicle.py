@@ -26,8 +26,21 @@ class Setpoint:
     heave: float = 0.0
     yaw: float = 0.0
 
+    @property
+    def finite(self) -> bool:
+        """Every axis is a finite number."""
+        try:
+            return all(math.isfinite(v) for v in (self.surge, self.sway, self.heave, self.yaw))
+        except TypeError:
+            return False
+
     def clipped(self) -> "Setpoint":
-        c = lambda v: max(-1.0, min(1.0, float(v))) if math.isfinite(v) else 0.0
+        """Each axis clipped to [-1, 1]; :data:`NEUTRAL` as a whole when any axis
+        is not a finite number (a NaN from a controller is a fault, and zeroing
+        only that axis would keep the others pushing)."""
+        if not self.finite:
+            return NEUTRAL
+        c = lambda v: max(-1.0, min(1.0, float(v)))
         return Setpoint(c(self.surge), c(self.sway), c(self.heave), c(self.yaw))
 
 
@@ -36,8 +49,14 @@ NEUTRAL = Setpoint()
 
 @dataclass
 class Telemetry:
-    """Latest vehicle state; ``updated`` maps each field name to the clock
-    time it was last received (its age is ``now - updated[name]``)."""
+    """Latest vehicle state.
+
+    Each quantity has exactly one source (``sources`` names the message it
+    comes from, e.g. ``depth`` ← ``GLOBAL_POSITION_INT``), and ``updated``
+    maps each field name to the clock time it was last received, so a state
+    can tell a fresh value from a stale one: :meth:`age`, :meth:`ages`,
+    :meth:`fresh`.
+    """
 
     roll: float = math.nan  #: rad
     pitch: float = math.nan  #: rad
@@ -49,11 +68,20 @@ class Telemetry:
     mode: str = "UNKNOWN"
     statustext: list[str] = field(default_factory=list)
     updated: dict[str, float] = field(default_factory=dict)
+    sources: dict[str, str] = field(default_factory=dict)
 
     def age(self, name: str, now: float) -> float:
         """Seconds since ``name`` was last received (inf if never)."""
         t = self.updated.get(name)
         return math.inf if t is None else now - t
+
+    def ages(self, now: float) -> dict[str, float]:
+        """Every field received so far → its age in seconds."""
+        return {name: now - t for name, t in self.updated.items()}
+
+    def fresh(self, name: str, now: float, max_age: float) -> bool:
+        """``name`` was received no more than ``max_age`` seconds ago."""
+        return self.age(name, now) <= max_age
 
 
 class Vehicle(Protocol):
@@ -71,8 +99,9 @@ class Vehicle(Protocol):
     def send_setpoint(self, setpoint: Setpoint) -> None:
         """Set the demand streamed to the vehicle at the control rate."""
 
-    def neutral(self) -> None:
-        """Command zero thrust now."""
+    def neutral(self) -> bool:
+        """Command zero thrust now; True when the command went out whole on
+        the link (written to the socket or device), False when it could not."""
 
     def update(self) -> Telemetry:
         """Process incoming messages and keep streams alive; raise
@@ -82,3 +111,7 @@ class Vehicle(Protocol):
     def telemetry(self) -> Telemetry: ...
 
     def close(self) -> None: ...
+
+    # Optional: ``take_notices() -> list[str]`` hands over what the driver
+    # wants recorded (a non-finite setpoint replaced by neutral, a quiet
+    # link); the engine writes each into the mission log.

@@ -38,6 +38,14 @@ What it emulates (ArduSub source files in brackets):
   GCS — FS_GCS_ENABLE = 2 (disarm), FS_GCS_TIMEOUT = 5 s (FS_GCS_TIMEOUT_S):
   no heartbeat from the GCS system id for that long, after one was seen,
   while armed → "MYGCS: <id>, heartbeat lost", neutral, then the action.
+* Non-finite floats [GCS_Param.cpp handle_param_set, GCS_Common.cpp]: a
+  packet with NaN or ±inf in any float field (:func:`drivers.mavlink.
+  non_finite_fields`, checked once for every packet received) is never acted
+  on: COMMAND_LONG / COMMAND_INT get MAV_RESULT_DENIED ("supported, invalid
+  parameters"), PARAM_SET is dropped without a PARAM_VALUE as ArduPilot's
+  ``handle_param_set`` does (``isnan || isinf → return``), anything else is
+  ignored. So ``PARAM_SET JS_GAIN_DEFAULT = NaN`` cannot turn neutral sticks
+  into thrust, and no packet can stop the simulator.
 * Telemetry at the requested rates: ATTITUDE, LOCAL_POSITION_NED, VFR_HUD
   (``alt`` = -depth), SYS_STATUS, GLOBAL_POSITION_INT; STATUSTEXT on events.
 
@@ -60,7 +68,8 @@ from dataclasses import dataclass
 from simple_pid import PID
 
 from ..clock import Clock, SimClock
-from ..mavlink import ARDUSUB_MODE_NAMES, ARDUSUB_MODES, mavlink, open_connection, read_messages
+from ..mavlink import (ARDUSUB_MODE_NAMES, ARDUSUB_MODES, mavlink, non_finite_fields, open_connection,
+                       read_messages)
 from .dynamics import DynamicsParams, VehicleDynamics, VehicleState, Wrench, ZERO_WRENCH, wrap_angle
 
 FS_PILOT_INPUT_DISABLED, FS_PILOT_INPUT_WARN_ONLY, FS_PILOT_INPUT_DISARM = 0, 1, 2
@@ -530,6 +539,10 @@ class SimulatedAutopilot:
     # --------------------------------------------------------------- handlers
     def _handle(self, msg, src: int) -> None:
         mtype = msg.get_type()
+        bad = non_finite_fields(msg)
+        if bad:
+            self._refuse_non_finite(msg, src, bad)
+            return
         if mtype == "HEARTBEAT":
             if src == self.gcs_system_id:
                 if self.gcs_heartbeat_at is None:
@@ -579,6 +592,16 @@ class SimulatedAutopilot:
             if msg.target_system == self.system_id:
                 self._tx(self._mav.mission_count_encode(src, msg.get_srcComponent(), 0,
                                                         getattr(msg, "mission_type", 0)))
+
+    def _refuse_non_finite(self, msg, src: int, bad: list[str]) -> None:
+        mtype = msg.get_type()
+        what = f"{mtype} from system {src} with non-finite {', '.join(bad)}"
+        if mtype in ("COMMAND_LONG", "COMMAND_INT"):
+            if msg.target_system in (self.system_id, 0):
+                self._ack(msg.command, mavlink.MAV_RESULT_DENIED, src, msg.get_srcComponent())
+                self._event(f"refused {what}: MAV_RESULT_DENIED")
+            return
+        self._event(f"ignored {what}")
 
     def _pilot_input(self, pilot: PilotInput) -> None:
         self.last_pilot_input_at = self.clock.now()

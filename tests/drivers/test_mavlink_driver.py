@@ -104,7 +104,9 @@ def test_setpoint_to_manual_control_conventions():
     assert setpoint_to_manual_control(NEUTRAL) == (0, 0, 500, 0)
     assert setpoint_to_manual_control(Setpoint(1.0, -1.0, 1.0, -1.0)) == (1000, -1000, 1000, -1000)
     assert setpoint_to_manual_control(Setpoint(0.25, 0.5, -1.0, 0.1)) == (250, 500, 0, 100)
-    assert setpoint_to_manual_control(Setpoint(3.0, math.nan, -7.0, math.inf)) == (1000, 0, 0, 0)
+    assert setpoint_to_manual_control(Setpoint(3.0, 0.0, -7.0, 0.0)) == (1000, 0, 0, 0)
+    # One non-finite axis makes the whole setpoint neutral (the others must not keep pushing).
+    assert setpoint_to_manual_control(Setpoint(3.0, math.nan, -7.0, math.inf)) == (0, 0, 500, 0)
 
 
 def test_manual_control_streams_at_the_control_rate(sim):
