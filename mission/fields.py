@@ -297,6 +297,7 @@ def compose(text: str, ck: Checker, path: str = "") -> tuple[Node | None, bool]:
             node = kind(tag, [], event.start_mark, event.end_mark)
             ck.error(node, child_path(), f"the tag {_short_tag(tag)}",
                      f"a plain {'mapping' if kind is MappingNode else 'list'} (no tags)")
+            return REPORTED_TAG  # composed (for locations), never validated
         return default
 
     try:
@@ -451,6 +452,8 @@ class _Scalar(Kind):
     """A scalar node, constructed with YAML's safe typing, then checked."""
 
     def check(self, node: Node, path: str, ck: Checker) -> Any:
+        if is_reported(node):
+            return INVALID
         if not isinstance(node, ScalarNode):
             ck.error(node, path, describe_node(node), self.expected())
             return INVALID
@@ -660,6 +663,8 @@ class ListOf(Kind):
         return f"a list{count} of {self.item.expected()}"
 
     def check(self, node, path, ck):
+        if is_reported(node):
+            return INVALID
         if not isinstance(node, SequenceNode):
             ck.error(node, path, describe_node(node, True), self.expected())
             return INVALID
@@ -724,6 +729,8 @@ class MapOf(Kind):
         return f"a mapping of {self.key.expected()} to {self.value.expected()}"
 
     def check(self, node, path, ck):
+        if is_reported(node):
+            return INVALID
         if not isinstance(node, MappingNode):
             ck.error(node, path, describe_node(node, True), self.expected())
             return INVALID
@@ -755,6 +762,8 @@ class RawNode(Kind):
         return self.what
 
     def check(self, node, path, ck):
+        if is_reported(node):
+            return INVALID
         if not isinstance(node, MappingNode):
             ck.error(node, path, describe_node(node, True), self.expected())
             return INVALID
@@ -806,6 +815,8 @@ class Section(Kind):
         return self.cls()
 
     def check(self, node, path, ck):
+        if is_reported(node):
+            return INVALID
         if not isinstance(node, MappingNode):
             ck.error(node, path, describe_node(node, True), self.expected())
             return INVALID

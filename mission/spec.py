@@ -632,7 +632,8 @@ def apply_overrides(root: Node | None, overrides: Sequence[str],
     the file.
     """
     for text in overrides:
-        origin = f"--set {text}"
+        shown = text if text.isprintable() else text.encode("unicode_escape").decode("ascii")
+        origin = f"--set {abbreviate(shown, 200)}"
         match = _OVERRIDE.fullmatch(text)
         if match is None:
             errors.append(InputError(f"found {text!r}, expected key.path=value "
@@ -760,8 +761,8 @@ def resolve_state_class(name: str, search_dir: Path | None = None
         installed = installed_origin is not None
         origin = installed_origin if installed else sidecar_origin
     if origin == "built-in":
-        return None, (f"a state class defined in Python source ({module_name} is a built-in "
-                      "module)")
+        return None, (f"a state class defined in a Python source file ({module_name} is built "
+                      "into Python or compiled; it was not imported)")
     problem = _defines_class(Path(origin), attr)
     if problem is not None:
         return None, problem
@@ -932,7 +933,7 @@ def _compose(text: str, source: str, ck: Checker, path: str = "") -> Node | None
             where = ck.location
         else:
             where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
-        problem = exc.problem or "unreadable YAML"
+        problem = " ".join((exc.problem or "unreadable YAML").split())
         if ck.location is not None:  # a --set value
             ck.errors.append(InputError(f"found a value that is not valid YAML ({problem}), "
                                         "expected a YAML scalar, list or mapping", where))
@@ -942,8 +943,18 @@ def _compose(text: str, source: str, ck: Checker, path: str = "") -> Node | None
         ck.errors.append(InputError(f"found invalid YAML ({problem}), expected well-formed "
                                     "YAML", where))
         return _FAILED
+    except yaml.reader.ReaderError as exc:  # a character YAML does not allow
+        before = text[:exc.position]
+        line, column = before.count("\n") + 1, exc.position - (before.rfind("\n") + 1) + 1
+        char = chr(exc.character) if isinstance(exc.character, int) else exc.character
+        ck.errors.append(InputError(f"found the character {char!r} ({exc.reason}), expected "
+                                    "printable text (YAML allows no control characters; write "
+                                    "\\0, \\t ... inside double quotes)",
+                                    ck.location or f"{source}:{line}:{column}"))
+        return _FAILED
     except yaml.YAMLError as exc:
-        ck.errors.append(InputError(f"found invalid YAML ({exc}), expected well-formed YAML",
+        problem = " ".join(str(exc).split())
+        ck.errors.append(InputError(f"found invalid YAML ({problem}), expected well-formed YAML",
                                     ck.location or source))
         return _FAILED
     return root if ok else _FAILED

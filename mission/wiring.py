@@ -97,7 +97,7 @@ def model_check_for(spec: MissionSpec) -> ModelCheck | None:
             return (f"{abbreviate(str(models_dir))!r}, which cannot be a path ({exc})",
                     "a directory of trained models")
         if not exists:
-            return (f"{abbreviate(os.path.normpath(models_dir))!r}, which does not exist",
+            return (f"{abbreviate(os.path.normpath(models_dir), 300)!r}, which does not exist",
                     "a directory of trained models: the repository's models/ (give its path), "
                     "or make one as models/README.md says (diverid synth --out synth; diverid "
                     "train --data synth/train.csv --out DIR; python -m "
