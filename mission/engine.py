@@ -13,9 +13,17 @@ injected clock)::
 There are no threads and no timers: on a :class:`~drivers.clock.SimClock` a
 whole mission runs as fast as the CPU allows and is a pure function of the
 YAML and the seed. Failsafe: an exception in a state, a lost vehicle link,
-a user interrupt or ``parameters.max_duration`` end the mission with the
-outcome ``aborted`` — neutral setpoint, the reason recorded, the log
-flushed and closed.
+a user interrupt (SIGINT, or SIGTERM under ``diverid run``), an abort request
+or ``parameters.max_duration`` end the mission through one safe stop
+(:meth:`Engine._abort`): neutral is commanded and its going out on the link
+checked, then — with ``vehicle.disarm_on_abort`` (default) and a vehicle
+that was reached — disarm is requested and its outcome recorded, in the
+``abort`` record and the summary's ``safe_stop``. The outcome is ``aborted``,
+unless the target had already been identified: an identification made is
+never reported as aborted (the outcome stays ``success``, the reason says
+what cut the end short). Anything the vehicle driver wants on record (a
+non-finite setpoint replaced by neutral, a quiet link) is written as
+``vehicle`` records.
 
 A perception port that knows the truth (a simulator:
 :meth:`~mission.ports.PerceptionPort.ground_truth`) has it recorded once,
@@ -128,7 +136,13 @@ class Engine:
         self._last_tick: float | None = None
         self._next_sample = 0.0
         self._started = False
+        self._connected = False
         self._finished = False
+        self.safe_stop: dict | None = None
+        """How the last abort stopped the vehicle: ``neutral`` (``confirmed``: written
+        whole to the link, ``not confirmed``, ``unknown`` for a vehicle that does not
+        say, ``failed``) and ``disarm`` (``disarmed``, ``already disarmed``, ``not
+        confirmed (why)``, ``not requested (why)``); None without an abort."""
 
     # ------------------------------------------------------------------ API
     @property
@@ -199,6 +213,7 @@ class Engine:
         if callable(ground_truth):
             self.log.record(GROUND_TRUTH_RECORD, 0.0, **ground_truth())
         ctx.vehicle.connect(timeout=self.spec.vehicle.connect_timeout)
+        self._connected = True
         if self.spec.framework == "offline":
             ctx.set_target(p.target, source="mission file")
         elif p.target not in (None, "random"):
@@ -219,7 +234,10 @@ class Engine:
             self._abort(f"the mission exceeded parameters.max_duration "
                         f"({ctx.params.max_duration:g} s) in state {self.state}")
             return False
-        ctx.telemetry = ctx.vehicle.update()
+        try:
+            ctx.telemetry = ctx.vehicle.update()
+        finally:
+            self._record_vehicle_notices()
         ctx.perception.update(now)
         ctx.drp = ctx.perception.drp(now)
         name = self.state
@@ -230,6 +248,7 @@ class Engine:
             state.timed_out(ctx)
             outcome = timeout.outcome
         ctx.vehicle.send_setpoint(ctx.setpoint)
+        self._record_vehicle_notices()
         self._sample()
         if outcome is not None:
             self._outcome(name, outcome)
@@ -340,24 +359,66 @@ class Engine:
 
     def _abort(self, reason: str, exc: BaseException | None = None,
                interrupted: bool = False) -> None:
+        """End the mission safely (see the module docstring): neutral, then disarm, recorded."""
         ctx = self.ctx
         if self._finished and ctx.result is not None:
             return
         ctx.setpoint = NEUTRAL
-        neutral_error = None
-        try:
-            ctx.vehicle.neutral()
-        except Exception as error:  # a dead link cannot take the command; record it
-            neutral_error = f"{type(error).__name__}: {error}"
+        stop = self.safe_stop = self._stop_vehicle()
         state = self._model.state if hasattr(self._model, "state") else ""
         if self._started and state:
             self._account(state)
-        ctx.result = MissionResult("aborted", reason, state, ctx.elapsed, ctx.target,
+        outcome, result_reason = "aborted", reason
+        if ctx.identified is not None:  # the mission did its job; only its end was cut short
+            d = ctx.identified
+            outcome = "success"
+            result_reason = (f"target {d.label} identified (confidence {d.confidence:.2f}); "
+                             f"then ended in {state or 'the start'}: {reason}")
+        ctx.result = MissionResult(outcome, result_reason, state, ctx.elapsed, ctx.target,
                                    ctx.identified, interrupted)
-        self.log.record("abort", ctx.elapsed, state=state, reason=reason,
-                        neutral_failed=neutral_error,
+        self.log.record("abort", ctx.elapsed, state=state, reason=reason, outcome=outcome,
+                        neutral=stop["neutral"], neutral_failed=stop["neutral_error"],
+                        disarm=stop["disarm"],
                         traceback="".join(traceback.format_exception(exc)) if exc else None)
         self._finished = True
+
+    def _stop_vehicle(self) -> dict:
+        """Neutral first, checked on the link; then disarm if configured and reachable.
+
+        Never raises: a dead link, a second Ctrl-C or a failing driver is
+        recorded, and the mission still ends.
+        """
+        vehicle = self.ctx.vehicle
+        stop: dict = {"neutral": None, "neutral_error": None, "disarm": None}
+        try:
+            sent = vehicle.neutral()
+            stop["neutral"] = {True: "confirmed", False: "not confirmed"}.get(sent, "unknown")
+            if sent is False:
+                stop["neutral_error"] = getattr(vehicle, "last_write_error", None) or \
+                    "the vehicle could not take the command"
+        except (Exception, KeyboardInterrupt) as error:
+            stop["neutral"] = "failed"
+            stop["neutral_error"] = f"{type(error).__name__}: {error}"
+        if not self.spec.vehicle.disarm_on_abort:
+            stop["disarm"] = "not requested (vehicle.disarm_on_abort is false)"
+        elif not self._connected:
+            stop["disarm"] = "not requested (the vehicle was never reached)"
+        else:
+            try:
+                telemetry = vehicle.telemetry
+                was_armed = telemetry.armed if telemetry is not None else True
+                vehicle.disarm()
+                stop["disarm"] = "disarmed" if was_armed else "already disarmed"
+            except (Exception, KeyboardInterrupt) as error:
+                stop["disarm"] = f"not confirmed ({type(error).__name__}: {error})"
+        self._record_vehicle_notices()
+        return stop
+
+    def _record_vehicle_notices(self) -> None:
+        take = getattr(self.ctx.vehicle, "take_notices", None)  # optional (drivers/vehicle.py)
+        if callable(take):
+            for text in take():
+                self.log.record("vehicle", self.ctx.elapsed, state=self.ctx.state, message=text)
 
     def _close(self) -> None:
         """Write the summary and close the log (also after an abort)."""
@@ -376,6 +437,7 @@ class Engine:
             "reason": result.reason if result else None,
             "target": ctx.target, "identified": ctx.identified.label if ctx.identified else None,
             "duration": ctx.elapsed,
+            "safe_stop": dict(self.safe_stop) if self.safe_stop is not None else None,
             "time_in_state": dict(self._time_in_state),
             "states": [self.spec.initial] + [h.dest for h in ctx.history if h.dest],
             "divers_checked": len(ctx.divers_checked),

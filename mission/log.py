@@ -3,8 +3,10 @@
 Records (``event`` field): ``start``, ``transition`` (time, from, to,
 outcome, distance, identity, confidence), ``target`` (a target assigned or
 changed), ``event`` (a scheduled change), ``note``, ``sample`` (vehicle and
-DRP at ``parameters.log_rate``), ``abort`` and, last, ``summary`` (outcome,
-time in each state, divers checked, identity decisions).
+DRP at ``parameters.log_rate``), ``vehicle`` (what the driver reports: a
+non-finite setpoint replaced by neutral, a quiet or lost link), ``abort``
+(reason, outcome, ``neutral``, ``disarm``) and, last, ``summary`` (outcome,
+``safe_stop``, time in each state, divers checked, identity decisions).
 
 Times are mission seconds (since the mission started on its clock); there
 is no wall-clock time in the log, so a simulated mission's log is a pure
@@ -91,6 +93,11 @@ def format_summary(summary: dict) -> str:
     times = summary.get("time_in_state") or {}
     if times:
         lines.append("time in states: " + ", ".join(f"{k} {v:.1f} s" for k, v in times.items()))
+    stop = summary.get("safe_stop")
+    if stop:
+        neutral = stop.get("neutral")
+        error = f" ({stop['neutral_error']})" if stop.get("neutral_error") else ""
+        lines.append(f"safe stop: neutral {neutral}{error}; disarm {stop.get('disarm')}")
     lines.append(f"divers checked: {summary.get('divers_checked', 0)}")
     decisions = summary.get("decisions") or []
     for d in decisions:

@@ -178,26 +178,35 @@ class ScriptedVehicle:
 
     def arm(self, timeout: float = 5.0) -> None:
         self._command("arm")
+        self._require_link("arming")
         self._telemetry.armed = True
 
     def disarm(self, timeout: float = 5.0) -> None:
         self._command("disarm")
+        self._require_link("disarming")
         self._telemetry.armed = False
         self.world.setpoint = NEUTRAL
+
+    def _require_link(self, what: str) -> None:
+        # As over MAVLink: a command is sent, but without a link nothing confirms it.
+        if self._link_lost():
+            raise LinkLostError(f"{what} not confirmed: no heartbeat from the scripted vehicle "
+                                f"since {self.world.spec.link_lost_at:g} s")
 
     def set_mode(self, name: str, timeout: float = 5.0) -> None:
         self._command(f"mode {name}")
         self._telemetry.mode = name
 
     def send_setpoint(self, setpoint: Setpoint) -> None:
-        self.last_setpoint = setpoint.clipped()
+        self.last_setpoint = setpoint.clipped()  # neutral as a whole if any axis is NaN/inf
         self.world.setpoint = self.last_setpoint if self._telemetry.armed else NEUTRAL
 
-    def neutral(self) -> None:
+    def neutral(self) -> bool:
         self._command("neutral")
         self.neutral_count += 1
         self.last_setpoint = NEUTRAL
         self.world.setpoint = NEUTRAL
+        return True
 
     def update(self) -> Telemetry:
         if self._link_lost():

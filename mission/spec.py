@@ -159,6 +159,10 @@ class VehicleSpec:
                                 "The link is lost after this long without a vehicle heartbeat.")
     connect_timeout: float = param(Float(exclusive_minimum=0, unit="s"), 10.0,
                                    "How long to wait for the vehicle's first heartbeat.")
+    disarm_on_abort: bool = param(Bool(), True,
+                                  "On an abort (failsafe, exception, link loss, Ctrl-C/SIGTERM) "
+                                  "request disarm once neutral is on the wire; the outcome is "
+                                  "recorded in the log's abort record and summary.")
 
 
 _FILTER = FilterParams()

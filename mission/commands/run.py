@@ -9,8 +9,10 @@ import time
 from pathlib import Path
 
 NAME = "run"
-HELP = ("Run a mission file. Exit code 0 when it concludes with the target identified, 1 when "
-        "it ends without (including a failsafe abort), 2 for invalid input, 130 on Ctrl-C.")
+HELP = ("Run a mission file. Exit code 0 when the target was identified, 1 when it ends "
+        "without (including a failsafe abort), 2 for invalid input, 130 on Ctrl-C or SIGTERM "
+        "before the target was identified. Every abort commands neutral and, unless "
+        "vehicle.disarm_on_abort is false, disarms.")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -86,6 +88,6 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(format_summary(engine.summary()))
         print(f"log: {log_path}")
-    if result.interrupted:
-        return 130
-    return 0 if result.success else 1
+    if result.success:  # the target was identified, even if Ctrl-C cut the end short
+        return 0
+    return 130 if result.interrupted else 1

@@ -90,8 +90,15 @@ class LockstepVehicle:
     def send_setpoint(self, setpoint: Setpoint) -> None:
         self.driver.send_setpoint(setpoint)
 
-    def neutral(self) -> None:
-        self.driver.neutral()
+    def neutral(self) -> bool:
+        return self.driver.neutral()
+
+    @property
+    def last_write_error(self) -> str | None:
+        return self.driver.last_write_error
+
+    def take_notices(self) -> list[str]:
+        return self.driver.take_notices()
 
     def update(self) -> Telemetry:
         self._advance()

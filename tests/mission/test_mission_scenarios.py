@@ -160,7 +160,9 @@ class Exploding(IdentificationState):
     assert run.result.outcome == "aborted" and not run.result.success
     assert "ZeroDivisionError in state IDENTIFICATION: model crashed" in run.result.reason
     vehicle = run.parts.vehicle
-    assert vehicle.neutral_count >= 1 and vehicle.commands[-1][1] == "neutral"
+    assert vehicle.neutral_count >= 1
+    assert [c for _, c in vehicle.commands[-2:]] == ["neutral", "disarm"]  # neutral first
+    assert not vehicle.telemetry.armed
     records = read_log(run.log_path)
     assert records[-2]["event"] == "abort" and "ZeroDivisionError" in records[-2]["traceback"]
     assert records[-1]["event"] == "summary" and records[-1]["outcome"] == "aborted"
