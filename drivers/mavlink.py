@@ -395,6 +395,7 @@ class MavlinkVehicle:
         self._vehicle_heard_at: float | None = None
         self._quiet = False
         self._finite_setpoints = True
+        self._statustexts_received = 0
         self._notices: list[str] = []
         self._connected = False
         self._link_lost = False
@@ -634,22 +635,43 @@ class MavlinkVehicle:
 
     def _command_until(self, send: Callable[[], None], command: int, confirmed: Callable[[], bool],
                        timeout: float, what: str) -> None:
+        """Send, resend every ``command_retry_s``, until ``confirmed()`` or ``timeout``.
+
+        A vehicle that is not ready yet refuses with MAV_RESULT_FAILED or
+        TEMPORARILY_REJECTED (ArduSub right after boot: "Arm: Battery 1
+        unhealthy", "ALT_HOLD need alt estimate"): such refusals are retried
+        until ``timeout``, each new reason noted (:meth:`take_notices`). DENIED
+        and UNSUPPORTED will not change by waiting and end the wait at once.
+        """
         start = self.clock.now()
         deadline = start + timeout
         self._acks.pop(command, None)
+        seen_text = self._statustexts_received
         send()
         last_sent = start
+        refusal: str | None = None
+        refusal_text: str | None = None
         while True:
             self.update()
             if confirmed():
                 return
-            result = self._acks.get(command)
+            result = self._acks.pop(command, None)
             if result is not None and result not in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
-                recent = self._telemetry.statustext[-1:] if self._telemetry.statustext else []
-                detail = f" ({recent[0]})" if recent else ""
-                raise CommandError(f"vehicle refused {what}: {_result_name(result)}{detail}")
+                if self._statustexts_received > seen_text:  # the vehicle said why
+                    refusal_text = self._telemetry.statustext[-1]
+                seen_text = self._statustexts_received
+                detail = f" ({refusal_text})" if refusal_text else ""
+                reason = f"{_result_name(result)}{detail}"
+                if result not in (mavlink.MAV_RESULT_FAILED, mavlink.MAV_RESULT_TEMPORARILY_REJECTED):
+                    raise CommandError(f"vehicle refused {what}: {reason}")
+                if reason != refusal:
+                    self._notice(f"vehicle not ready for {what}: {reason}; retrying for up to "
+                                 f"{timeout:g} s")
+                refusal = reason
             now = self.clock.now()
             if now >= deadline:
+                if refusal is not None:
+                    raise CommandError(f"vehicle refused {what}: {refusal}, still after {timeout:g} s")
                 raise CommandError(f"vehicle did not confirm {what} within {timeout:g} s")
             if now - last_sent >= self.command_retry_s - _TIME_TOLERANCE_S:
                 self._acks.pop(command, None)
@@ -751,6 +773,7 @@ class MavlinkVehicle:
             t.updated["depth"] = now
         elif mtype == "STATUSTEXT":
             t.statustext.append(msg.text)
+            self._statustexts_received += 1
             del t.statustext[:-self.statustext_history]
             t.updated["statustext"] = now
         elif mtype == "COMMAND_ACK":

@@ -159,6 +159,9 @@ class VehicleSpec:
                                 "The link is lost after this long without a vehicle heartbeat.")
     connect_timeout: float = param(Float(exclusive_minimum=0, unit="s"), 10.0,
                                    "How long to wait for the vehicle's first heartbeat.")
+    ready_timeout: float = param(Float(exclusive_minimum=0, maximum=600, unit="s"), 30.0,
+                                 "INIT retries a mode or arming request the vehicle refuses as "
+                                 "not ready yet (ArduSub just after boot) for this long.")
     disarm_on_abort: bool = param(Bool(), True,
                                   "On an abort (failsafe, exception, link loss, Ctrl-C/SIGTERM) "
                                   "request disarm once neutral is on the wire; the outcome is "

@@ -26,6 +26,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="vehicle MAVLink system id (default: 1)")
     parser.add_argument("--gcs-system-id", metavar="ID", type=int, default=255,
                         help="system id whose pilot input is accepted (ArduSub SYSID_MYGCS, default: 255)")
+    parser.add_argument("--boot", action="store_true",
+                        help="start just booted, as ArduSub is: arming refused for 2 s, ALT_HOLD "
+                             "refused and status CRITICAL until an altitude estimate (3 s), no "
+                             "LOCAL_POSITION_NED until an EKF origin (15 s)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -47,11 +51,13 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         autopilot = SimulatedAutopilot(args.mavlink, clock=RealClock(), system_id=args.system_id,
-                                       gcs_system_id=args.gcs_system_id, rate_hz=args.rate, on_event=event)
+                                       gcs_system_id=args.gcs_system_id, rate_hz=args.rate, on_event=event,
+                                       boot=args.boot)
     except ValueError as exc:
         raise InputError(str(exc), "--mavlink") from None
     print(f"diverid sim: simulated ArduSub BlueROV2 (system {args.system_id}) on {args.mavlink}; "
-          f"accepting pilot input from GCS {args.gcs_system_id}; mode {autopilot.mode}, disarmed", flush=True)
+          f"accepting pilot input from GCS {args.gcs_system_id}; mode {autopilot.mode}, disarmed"
+          + ("; just booted (not ready yet)" if args.boot else ""), flush=True)
     try:
         autopilot.run_realtime(args.duration)
     finally:

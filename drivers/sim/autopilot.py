@@ -38,6 +38,14 @@ What it emulates (ArduSub source files in brackets):
   GCS — FS_GCS_ENABLE = 2 (disarm), FS_GCS_TIMEOUT = 5 s (FS_GCS_TIMEOUT_S):
   no heartbeat from the GCS system id for that long, after one was seen,
   while armed → "MYGCS: <id>, heartbeat lost", neutral, then the action.
+* Boot (``boot=True``, ``diverid sim --boot``): a just-booted ArduSub is not
+  ready at once [AP_Arming, mode.cpp, EKF]: arming is refused (FAILED, "Arm:
+  Battery 1 unhealthy") for ``boot_arm_delay_s``, ALT_HOLD / POSHOLD are
+  refused (FAILED, "ALT_HOLD need alt estimate") and the heartbeat's
+  system_status is CRITICAL until the altitude estimate exists
+  (``boot_alt_estimate_s``), and LOCAL_POSITION_NED is sent only once an EKF
+  origin exists (``boot_origin_s``; None: never, as on a sub without GPS or
+  DVL). Without ``boot`` everything is ready at once.
 * Non-finite floats [GCS_Param.cpp handle_param_set, GCS_Common.cpp]: a
   packet with NaN or ±inf in any float field (:func:`drivers.mavlink.
   non_finite_fields`, checked once for every packet received) is never acted
@@ -129,6 +137,13 @@ class AutopilotParams:
     pilot_speed_dn_mps: float = 1.0  #: PILOT_SPEED_DN (0 in ArduSub means "same as up")
     acro_yaw_p: float = 3.375  #: ACRO_YAW_P: full yaw stick = ACRO_YAW_P × 45 °/s
     surface_depth_m: float = 0.10  #: SURFACE_DEPTH (-10 cm)
+
+    boot_arm_delay_s: float = 2.0
+    """Just booted: arming refused this long (ArduSub SITL: ~2 s, battery monitor)."""
+    boot_alt_estimate_s: float = 3.0
+    """Just booted: no altitude estimate (depth modes refused, status CRITICAL) this long."""
+    boot_origin_s: float | None = 15.0
+    """Just booted: no EKF origin, so no LOCAL_POSITION_NED, this long (None: never)."""
 
     heading_p: float = 2.0
     """Heading error (rad) → yaw-rate target (rad/s)."""
@@ -226,13 +241,14 @@ class SimulatedAutopilot:
             trials were run).
         on_event: called with one human-readable line on arming, mode
             changes, failsafes and GCS contact.
+        boot: start in the just-booted state (see the module docstring).
     """
 
     def __init__(self, url: str = "udpout:127.0.0.1:14550", *, clock: Clock, system_id: int = 1,
                  component_id: int = 1, gcs_system_id: int = 255, params: AutopilotParams | None = None,
                  dynamics: DynamicsParams | None = None, initial_state: VehicleState | None = None,
                  rate_hz: float = 100.0, home: tuple[float, float] = (44.9727, -93.2354),
-                 on_event: Callable[[str], object] | None = None):
+                 on_event: Callable[[str], object] | None = None, boot: bool = False):
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"SimulatedAutopilot rate_hz must be a positive number, got {rate_hz!r}")
         self.url = url
@@ -244,6 +260,7 @@ class SimulatedAutopilot:
         self.rate_hz = float(rate_hz)
         self.home = (float(home[0]), float(home[1]))
         self.on_event = on_event
+        self.booting = bool(boot)
         self.transmit_enabled = True
         """False simulates a cut downlink: nothing is sent."""
         self.receive_enabled = True
@@ -314,6 +331,23 @@ class SimulatedAutopilot:
     @property
     def any_failsafe(self) -> bool:
         return self.failsafe_pilot_input or self.failsafe_gcs
+
+    def _booted_for(self, seconds: float | None) -> bool:
+        if not self.booting:
+            return True
+        return seconds is not None and self.clock.now() - self._boot_time >= seconds - 1e-9
+
+    @property
+    def ready_to_arm(self) -> bool:
+        return self._booted_for(self.params.boot_arm_delay_s)
+
+    @property
+    def has_altitude_estimate(self) -> bool:
+        return self._booted_for(self.params.boot_alt_estimate_s)
+
+    @property
+    def has_origin(self) -> bool:
+        return self._booted_for(self.params.boot_origin_s)
 
     # -------------------------------------------------------------- main loop
     def step(self, dt: float) -> VehicleState:
@@ -411,6 +445,9 @@ class SimulatedAutopilot:
         if name not in FLYABLE_MODES:
             self._statustext(mavlink.MAV_SEVERITY_WARNING,
                              f"Mode change to {name} failed: needs {_MODE_PREREQUISITE[name]}")
+            return False
+        if name in _DEPTH_HOLD_MODES and not self.has_altitude_estimate:
+            self._statustext(mavlink.MAV_SEVERITY_WARNING, f"{name} need alt estimate")
             return False
         if name != self.mode:
             self.mode = name
@@ -616,6 +653,9 @@ class SimulatedAutopilot:
         if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             if msg.param1 not in (0.0, 1.0):
                 result = mavlink.MAV_RESULT_DENIED
+            elif msg.param1 == 1.0 and not self.armed and not self.ready_to_arm:
+                self._statustext(mavlink.MAV_SEVERITY_CRITICAL, "Arm: Battery 1 unhealthy")
+                result = mavlink.MAV_RESULT_FAILED
             else:
                 self.set_armed(msg.param1 == 1.0)
         elif command == mavlink.MAV_CMD_DO_SET_MODE:
@@ -738,7 +778,7 @@ class SimulatedAutopilot:
             base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
         if self.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        status = (mavlink.MAV_STATE_CRITICAL if self.any_failsafe
+        status = (mavlink.MAV_STATE_CRITICAL if self.any_failsafe or not self.has_altitude_estimate
                   else mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY)
         self._tx(self._mav.heartbeat_encode(mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                             base, ARDUSUB_MODES[self.mode], status))
@@ -756,6 +796,8 @@ class SimulatedAutopilot:
         if name == "ATTITUDE":
             self._tx(mav.attitude_encode(boot_ms, 0.0, 0.0, s.yaw, 0.0, 0.0, s.r))
         elif name == "LOCAL_POSITION_NED":
+            if not self.has_origin:
+                return  # no EKF origin yet: ArduSub sends no local position
             self._tx(mav.local_position_ned_encode(boot_ms, s.x, s.y, s.z, vn, ve, vd))
         elif name == "VFR_HUD":
             heading = int(round(math.degrees(s.yaw))) % 360

@@ -30,10 +30,11 @@ class InitState(State):
         ctx.reset_checks()
         ctx.reset_collection()
         telemetry = ctx.vehicle.telemetry
+        ready = ctx.spec.vehicle.ready_timeout  # refusals of a vehicle not ready yet are retried
         if self.params.mode is not None and telemetry.mode != self.params.mode:
-            ctx.vehicle.set_mode(self.params.mode)
+            ctx.vehicle.set_mode(self.params.mode, timeout=ready)
         if self.params.arm and not telemetry.armed:
-            ctx.vehicle.arm()
+            ctx.vehicle.arm(timeout=ready)
 
     def step(self, ctx, dt: float) -> str | None:
         return "ready"
