@@ -16,12 +16,21 @@ Prints, on the default synthetic dataset (``diverid synth`` defaults, or
 4. embedding training: time and epochs of the fast schedule to its best
    held-out accuracy, and of the paper's schedule to reach that accuracy
    (target < 60 s for the default);
-5. the decision-method comparison (vote, mean_proba, aggregate) over all
-   models and F.
+5. the decision-method comparison (vote, mean_proba, aggregate, likelihood,
+   window) over all models and F;
+6. every difficulty preset of ``diverid synth`` over several seeds (each seed
+   other people, other data): synth, train (with the cross-session
+   calibration), evaluate — per-frame and F = 50 accuracy of All_NN_SVM with
+   its chosen method, known divers' windows rejected, unknown swimmers
+   rejected by the Diver models, the calibration error; beside the plain
+   scikit-learn references on the same features in the same run: LDA on
+   log-ADRs with summed per-frame log-likelihoods, and an RBF SVC on the
+   median log-ADRs of random training windows. Medians over the seeds.
 
 Usage::
 
     python benchmarks/bench_perception.py [--data DIR] [--models DIR] [--paper-epochs N]
+    python benchmarks/bench_perception.py --presets-only [--presets clean,realistic,harsh] [--seeds 0,1,2]
 
 ``--models`` reuses a trained directory (skips section 4's full training);
 ``--paper-epochs`` caps the paper schedule (its full 1,000 epochs take about
@@ -134,8 +143,15 @@ def main() -> int:
                         help="epochs of the paper schedule in section 4 (default 100; the paper used 1000)")
     parser.add_argument("--skip-schedules", action="store_true", help="skip section 4")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--presets", default="clean,realistic,harsh", help="section 6's presets")
+    parser.add_argument("--seeds", default="0,1,2", help="section 6's seeds (the median is reported)")
+    parser.add_argument("--presets-only", action="store_true", help="run section 6 alone")
+    parser.add_argument("--skip-presets", action="store_true", help="skip section 6")
+    parser.add_argument("--json", help="write section 6's per-seed figures to this JSON file")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
+    if args.presets_only:
+        return bench_presets(args)
 
     from perception.classifiers import MODEL_NAMES
     from perception.evaluation import evaluate
@@ -224,12 +240,90 @@ def main() -> int:
               + f"{100 * comp[m]['mean_over_multi_frame']:10.2f}")
     print(f"   best: {comp['best']} (default: {models.params.identify.method})")
     e = result["models"]["All_NN_SVM"]
-    print(f"   All_NN_SVM at F={result['identify_frames']}: {100 * e['vote_accuracy'].get(str(result['identify_frames']), float('nan')):.2f} %, "
+    print(f"   All_NN_SVM at F={result['identify_frames']} ({e['method']}): "
+          f"{100 * e['decision_accuracy'].get(str(result['identify_frames']), float('nan')):.2f} %, "
           f"every subject identified: {e['all_subjects_identified']}")
     s = result["summary"]
     print(f"   embedded vs raw models: per frame {100 * s['embedded']['mean_frame_accuracy']:.2f} vs "
           f"{100 * s['raw']['mean_frame_accuracy']:.2f} %, per decision "
           f"{100 * s['embedded']['mean_decision_accuracy']:.2f} vs {100 * s['raw']['mean_decision_accuracy']:.2f} %")
+    if not args.skip_presets:
+        bench_presets(args)
+    return 0
+
+
+def sklearn_references(train_feats, test_feats, frames: int, seed: int) -> dict:
+    """Plain scikit-learn baselines on the same filtered frames and the same test windows."""
+    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+    from sklearn.svm import SVC
+
+    from perception.evaluation import window_indices
+    from perception.windows import group_keys, random_windows, window_location
+
+    Xtr, Xte = np.log(train_feats.adrs), np.log(test_feats.adrs)
+    idx, owner = window_indices(test_feats, np.arange(len(test_feats)), frames)
+    lda = LinearDiscriminantAnalysis().fit(Xtr, train_feats.subject)
+    summed = lda.predict_log_proba(Xte)[idx].sum(axis=1)
+    rng = np.random.default_rng(seed)
+    widx, _ = random_windows(group_keys(train_feats.subject, train_feats.session), frames, 100, rng)
+    svc = SVC().fit(window_location(Xtr[widx]), train_feats.subject[widx[:, 0]])
+    return {"lda_frame": float(lda.score(Xte, test_feats.subject)),
+            "lda_summed": float(np.mean(lda.classes_[summed.argmax(axis=1)] == owner)),
+            "svc_window_median": float(svc.score(window_location(Xte[idx]), owner))}
+
+
+def bench_presets(args) -> int:
+    """Section 6: every preset over several seeds, with the scikit-learn references."""
+    import json
+
+    from perception.evaluation import evaluate
+    from perception.synth import preset_config, generate
+    from perception.training import extract_features, train_all
+
+    presets = [p for p in args.presets.split(",") if p]
+    seeds = [int(s) for s in args.seeds.split(",") if s]
+    print(f"\n6. Difficulty presets, seeds {seeds} (median over seeds; each seed: other people, other data)")
+    runs = []
+    for preset in presets:
+        for seed in seeds:
+            train, test = generate(preset_config(preset, seed=seed))
+            start = time.perf_counter()
+            models = train_all(train, seed=seed, progress=False)
+            t_train = time.perf_counter() - start
+            result = evaluate(models, test)
+            f = str(result["identify_frames"])
+            e = result["models"]["All_NN_SVM"]
+            diver_models = [m for m in result["models"].values() if "open_set" in m]
+            run = {"preset": preset, "seed": seed, "train_s": t_train,
+                   "frame": e["frame_accuracy"], "decision": e["decision_accuracy"][f], "method": e["method"],
+                   "known_rejected": e["known_rejection_rate"], "ece": e["calibration"][e["method"]]["ece"],
+                   "windows": e["windows"][f],
+                   "unknown_rejected_min": min(m["open_set"]["rejection_rate"] for m in diver_models),
+                   "unknown_rejected_median": float(np.median([m["open_set"]["rejection_rate"]
+                                                               for m in diver_models])),
+                   "diver_known_rejected_max": max(m["known_rejection_rate"] for m in diver_models),
+                   "auc_min": min(m["open_set"]["roc"]["auc"] for m in diver_models if "roc" in m["open_set"]),
+                   "mean_decision_all_models": float(np.mean([m["decision_accuracy"][f]
+                                                              for m in result["models"].values()])),
+                   **sklearn_references(extract_features(train), extract_features(test),
+                                        result["identify_frames"], seed)}
+            runs.append(run)
+            print(f"   {preset:<10} seed {seed}: All_NN_SVM per frame {100 * run['frame']:.1f} %, F={f} "
+                  f"({run['method']}) {100 * run['decision']:.1f} % of {run['windows']} windows, known rejected "
+                  f"{100 * run['known_rejected']:.1f} %, ECE {100 * run['ece']:.1f} %; Diver models reject "
+                  f"{100 * run['unknown_rejected_min']:.0f}-{100 * max(1e-9, run['unknown_rejected_median']):.0f} % "
+                  f"(min-median) of swimmers; sklearn LDA summed {100 * run['lda_summed']:.1f} %, window SVC "
+                  f"{100 * run['svc_window_median']:.1f} %; trained in {t_train:.0f} s", flush=True)
+    keys = ("frame", "decision", "known_rejected", "ece", "unknown_rejected_min", "diver_known_rejected_max",
+            "auc_min", "mean_decision_all_models", "lda_frame", "lda_summed", "svc_window_median", "train_s")
+    print(f"\n   medians over seeds {seeds}")
+    print(f"   {'preset':<10}" + "".join(f"{k:>14}" for k in keys[:-1]) + f"{'train s':>10}")
+    for preset in presets:
+        mine = [r for r in runs if r["preset"] == preset]
+        med = {k: float(np.median([r[k] for r in mine])) for k in keys}
+        print(f"   {preset:<10}" + "".join(f"{100 * med[k]:14.2f}" for k in keys[:-1]) + f"{med['train_s']:10.0f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(runs, indent=2) + "\n")
     return 0
 
 

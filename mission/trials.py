@@ -196,7 +196,7 @@ def run_trials(n: int, seed: int = 0, framework: str = "offline", mission: Path 
         InputError: a bad mission file or override, a trial whose mission
             aborted (link loss, exception) — its reason is named.
     """
-    from .integration.models import ensure_pretrained, load_subjects
+    from .integration.models import load_subjects
     from .spec import load_mission
 
     path = Path(mission) if mission is not None else default_mission(framework)
@@ -209,7 +209,6 @@ def run_trials(n: int, seed: int = 0, framework: str = "offline", mission: Path 
                          "against the simulator's truth", spec.where("perception.backend"))
     pool: list[str] = []
     if framework == "offline":
-        ensure_pretrained(spec.models_path)
         subjects = load_subjects(spec.models_path)
         pool = sorted(label for label, e in subjects.items() if e["role"] == "diver")
         if len(pool) < spec.parameters.divers:

@@ -26,7 +26,8 @@ import numpy as np
 from .embedding import EmbeddingModel, check_features, encode_labels
 from .features import NUM_ADRS
 from .kernels import SMALL_BATCH, NeighbourIndex, RBFExpansion, single_blas_thread, torch_threads
-from .novelty import CentroidNovelty
+from .novelty import WindowNovelty
+from .windows import group_keys, random_windows, window_statistics
 from .params import ClassifierParams
 
 
@@ -424,20 +425,37 @@ class ADRClassifier:
     """One named model: optional embedding, then a classification head, on ADRs.
 
     Args:
-        head: the classifier (KNN, SVM or softmax net).
+        head: the per-frame classifier (KNN, SVM or softmax net).
         embedding: a fitted :class:`EmbeddingModel`, or None for raw ADRs.
         name: the model's name (e.g. ``"All_NN_SVM"``).
-        novelty: an unfitted :class:`~perception.novelty.CentroidNovelty`,
-            calibrated by :meth:`fit` on the head's training features (open-set
-            rejection by distance); None leaves only rejection by confidence.
+        novelty: an unfitted :class:`~perception.novelty.WindowNovelty`,
+            calibrated by :meth:`fit` on the training ADRs (open-set rejection
+            by distance); None leaves only rejection by confidence.
+        window_head: an unfitted head of the same kind, trained by :meth:`fit`
+            on window statistics (:func:`perception.windows.window_statistics`)
+            of ``window_frames``-frame windows of the head's features, drawn
+            ``window_samples`` times per person and session; None: no
+            ``"window"`` decision method.
+        seed: of the window draw.
+
+    After :func:`perception.training.calibrate_decisions`, ``temperatures``
+    (``{method: T}``) calibrate each decision method's confidence and
+    ``method`` names the one chosen by cross-session accuracy.
     """
 
     def __init__(self, head: _Head, embedding: EmbeddingModel | None = None, name: str = "",
-                 novelty: CentroidNovelty | None = None):
+                 novelty: WindowNovelty | None = None, window_head: _Head | None = None,
+                 window_frames: int = 50, window_samples: int = 100, seed: int = 0):
         self.head = head
         self.embedding = embedding
         self.name = name
         self.novelty = novelty
+        self.window_head = window_head
+        self.window_frames = window_frames
+        self.window_samples = window_samples
+        self.seed = seed
+        self.temperatures: dict[str, float] = {}
+        self.method: str | None = None
 
     @property
     def classes_(self) -> np.ndarray:
@@ -448,12 +466,28 @@ class ADRClassifier:
         X = check_features(X, NUM_ADRS, "ADRs")
         return X if self.embedding is None else self.embedding.transform(X)
 
-    def fit(self, X, y) -> "ADRClassifier":
+    def fit(self, X, y, sessions=None) -> "ADRClassifier":
+        """Fit the head (and the window head and novelty calibration, when given).
+
+        Args:
+            sessions: ``(N,)`` recording session of every row: windows never
+                mix sessions, and two or more sessions calibrate the open-set
+                radius across sessions. None: one session.
+        """
+        X = check_features(X, NUM_ADRS, "ADRs")
+        y = np.asarray(y).astype(str)
+        sessions = np.zeros(len(X), dtype=int) if sessions is None else np.asarray(sessions).astype(str)
+        if sessions.shape != (len(X),):
+            raise ValueError(f"sessions must have shape ({len(X)},), got {sessions.shape}")
         Z = self.features(X)
         self.head.fit(Z, y)
+        if self.window_head is not None:
+            rng = np.random.default_rng(self.seed)
+            idx, _ = random_windows(group_keys(y, sessions), self.window_frames, self.window_samples, rng)
+            self.window_head.fit(window_statistics(Z[idx]), y[idx[:, 0]])
         if self.novelty is not None:
             _, yi = encode_labels(y)
-            self.novelty.fit(Z, yi, len(self.classes_))
+            self.novelty.fit(X, yi, len(self.classes_), sessions)
         return self
 
     def predict_proba_and_features(self, X) -> tuple[np.ndarray, np.ndarray]:
@@ -465,6 +499,14 @@ class ADRClassifier:
     def predict_proba(self, X) -> np.ndarray:
         """``(N, C)`` class probabilities, columns in :attr:`classes_` order."""
         return self.predict_proba_and_features(X)[0]
+
+    def predict_window_proba(self, features) -> np.ndarray:
+        """``(W, C)`` probabilities of the window head for windows of head features ``(W, F, d)``."""
+        if self.window_head is None:
+            raise ValueError(f"model {self.name!r} has no window head")
+        stats = window_statistics(features)
+        with single_blas_thread(len(stats) <= SMALL_BATCH):
+            return self.window_head.predict_proba(stats)
 
     def predict(self, X) -> np.ndarray:
         return self.classes_[np.argmax(self.predict_proba(X), axis=1)]

@@ -6,12 +6,18 @@
 - Accuracy as a function of the number of frames per decision F (1, 10, 25,
   50, 100): every test subject's filtered frames, in recording order, are cut
   into consecutive non-overlapping windows of F frames; each window is one
-  decision. Measured for every decision method of :mod:`perception.identify`.
+  decision. Measured for every decision method of :mod:`perception.identify`,
+  each with its calibrated confidence; ``decision_accuracy`` is the model's
+  own (chosen) method.
+- Calibration: at F = ``identify.frames``, the expected calibration error and
+  the reliability table of every method's confidence.
 - Open set: the Diver models never saw the swimmers; their windows should be
   rejected ("none of the known divers"). Reported as the rejection rate of
   the identifier (confidence below ``reject_threshold`` or novelty above
   ``reject_novelty``), and of each rule alone, next to the rates at which
-  known people are wrongly rejected.
+  known people are wrongly rejected, and as the ROC of the distance rule
+  (known windows kept against unknown windows rejected, its AUC, and the
+  default threshold's operating point).
 
 :func:`evaluate` returns a JSON-ready dict; :func:`format_tables` prints it;
 :func:`save_plots` draws the t-SNE of the embeddings and accuracy vs F.
@@ -26,7 +32,8 @@ import numpy as np
 from .classifiers import MODEL_SPECS
 from .datasets import KeypointDataset
 from .errors import InputError
-from .identify import METHODS
+from .calibration import expected_calibration_error, reliability, softmax
+from .identify import AUTO, METHODS, Identifier, all_method_logits, resolve_method, temperature_of
 from .models import ModelSet
 from .novelty import calibration_of
 from .training import FeatureSet, extract_features
@@ -57,35 +64,39 @@ def window_indices(features: FeatureSet, rows: np.ndarray, frames: int) -> tuple
     return np.concatenate(windows), np.concatenate(owners)
 
 
-def _scores(model, proba: np.ndarray, X: np.ndarray, idx: np.ndarray, method: str) -> np.ndarray:
-    """Window scores from precomputed per-frame probabilities (vote, mean) or features (aggregate)."""
-    if method == "aggregate":
-        return model.predict_proba(np.median(X[idx], axis=1))
-    if method == "mean_proba":
-        return proba[idx].mean(axis=1)
-    winners = np.argmax(proba[idx], axis=2)
-    return (winners[..., None] == np.arange(proba.shape[1])).mean(axis=1)
-
-
-def _novelty(model, features: np.ndarray, X: np.ndarray, idx: np.ndarray, method: str):
-    """Window novelty ``(W,)`` (None for an uncalibrated model), as the identifier computes it."""
-    novelty = calibration_of(model)
-    if novelty is None:
-        return None
-    if method == "aggregate":
-        return novelty.score_means(model.features(np.median(X[idx], axis=1)))
-    return novelty.score(features[idx])
-
-
-def _rejections(scores: np.ndarray, novelty, threshold: float, reject_novelty) -> dict:
-    by_confidence = scores.max(axis=1) < threshold
+def _rejections(confidence: np.ndarray, novelty, threshold: float, reject_novelty) -> dict:
+    by_confidence = confidence < threshold
     out = {"by_confidence": float(by_confidence.mean())}
     if novelty is not None and reject_novelty is not None:
         by_novelty = novelty > reject_novelty
         out.update(by_novelty=float(by_novelty.mean()), rate=float((by_confidence | by_novelty).mean()),
                    novelty_median=float(np.median(novelty)))
     else:
-        out.update(by_novelty=None, rate=out["by_confidence"], novelty_median=None)
+        out.update(by_novelty=None, rate=out["by_confidence"],
+                   novelty_median=None if novelty is None else float(np.median(novelty)))
+    return out
+
+
+def rejection_roc(known_novelty: np.ndarray, unknown_novelty: np.ndarray, reject_novelty) -> dict:
+    """ROC of the distance rule: known windows kept against unknown windows rejected.
+
+    Returns the AUC (the chance a random unknown window scores farther than
+    a random known one), the curve at every threshold (``kept`` = known
+    windows kept, ``rejected`` = unknown windows rejected) and the operating
+    point of ``reject_novelty``.
+    """
+    from sklearn.metrics import roc_auc_score, roc_curve
+
+    truth = np.concatenate([np.zeros(len(known_novelty)), np.ones(len(unknown_novelty))])
+    scores = np.concatenate([known_novelty, unknown_novelty])
+    fpr, tpr, thresholds = roc_curve(truth, scores)
+    out = {"auc": float(roc_auc_score(truth, scores)),
+           "curve": [{"threshold": float(t), "known_kept": float(1 - f), "unknown_rejected": float(r)}
+                     for f, r, t in zip(fpr, tpr, thresholds) if np.isfinite(t)]}
+    if reject_novelty is not None:
+        out["operating_point"] = {"threshold": float(reject_novelty),
+                                  "known_kept": float(np.mean(known_novelty <= reject_novelty)),
+                                  "unknown_rejected": float(np.mean(unknown_novelty > reject_novelty))}
     return out
 
 
@@ -97,8 +108,9 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
         models: a trained :class:`ModelSet`.
         test: labelled keypoints (its subjects must be known to the models).
         frame_counts: the F values of the accuracy-vs-frames table.
-        method: decision method reported as ``vote_accuracy`` (default: the
-            models' ``params.identify.method``); all methods are measured.
+        method: decision method reported as ``decision_accuracy`` and used for
+            the open set (default: the models' ``params.identify.method``,
+            ``"auto"``: each model's chosen one); all methods are measured.
 
     Raises:
         InputError: every pose filtered out, or test subjects none of the
@@ -106,8 +118,9 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
     """
     params = models.params
     method = method or params.identify.method
-    if method not in METHODS:
-        raise InputError(f"unknown decision method {method!r} (expected one of {METHODS})", "--method")
+    if method not in (AUTO, *METHODS):
+        raise InputError(f"unknown decision method {method!r} (expected {AUTO!r} or one of {METHODS})",
+                         "--method")
     feats = extract_features(test, params)
     known_all = set(models.labels)
     unknown = sorted(set(feats.subject) - known_all)
@@ -121,7 +134,8 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
     reject_novelty = params.identify.reject_novelty
     result = {"data": test.source, "decision_method": method, "frame_counts": list(frame_counts),
               "identify_frames": id_frames, "reject_threshold": threshold, "reject_novelty": reject_novelty,
-              "filter": feats.report.to_dict(), "embeddings": {}, "models": {}}
+              "filter": feats.report.to_dict(), "embeddings": {}, "models": {},
+              "calibration": models.info.get("calibration", {}).get("basis")}
     for set_name, emb in models.embeddings.items():
         rows = np.isin(feats.subject, emb.classes_)
         stored = models.info.get("embeddings", {}).get(set_name, {})
@@ -133,39 +147,54 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
         classes = model.classes_
         known = np.isin(feats.subject, classes)
         rows = all_rows[known]
+        try:
+            chosen = resolve_method(model, method)
+        except ValueError as exc:
+            raise InputError(f"{exc} (model {name})", "--method") from None
+        methods = [m for m in METHODS if m != "window" or model.window_head is not None]
         entry = {"train_accuracy": models.info.get("models", {}).get(name, {}).get("train_accuracy"),
-                 "frame_accuracy": None, "vote_accuracy": {}, "method_accuracy": {m: {} for m in METHODS},
-                 "windows": {}, "subject_accuracy": {}, "test_frames": int(known.sum())}
+                 "method": chosen, "frame_accuracy": None, "decision_accuracy": {},
+                 "method_accuracy": {m: {} for m in methods}, "calibration": {}, "windows": {},
+                 "subject_accuracy": {}, "test_frames": int(known.sum())}
         result["models"][name] = entry
         if not known.any():
             continue
-        # per-frame probabilities (and features, for the novelty) once, for every row
-        proba, features = model.predict_proba_and_features(feats.adrs)
+        proba = model.predict_proba(feats.adrs[rows])
         truth = np.searchsorted(classes, feats.subject[rows])
-        entry["frame_accuracy"] = float(np.mean(np.argmax(proba[rows], axis=1) == truth))
+        entry["frame_accuracy"] = float(np.mean(np.argmax(proba, axis=1) == truth))
         for f in frame_counts:
             idx, owner = window_indices(feats, rows, f)
             entry["windows"][str(f)] = int(len(idx))
             if not len(idx):
-                for m in METHODS:
+                for m in methods:
                     entry["method_accuracy"][m][str(f)] = None
                 continue
             owner_idx = np.searchsorted(classes, owner)
-            for m in METHODS:
-                scores = _scores(model, proba, feats.adrs, idx, m)
-                correct = np.argmax(scores, axis=1) == owner_idx
+            for m, logits in all_method_logits(model, feats.adrs[idx], methods).items():
+                posterior = softmax(logits / temperature_of(model, m, f))
+                correct = np.argmax(posterior, axis=1) == owner_idx
                 entry["method_accuracy"][m][str(f)] = float(correct.mean())
-        entry["vote_accuracy"] = dict(entry["method_accuracy"][method])
-        # the mission's setting: F = identify.frames with the default method
+                if f == id_frames:
+                    confidence = posterior.max(axis=1)
+                    entry["calibration"][m] = {
+                        "ece": expected_calibration_error(confidence, correct),
+                        "mean_confidence": float(confidence.mean()),
+                        "reliability": reliability(confidence, correct)}
+        entry["decision_accuracy"] = dict(entry["method_accuracy"][chosen])
+        # the mission's setting: F = identify.frames with the chosen method
+        identifier = Identifier(model, params.identify, chosen)
+        novelty_of = calibration_of(model)
         idx, owner = window_indices(feats, rows, id_frames)
+        known_novelty = None
         if len(idx):
-            scores = _scores(model, proba, feats.adrs, idx, method)
-            correct = np.argmax(scores, axis=1) == np.searchsorted(classes, owner)
+            best, confidence, _, posterior, known_novelty = identifier._decide(feats.adrs[idx])
+            correct = best == np.searchsorted(classes, owner)
             entry["subject_accuracy"] = {s: float(correct[owner == s].mean()) for s in np.unique(owner)}
-            known_rej = _rejections(scores, _novelty(model, features, feats.adrs, idx, method),
-                                    threshold, reject_novelty)
+            known_rej = _rejections(confidence, known_novelty, threshold, reject_novelty)
             entry["known_rejection_rate"] = known_rej["rate"]
             entry["known_rejection"] = known_rej
+            if known_novelty is None and novelty_of is not None:
+                known_novelty = novelty_of.score(feats.adrs[idx])
         subj = entry["subject_accuracy"]
         entry["all_subjects_identified"] = bool(subj) and all(v == 1.0 for v in subj.values())
         # open set: people this model was not trained on
@@ -173,13 +202,17 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
         if len(others):
             idx, owner = window_indices(feats, others, id_frames)
             if len(idx):
-                rej = _rejections(_scores(model, proba, feats.adrs, idx, method),
-                                  _novelty(model, features, feats.adrs, idx, method), threshold, reject_novelty)
+                _, confidence, _, _, novelty = identifier._decide(feats.adrs[idx])
+                if novelty is None and novelty_of is not None:
+                    novelty = novelty_of.score(feats.adrs[idx])
+                rej = _rejections(confidence, novelty, threshold, reject_novelty)
                 entry["open_set"] = {"unknown_subjects": sorted(set(owner.tolist())),
                                      "windows": int(len(idx)), "rejection_rate": rej["rate"],
                                      "rejection_by_confidence": rej["by_confidence"],
                                      "rejection_by_novelty": rej["by_novelty"],
                                      "novelty_median": rej["novelty_median"]}
+                if novelty is not None and known_novelty is not None and len(known_novelty):
+                    entry["open_set"]["roc"] = rejection_roc(known_novelty, novelty, reject_novelty)
     result["method_comparison"] = _method_comparison(result, frame_counts)
     result["summary"] = _summary(result)
     return result
@@ -191,7 +224,7 @@ def _method_comparison(result: dict, frame_counts) -> dict:
     for m in METHODS:
         per_f = {}
         for f in frame_counts:
-            vals = [e["method_accuracy"][m].get(str(f)) for e in result["models"].values()]
+            vals = [e["method_accuracy"].get(m, {}).get(str(f)) for e in result["models"].values()]
             vals = [v for v in vals if v is not None]
             per_f[str(f)] = float(np.mean(vals)) if vals else None
         multi = [v for f, v in per_f.items() if int(f) > 1 and v is not None]
@@ -212,7 +245,7 @@ def _summary(result: dict) -> dict:
     for g, entries in groups.items():
         if not entries:
             continue
-        decisions = [np.mean([v for v in e["vote_accuracy"].values() if v is not None]) for e in entries]
+        decisions = [np.mean([v for v in e["decision_accuracy"].values() if v is not None]) for e in entries]
         out[g] = {"mean_frame_accuracy": float(np.mean([e["frame_accuracy"] for e in entries])),
                   "mean_decision_accuracy": float(np.mean(decisions))}
     return out
@@ -235,13 +268,22 @@ def format_tables(result: dict) -> str:
         lines.append("  Testing accuracy  " + "".join(f"{_pct(embs[n]['test_accuracy']):>10}" for n in names))
         lines.append("")
     fcs = [str(f) for f in result["frame_counts"]]
-    lines.append(f"Models: per-frame accuracy and accuracy of {result['decision_method']} decisions "
-                 "over F frames (%)")
-    header = f"  {'model':<13}{'train':>8}{'test':>8}" + "".join(f"{'F=' + f:>8}" for f in fcs)
+    lines.append(f"Models: per-frame accuracy and accuracy of decisions over F frames (%), method "
+                 f"{result['decision_method']}" + (f" (calibrated {result['calibration']})"
+                                                   if result.get("calibration") else " (uncalibrated)"))
+    header = f"  {'model':<13}{'method':>11}{'train':>8}{'test':>8}" + "".join(f"{'F=' + f:>8}" for f in fcs)
     lines += [header, "  " + "-" * (len(header) - 2)]
     for name, e in result["models"].items():
-        lines.append(f"  {name:<13}{_pct(e['train_accuracy']):>8}{_pct(e['frame_accuracy']):>8}"
-                     + "".join(f"{_pct(e['vote_accuracy'].get(f)):>8}" for f in fcs))
+        lines.append(f"  {name:<13}{e['method']:>11}{_pct(e['train_accuracy']):>8}{_pct(e['frame_accuracy']):>8}"
+                     + "".join(f"{_pct(e['decision_accuracy'].get(f)):>8}" for f in fcs))
+    lines.append("")
+    f_id = result["identify_frames"]
+    lines.append(f"Confidence calibration at F={f_id}: expected calibration error per method (%, 0 = the "
+                 "confidence is the chance of being right)")
+    lines.append(f"  {'model':<13}" + "".join(f"{m:>12}" for m in METHODS))
+    for name, e in result["models"].items():
+        cal = e.get("calibration", {})
+        lines.append(f"  {name:<13}" + "".join(f"{_pct(cal[m]['ece'] if m in cal else None):>12}" for m in METHODS))
     lines.append("")
     comp = result["method_comparison"]
     lines.append("Decision methods: mean accuracy over models (%)")
@@ -264,6 +306,15 @@ def format_tables(result: dict) -> str:
                          f"   {_pct(o.get('rejection_by_confidence')):>8} / {_pct(o.get('rejection_by_novelty')):<8}"
                          f"{'':14}{_pct(k.get('by_confidence')):>8} / {_pct(k.get('by_novelty'))}")
         lines.append("  unknown: " + ", ".join(open_rows[0][1]["open_set"]["unknown_subjects"]))
+        roc_rows = [(n, e["open_set"]["roc"]) for n, e in open_rows if "roc" in e["open_set"]]
+        if roc_rows:
+            lines.append("  distance rule, known windows kept vs unknown rejected: AUC, and at the default "
+                         "threshold")
+            for name, roc in roc_rows:
+                point = roc.get("operating_point")
+                lines.append(f"  {name:<13} AUC {roc['auc']:.3f}" + (
+                    f"   at {point['threshold']:g}: known kept {_pct(point['known_kept']).strip()} %, "
+                    f"unknown rejected {_pct(point['unknown_rejected']).strip()} %" if point else ""))
         lines.append("")
     s = result["summary"]
     if "raw" in s and "embedded" in s:
@@ -302,13 +353,13 @@ def save_plots(result: dict, models: ModelSet, test: KeypointDataset, directory,
     fig, ax = plt.subplots(figsize=(7, 4.5))
     fcs = result["frame_counts"]
     for name, e in result["models"].items():
-        ys = [e["vote_accuracy"].get(str(f)) for f in fcs]
+        ys = [e["decision_accuracy"].get(str(f)) for f in fcs]
         pts = [(f, 100 * y) for f, y in zip(fcs, ys) if y is not None]
         if pts:
             ax.plot(*zip(*pts), marker="o", label=name, linestyle="--" if name.startswith("Diver") else "-")
     ax.set_xlabel("frames per decision F")
     ax.set_ylabel("accuracy (%)")
-    ax.set_title(f"Accuracy vs frames ({result['decision_method']})")
+    ax.set_title(f"Accuracy vs frames (method {result['decision_method']})")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()

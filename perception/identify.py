@@ -1,26 +1,37 @@
 """Deciding who a person is from F filtered frames (paper §III-B, DATA COLLECTION → IDENTIFICATION).
 
-Three ways to turn F per-frame ADR vectors into one decision
-(:data:`METHODS`), all vectorised over windows for evaluation:
+Five ways to turn F per-frame ADR vectors into one decision (:data:`METHODS`),
+all vectorised over windows for evaluation. Each gives window *logits* (one
+per known person); the confidence is their calibrated softmax
+(:mod:`perception.calibration`), the probability that the decision is right:
 
-- ``"vote"``: classify every frame, the most frequent label wins;
-  confidence = its share of the votes.
-- ``"mean_proba"``: average the per-frame class probabilities; confidence =
-  the winner's mean probability.
-- ``"aggregate"``: aggregate the features first — the element-wise median
-  ADR over the F frames (robust to the odd bad pose that slipped through the
-  filter) — and classify that one vector; confidence = its probability.
+- ``"vote"``: classify every frame, the most frequent label wins (logits:
+  log vote shares) — the paper's reading;
+- ``"mean_proba"``: average the per-frame class probabilities;
+- ``"aggregate"``: the element-wise median ADR of the F frames, classified
+  once (a per-frame classifier applied to a vector it never saw);
+- ``"likelihood"``: the per-frame log-probabilities summed over the window —
+  the normalised product of temperature-scaled per-frame probabilities, the
+  evidence of every frame kept;
+- ``"window"``: a head of the model's own kind (KNN, SVM, net) trained on
+  window statistics — median and spread of the model's features over random
+  F-frame windows of the training frames (:mod:`perception.windows`).
 
-``diverid evaluate`` and ``benchmarks/bench_perception.py`` measure all three;
-the default (:attr:`perception.params.IdentifyParams.method`) is the best
-measured. For the mission, :meth:`Identifier.evidence` accumulates frames as
-they are collected (per-frame work done on arrival), so the decision itself
-takes microseconds even with the 0.7 M multiply-add embedding per frame.
+``diverid train`` calibrates a temperature per method on held-out sessions
+and picks each model's method by cross-session accuracy
+(:mod:`perception.training`); :attr:`IdentifyParams.method` ``"auto"`` (the
+default) uses that choice. A model without that calibration falls back to
+:data:`FALLBACK_METHOD`, temperature 1, and for ``"likelihood"`` a
+temperature of F (the window weighs as one frame: conservative).
+
+For the mission, :meth:`Identifier.evidence` accumulates frames as they are
+collected (per-frame work done on arrival), so the decision itself takes
+microseconds even with the 0.7 M multiply-add embedding per frame.
 
 Open-set rejection: the answer is "none of the known people"
 (``label=None``) when the confidence is below
 ``IdentifyParams.reject_threshold``, or when the window lies farther than
-``IdentifyParams.reject_novelty`` calibration radii from every known
+``IdentifyParams.reject_novelty`` cross-session radii from every known
 person (:mod:`perception.novelty`; for models calibrated at training).
 """
 
@@ -30,12 +41,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .calibration import log_scores, softmax
 from .embedding import check_features
 from .features import NUM_ADRS
 from .novelty import calibration_of
 from .params import IdentifyParams
 
-METHODS: tuple[str, ...] = ("vote", "mean_proba", "aggregate")
+METHODS: tuple[str, ...] = ("vote", "mean_proba", "aggregate", "likelihood", "window")
+"""The decision methods, the paper's reading first."""
+AUTO = "auto"
+"""Method name meaning "the one chosen for this model at training"."""
+FALLBACK_METHOD = "mean_proba"
+"""Used by ``"auto"`` for a model trained without the cross-session choice."""
 
 
 @dataclass(frozen=True)
@@ -44,9 +61,9 @@ class Identification:
 
     Attributes:
         label: the identified subject, or None for "none of the known people".
-        confidence: in [0, 1]; how strongly the frames support the best label
-            (see :data:`METHODS`). Reported even when ``label`` is None.
-        probabilities: score of every known label (sums to 1).
+        confidence: in [0, 1]; the calibrated probability that ``best`` is
+            right (see :data:`METHODS`). Reported even when ``label`` is None.
+        probabilities: calibrated posterior of every known label (sums to 1).
         method: the decision method used.
         best: the best-scoring known label, even when rejected.
         novelty: distance of the frames to the nearest known person, in
@@ -66,41 +83,80 @@ class Identification:
         return self.label is not None
 
 
-def window_scores(model, windows, method: str) -> np.ndarray:
-    """Class scores ``(W, C)`` of each window of frames.
+def resolve_method(model, method: str) -> str:
+    """The concrete method ``method`` names for ``model`` (``"auto"`` → its chosen one)."""
+    if method == AUTO:
+        method = getattr(model, "method", None) or FALLBACK_METHOD
+    if method not in METHODS:
+        raise ValueError(f"unknown identification method {method!r}; expected {AUTO!r} or one of {METHODS}")
+    if method == "window" and getattr(model, "window_head", None) is None:
+        raise ValueError("method 'window' needs a model trained with window heads (retrain with 'diverid train')")
+    return method
 
-    Args:
-        model: anything with ``predict_proba`` on ``(N, 45)`` ADRs and ``classes_``.
-        windows: ``(W, F, 45)`` ADRs, F frames per decision.
-        method: one of :data:`METHODS`.
-    """
-    return _window_scores(model, windows, method, with_novelty=False)[0]
+
+def temperature_of(model, method: str, frames: int) -> float:
+    """The temperature of ``method``'s logits for ``model`` (its calibration, or the fallback)."""
+    temperatures = getattr(model, "temperatures", None) or {}
+    if method in temperatures:
+        return float(temperatures[method])
+    return float(frames) if method == "likelihood" else 1.0
 
 
-def _window_scores(model, windows, method: str, with_novelty: bool) -> tuple[np.ndarray, np.ndarray | None]:
-    """Class scores ``(W, C)`` and, if asked and the model is calibrated, novelty ``(W,)``."""
+def frame_parts(model, windows: np.ndarray, method: str) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Per-frame probabilities ``(W, F, C)`` and features ``(W, F, d)`` a method needs (else None)."""
+    if method == "aggregate":
+        return None, None
+    w, f, _ = windows.shape
+    flat = windows.reshape(w * f, NUM_ADRS)
+    if method == "window":
+        proba, features = model.predict_proba_and_features(flat)
+        return proba.reshape(w, f, -1), features.reshape(w, f, -1)
+    return model.predict_proba(flat).reshape(w, f, -1), None
+
+
+def method_logits(model, method: str, windows: np.ndarray, proba=None, features=None) -> np.ndarray:
+    """Window logits ``(W, C)`` of ``method`` from ``windows`` ``(W, F, 45)`` ADRs and, when
+    already computed, their per-frame probabilities ``(W, F, C)`` and features ``(W, F, d)``."""
+    if method == "aggregate":
+        return log_scores(model.predict_proba(np.median(windows, axis=1)))
+    if method == "window":
+        if features is None:
+            _, features = frame_parts(model, windows, method)
+        return log_scores(model.predict_window_proba(features))
+    if proba is None:
+        proba, _ = frame_parts(model, windows, method)
+    if method == "mean_proba":
+        return log_scores(proba.mean(axis=1))
+    if method == "likelihood":
+        return log_scores(proba).sum(axis=1)
+    winners = np.argmax(proba, axis=2)  # vote
+    return log_scores((winners[..., None] == np.arange(proba.shape[2])).mean(axis=1))
+
+
+def all_method_logits(model, windows: np.ndarray, methods=METHODS) -> dict[str, np.ndarray]:
+    """``{method: (W, C) logits}``, the per-frame work done once for all methods."""
+    windows = _check_windows(windows)
+    methods = [m for m in methods if m != "window" or getattr(model, "window_head", None) is not None]
+    needs_features = "window" in methods
+    proba = features = None
+    if any(m != "aggregate" for m in methods):
+        proba, features = frame_parts(model, windows, "window" if needs_features else "mean_proba")
+    return {m: method_logits(model, m, windows, proba, features) for m in methods}
+
+
+def _check_windows(windows) -> np.ndarray:
     windows = np.asarray(windows, dtype=float)
     if windows.ndim != 3 or windows.shape[2] != NUM_ADRS or windows.shape[1] < 1:
         raise ValueError(f"windows must have shape (W, F>=1, {NUM_ADRS}), got {windows.shape}")
-    if method not in METHODS:
-        raise ValueError(f"unknown identification method {method!r}; expected one of {METHODS}")
-    w, f, _ = windows.shape
-    novelty = calibration_of(model) if with_novelty else None
-    if method == "aggregate":
-        if novelty is None:
-            return model.predict_proba(np.median(windows, axis=1)), None
-        proba, features = model.predict_proba_and_features(np.median(windows, axis=1))
-        return proba, novelty.score_means(features)
-    flat = windows.reshape(w * f, NUM_ADRS)
-    if novelty is None:
-        proba, scores = model.predict_proba(flat).reshape(w, f, -1), None
-    else:
-        proba, features = model.predict_proba_and_features(flat)
-        proba, scores = proba.reshape(w, f, -1), novelty.score(features.reshape(w, f, -1))
-    if method == "mean_proba":
-        return proba.mean(axis=1), scores
-    winners = np.argmax(proba, axis=2)
-    return (winners[..., None] == np.arange(proba.shape[2])).mean(axis=1), scores
+    return windows
+
+
+def window_posterior(model, windows, method: str) -> np.ndarray:
+    """Calibrated posterior ``(W, C)`` of each window of frames ``(W, F, 45)`` under ``method``."""
+    windows = _check_windows(windows)
+    method = resolve_method(model, method)
+    logits = method_logits(model, method, windows)
+    return softmax(logits / temperature_of(model, method, windows.shape[1]))
 
 
 class Identifier:
@@ -108,22 +164,24 @@ class Identifier:
 
     Args:
         model: a fitted model (e.g. an :class:`~perception.classifiers.ADRClassifier`).
-        params: F, the rejection threshold and the default method.
+        params: F, the rejection thresholds and the default method.
         method: overrides ``params.method``.
     """
 
     def __init__(self, model, params: IdentifyParams = IdentifyParams(), method: str | None = None):
         self.model = model
         self.params = params
-        self.method = method or params.method
-        if self.method not in METHODS:
-            raise ValueError(f"unknown identification method {self.method!r}; expected one of {METHODS}")
+        self.method = resolve_method(model, method or params.method)
         self._labels = tuple(str(c) for c in model.classes_)
 
     @property
     def labels(self) -> tuple[str, ...]:
         """The people this identifier knows."""
         return self._labels
+
+    @property
+    def _novelty(self):
+        return calibration_of(self.model) if self.params.reject_novelty is not None else None
 
     def identify(self, adrs) -> Identification:
         """Decide from ``adrs`` ``(F, 45)``: the F filtered frames of one person.
@@ -134,12 +192,8 @@ class Identifier:
         adrs = check_features(adrs, NUM_ADRS, "ADRs")
         if len(adrs) == 0:
             raise ValueError("need at least one frame to identify")
-        scores, novelty = _window_scores(self.model, adrs[None], self.method, self._uses_novelty)
-        return self._identification(scores[0], None if novelty is None else float(novelty[0]))
-
-    @property
-    def _uses_novelty(self) -> bool:
-        return self.params.reject_novelty is not None and calibration_of(self.model) is not None
+        best, confidence, accepted, posterior, novelty = self._decide(adrs[None])
+        return self._identification(posterior[0], None if novelty is None else float(novelty[0]))
 
     def evidence(self) -> "Evidence":
         """An empty :class:`Evidence` to feed frames into as they are collected."""
@@ -151,14 +205,25 @@ class Identifier:
             accepted &= np.asarray(novelty) <= self.params.reject_novelty
         return accepted
 
-    def _identification(self, scores: np.ndarray, novelty: float | None = None) -> Identification:
-        best = int(np.argmax(scores))
-        confidence = float(scores[best])
+    def _posterior(self, logits: np.ndarray, frames: int) -> np.ndarray:
+        return softmax(logits / temperature_of(self.model, self.method, frames))
+
+    def _identification(self, posterior: np.ndarray, novelty: float | None = None) -> Identification:
+        best = int(np.argmax(posterior))
+        confidence = float(posterior[best])
         label = self._labels[best]
         return Identification(label=label if self._accepted(confidence, novelty) else None,
                               confidence=confidence,
-                              probabilities=dict(zip(self._labels, scores.tolist())),
+                              probabilities=dict(zip(self._labels, posterior.tolist())),
                               method=self.method, best=label, novelty=novelty)
+
+    def _decide(self, windows):
+        windows = _check_windows(windows)
+        posterior = self._posterior(method_logits(self.model, self.method, windows), windows.shape[1])
+        novelty = self._novelty.score(windows) if self._novelty is not None else None
+        best = np.argmax(posterior, axis=1)
+        confidence = posterior[np.arange(len(posterior)), best]
+        return best, confidence, self._accepted(confidence, novelty), posterior, novelty
 
     def decide(self, windows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vectorised decisions for ``(W, F, 45)`` windows.
@@ -166,15 +231,13 @@ class Identifier:
         Returns:
             ``(best (W,) int index into labels, confidence (W,), accepted (W,) bool)``.
         """
-        best, confidence, accepted, _ = self.decide_with_novelty(windows)
+        best, confidence, accepted, _, _ = self._decide(windows)
         return best, confidence, accepted
 
     def decide_with_novelty(self, windows):
         """:meth:`decide` plus the windows' novelty ``(W,)`` (None for an uncalibrated model)."""
-        scores, novelty = _window_scores(self.model, windows, self.method, self._uses_novelty)
-        best = np.argmax(scores, axis=1)
-        confidence = scores[np.arange(len(scores)), best]
-        return best, confidence, self._accepted(confidence, novelty), novelty
+        best, confidence, accepted, _, novelty = self._decide(windows)
+        return best, confidence, accepted, novelty
 
 
 class Evidence:
@@ -182,16 +245,17 @@ class Evidence:
 
     :meth:`add` does the per-frame work (embedding, classification) as each
     frame arrives, so the final :meth:`identify` only combines stored
-    scores — microseconds, whatever the model. Same decision as
-    :meth:`Identifier.identify` on all the added frames.
+    results — microseconds for every method but ``aggregate`` (one more
+    classification). Same decision as :meth:`Identifier.identify` on all the
+    added frames.
     """
 
     def __init__(self, identifier: Identifier):
         self.identifier = identifier
-        self._parts: list[np.ndarray] = []
+        self._adrs: list[np.ndarray] = []
+        self._proba: list[np.ndarray] = []
+        self._features: list[np.ndarray] = []
         self._count = 0
-        self._novelty = calibration_of(identifier.model) if identifier._uses_novelty else None
-        self._feature_sum = None  # running sum of the frames' features (their mean gives the novelty)
 
     def __len__(self) -> int:
         """Frames added so far."""
@@ -200,41 +264,37 @@ class Evidence:
     def add(self, adrs) -> None:
         """Add one ``(45,)`` or several ``(n, 45)`` filtered frames."""
         adrs = check_features(adrs, NUM_ADRS, "ADRs")
-        if self.identifier.method == "aggregate":
-            self._parts.append(adrs)  # aggregated at decision time
-        else:
-            if self._novelty is None:
-                proba = self.identifier.model.predict_proba(adrs)
-            else:
-                proba, features = self.identifier.model.predict_proba_and_features(adrs)
-                total = features.sum(axis=0)
-                self._feature_sum = total if self._feature_sum is None else self._feature_sum + total
-            if self.identifier.method == "vote":
-                proba = (np.argmax(proba, axis=1)[:, None] == np.arange(proba.shape[1])).astype(float)
-            self._parts.append(proba)
+        method, model = self.identifier.method, self.identifier.model
+        if method == "window":
+            proba, features = model.predict_proba_and_features(adrs)
+            self._features.append(features)
+            self._proba.append(proba)
+        elif method != "aggregate":
+            self._proba.append(model.predict_proba(adrs))
+        self._adrs.append(adrs)
         self._count += len(adrs)
 
     def clear(self) -> None:
-        self._parts.clear()
+        for parts in (self._adrs, self._proba, self._features):
+            parts.clear()
         self._count = 0
-        self._feature_sum = None
+
+    @staticmethod
+    def _stacked(parts: list[np.ndarray]) -> np.ndarray | None:
+        if not parts:
+            return None
+        if len(parts) > 1:
+            parts[:] = [np.concatenate(parts)]
+        return parts[0][None]
 
     def identify(self) -> Identification:
         """Decide from every frame added so far."""
         if not self._count:
             raise ValueError("no frames added yet")
-        if len(self._parts) > 1:
-            self._parts = [np.concatenate(self._parts)]
-        stacked = self._parts[0]
-        novelty = None
-        if self.identifier.method == "aggregate":
-            if self._novelty is None:
-                scores = self.identifier.model.predict_proba(np.median(stacked, axis=0)[None])[0]
-            else:
-                proba, features = self.identifier.model.predict_proba_and_features(np.median(stacked, axis=0)[None])
-                scores, novelty = proba[0], float(self._novelty.score_means(features)[0])
-        else:
-            scores = stacked.mean(axis=0)
-            if self._novelty is not None:
-                novelty = float(self._novelty.score_means(self._feature_sum / self._count)[0])
-        return self.identifier._identification(scores, novelty)
+        ident = self.identifier
+        adrs = self._stacked(self._adrs)
+        logits = method_logits(ident.model, ident.method, adrs, self._stacked(self._proba),
+                               self._stacked(self._features))
+        novelty = ident._novelty
+        score = None if novelty is None else float(novelty.score(adrs)[0])
+        return ident._identification(ident._posterior(logits, self._count)[0], score)

@@ -8,10 +8,14 @@ cannot execute code::
       embedding_All.npz      embedding network state (numpy arrays) + standardisation + centroids
       embedding_Diver.npz
       All_KNN.npz …          one file per model: its head's arrays (KNN samples, SVM support
-                             vectors and Platt sigmoids, softmax-net weights) and, when
-                             calibrated, the open-set distance calibration (``novelty_*``,
-                             :mod:`perception.novelty`; a directory without them loads
-                             with rejection by confidence only)
+                             vectors and Platt sigmoids, softmax-net weights), its window
+                             head's (``window_*``), the temperature of every decision
+                             method (``temperatures``, in :data:`perception.identify.METHODS`
+                             order, NaN = uncalibrated) and the open-set distance
+                             calibration (``novelty_*``, :mod:`perception.novelty`); the
+                             manifest names the decision method chosen for it. Without
+                             ``window_*`` or ``novelty_*`` a model loads without the
+                             ``window`` method or without rejection by distance.
 
 Arrays are read with ``numpy.load(allow_pickle=False)``. Every shape and name
 is checked on load; a missing, corrupt or mismatched file raises
@@ -32,13 +36,16 @@ from .classifiers import HEAD_TYPES, MODEL_SPECS, TRAINING_SETS, ADRClassifier
 from .embedding import EmbeddingModel
 from .errors import InputError
 from .features import NUM_ADRS
-from .identify import Identifier
-from .novelty import ARRAY_KEYS as NOVELTY_ARRAYS, CentroidNovelty, calibration_of
+from .identify import METHODS, Identifier
+from .novelty import ARRAY_KEYS as NOVELTY_ARRAYS, WindowNovelty, calibration_of
 from .params import ClassifierParams, EmbeddingParams, FilterParams, IdentifyParams, PaperParams
 
 MANIFEST = "manifest.json"
 FORMAT = "diverid-models"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: window heads, temperatures, chosen methods and the log-ADR open-set calibration."""
+WINDOW_PREFIX = "window_"
+TEMPERATURES = "temperatures"
 
 
 def params_to_dict(params: PaperParams) -> dict:
@@ -132,9 +139,13 @@ class ModelSet:
             arrays = model.head.to_arrays()
             if calibration_of(model) is not None:
                 arrays.update(model.novelty.to_arrays())
+            if model.window_head is not None:
+                arrays.update({WINDOW_PREFIX + k: v for k, v in model.window_head.to_arrays().items()})
+            arrays[TEMPERATURES] = np.array([model.temperatures.get(m, np.nan) for m in METHODS])
             np.savez_compressed(directory / file, **arrays)
             emb_name = next((k for k, v in self.embeddings.items() if v is model.embedding), None)
-            manifest["models"][name] = {"file": file, "head": model.head.kind, "embedding": emb_name}
+            manifest["models"][name] = {"file": file, "head": model.head.kind, "embedding": emb_name,
+                                        "method": model.method}
         tmp = directory / (MANIFEST + ".tmp")
         tmp.write_text(json.dumps(manifest, indent=2, default=_json_default) + "\n")
         tmp.replace(directory / MANIFEST)  # the manifest appears last, complete
@@ -206,12 +217,55 @@ class ModelSet:
             novelty = None
             if any(key in arrays for key in NOVELTY_ARRAYS):
                 try:
-                    novelty = CentroidNovelty.from_arrays(arrays, expected_dim, len(head.classes_))
+                    novelty = WindowNovelty.from_arrays(arrays, NUM_ADRS, len(head.classes_))
                 except ValueError as exc:
                     raise InputError(f"{exc} (open-set calibration of {name})", str(path)) from None
-            models[name] = ADRClassifier(head, embeddings.get(emb_name), name, novelty)
+            window_head = _window_head(arrays, kind, head, 2 * expected_dim, name, path)
+            model = ADRClassifier(head, embeddings.get(emb_name), name, novelty, window_head,
+                                  params.identify.frames, params.identify.window_samples)
+            model.temperatures = _temperatures(arrays, name, path)
+            method = entry.get("method")
+            if method is not None and method not in METHODS:
+                raise InputError(f"model {name!r} has decision method {method!r} (expected one of {METHODS} "
+                                 "or null)", where)
+            if method == "window" and window_head is None:
+                raise InputError(f"model {name!r} chooses method 'window' but has no window head", where)
+            model.method = method
+            models[name] = model
         info = manifest.get("info", {})
         return cls(embeddings, models, params, info if isinstance(info, dict) else {})
+
+
+def _window_head(arrays: dict, kind: str, head, n_features: int, name: str, path: Path):
+    """The window head stored under ``window_*`` (None when absent), checked against the head."""
+    window = {k[len(WINDOW_PREFIX):]: v for k, v in arrays.items() if k.startswith(WINDOW_PREFIX)}
+    if not window:
+        return None
+    try:
+        window_head = HEAD_TYPES[kind].from_arrays(window)
+    except ValueError as exc:
+        raise InputError(f"{exc} (window head of {name})", str(path)) from None
+    if window_head.n_features_in_ != n_features:
+        raise InputError(f"window head of {name!r} takes {window_head.n_features_in_} features "
+                         f"(expected {n_features}: location and spread)", str(path))
+    if list(window_head.classes_) != list(head.classes_):
+        raise InputError(f"window head of {name!r} knows {list(window_head.classes_)} "
+                         f"(expected the head's {list(head.classes_)})", str(path))
+    return window_head
+
+
+def _temperatures(arrays: dict, name: str, path: Path) -> dict[str, float]:
+    if TEMPERATURES not in arrays:
+        return {}
+    values = np.asarray(arrays[TEMPERATURES])
+    if values.shape != (len(METHODS),) or values.dtype.kind != "f":
+        raise InputError(f"array {TEMPERATURES!r} of {name} has shape {values.shape} and type {values.dtype} "
+                         f"(expected {len(METHODS)} floats, one per method {METHODS})", str(path))
+    known = np.isfinite(values)
+    if (values[known] <= 0).any() or np.isinf(values).any():
+        raise InputError(f"array {TEMPERATURES!r} of {name} must hold positive numbers (NaN: uncalibrated)",
+                         str(path))
+    return {m: float(v) for m, v, ok in zip(METHODS, values, known) if ok}
 
 
 def _json_default(value):

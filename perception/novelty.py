@@ -1,119 +1,203 @@
 """Open-set evidence from distances: is a window of frames anyone the model knows?
 
 A classifier's confidence says which known person a window looks *most*
-like, not whether it looks like any of them: on the default synthetic set
-the Diver models give swimmers they never saw about the same confidence as
-divers (rejection by confidence alone: 26 % of unknown windows). Distances
-do better. :class:`CentroidNovelty` standardises the model's features
-(z-scores over the training rows), takes each known person's centroid, and
-scores a window by how far the mean of its frames lies from the nearest
-centroid, in units of a *calibration radius*: the ``quantile`` of the same
-distance over bootstrapped ``frames``-frame windows of the training data. A
-novelty above :attr:`perception.params.IdentifyParams.reject_novelty` (2 by
-default) means "none of the known people". Windows of another session sit
-farther out than the training ones (other distance, other camera): on the
-default synthetic set (``diverid evaluate``, F = 50) known people's test
-windows reach 1.9 radii, and the Diver models reject 70 % (embedded) to
-100 % (raw ADRs) of the swimmers' windows and none of the divers'. In the
-simulated water, ANSUR people the models never saw score 1.3–5.4 radii
-against 0.6–1.8 for the divers.
+like, not whether it looks like any of them. Distances do better, measured
+where identity lives and nothing was learned away: in log-ADR space (an
+embedding trained to tell the known people apart may map a stranger onto
+one of them). :class:`WindowNovelty` summarises a window by the median of
+its frames' log-ADRs, and scores it by its Mahalanobis distance (root mean
+square per dimension) to the nearest known person's centroid, under the
+pooled within-person covariance of such windows (Ledoit–Wolf shrinkage,
+:class:`sklearn.covariance.LedoitWolf`).
+
+The distance is expressed in *calibration radii*. A known person filmed on
+another day, by another camera, at another distance sits farther from their
+centroid than their own training windows do, so the radius is calibrated
+**across sessions**: with training data from two or more sessions, each
+session is held out in turn, the centroids and covariance are fitted on the
+others, and the radius is the ``quantile`` of the held-out windows' distances
+(leave one session out). With one session only there is nothing to measure
+the shift on; the radius is then the in-session quantile times
+:data:`SINGLE_SESSION_MARGIN`, a documented conservative rule, and
+:attr:`WindowNovelty.cross_session_` says so. A novelty above
+:attr:`perception.params.IdentifyParams.reject_novelty` means "none of the
+known people".
 
 The calibration holds for windows of ``frames`` frames: a shorter window's
-mean is noisier and scores higher.
+median is noisier and scores higher.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-ARRAY_KEYS = ("novelty_mean", "novelty_scale", "novelty_centroids", "novelty_radius", "novelty_frames")
-"""Names of the arrays :meth:`CentroidNovelty.to_arrays` writes (stored beside a model's head)."""
+from .windows import group_keys, random_windows, window_location
+
+ARRAY_KEYS = ("novelty_centroids", "novelty_precision", "novelty_radius", "novelty_frames",
+              "novelty_cross_session")
+"""Names of the arrays :meth:`WindowNovelty.to_arrays` writes (stored beside a model's head)."""
+
+SINGLE_SESSION_MARGIN = 1.5
+"""Radius multiplier when the training data has one session: on the synthetic
+presets the leave-one-session-out radius is 1.15–1.3 times the in-session one
+(``diverid train`` prints both); 1.5 keeps a known person from a new dive
+inside with room to spare, at the price of letting closer strangers in."""
 
 
-def calibration_of(model) -> "CentroidNovelty | None":
+def calibration_of(model) -> "WindowNovelty | None":
     """``model``'s fitted open-set calibration (its ``novelty`` attribute), or None."""
     novelty = getattr(model, "novelty", None)
     return novelty if novelty is not None and hasattr(novelty, "radius_") else None
 
 
-class CentroidNovelty:
-    """Distance of a window's mean feature to the nearest known centroid, in calibration radii.
+def _log_adrs(adrs) -> np.ndarray:
+    return np.log(np.asarray(adrs, dtype=np.float64))
+
+
+class WindowNovelty:
+    """Distance of a window's median log-ADRs to the nearest known person, in calibration radii.
 
     Args:
-        frames: frames per calibration window (F of the decision).
-        quantile: the calibration radius is this quantile of the training
-            windows' distances.
-        windows_per_class: random calibration windows drawn per person.
+        frames: frames per window (F of the decision).
+        quantile: the radius is this quantile of the calibration windows' distances.
+        windows_per_group: random windows drawn per person and session.
         seed: of the window draw.
     """
 
-    def __init__(self, frames: int = 50, quantile: float = 0.99, windows_per_class: int = 200, seed: int = 0):
+    def __init__(self, frames: int = 50, quantile: float = 0.99, windows_per_group: int = 100, seed: int = 0):
         self.frames = int(frames)
         self.quantile = float(quantile)
-        self.windows_per_class = int(windows_per_class)
+        self.windows_per_group = int(windows_per_group)
         self.seed = seed
 
-    def fit(self, features: np.ndarray, labels: np.ndarray, n_classes: int) -> "CentroidNovelty":
-        """Calibrate on training ``features`` ``(N, d)`` with class indices ``labels`` ``(N,)``."""
-        Z = np.asarray(features, dtype=np.float64)
-        self.mean_ = Z.mean(axis=0)
-        scale = Z.std(axis=0)
-        self.scale_ = np.where(scale > 0, scale, 1.0)
-        Z = (Z - self.mean_) / self.scale_
-        labels = np.asarray(labels)
-        counts = np.bincount(labels, minlength=n_classes)
-        sums = np.zeros((n_classes, Z.shape[1]))
-        np.add.at(sums, labels, Z)
-        self.centroids_ = sums / np.maximum(counts, 1)[:, None]
-        # Calibration windows: F frames of one person drawn with replacement (a
-        # bootstrap of that person's frames: also right for the 50-odd frames
-        # an online model is trained on).
+    # -- fitting ------------------------------------------------------------------------------
+    def _windows(self, log_adrs, labels, sessions, rng):
+        idx, _ = random_windows(group_keys(labels, sessions), self.frames, self.windows_per_group, rng)
+        return window_location(log_adrs[idx]), labels[idx[:, 0]]
+
+    @staticmethod
+    def _centroids_and_precision(medians, owners, n_classes):
+        from sklearn.covariance import LedoitWolf
+
+        counts = np.bincount(owners, minlength=n_classes)
+        sums = np.zeros((n_classes, medians.shape[1]))
+        np.add.at(sums, owners, medians)
+        centroids = sums / np.maximum(counts, 1)[:, None]
+        residuals = medians - centroids[owners]
+        return centroids, counts > 0, LedoitWolf().fit(residuals).precision_
+
+    def fit(self, adrs, labels, n_classes: int, sessions=None) -> "WindowNovelty":
+        """Calibrate on training ``adrs`` ``(N, 45)`` with class indices ``labels`` ``(N,)``.
+
+        Args:
+            sessions: ``(N,)`` session of every row; two or more sessions make
+                the radius cross-session (leave one session out).
+        """
+        L = _log_adrs(adrs)
+        labels = np.asarray(labels, dtype=np.int64)
+        sessions = np.zeros(len(L), dtype=int) if sessions is None else np.asarray(sessions).astype(str)
         rng = np.random.default_rng(self.seed)
-        picks = np.concatenate([rows[rng.integers(0, len(rows), (self.windows_per_class, self.frames))]
-                                for rows in (np.flatnonzero(labels == c) for c in range(n_classes))
-                                if len(rows)])                            # (W, frames)
-        self.radius_ = float(np.quantile(self._distance(Z[picks].mean(axis=1)), self.quantile))
+        medians, owners = self._windows(L, labels, sessions, rng)
+        self.centroids_, self.known_, self.precision_ = self._centroids_and_precision(medians, owners, n_classes)
+        self.in_session_radius_ = self._quantile(self._distance(medians, self.centroids_, self.known_,
+                                                                self.precision_))
+        names = np.unique(sessions)
+        held_distances = []
+        if len(names) >= 2:
+            for name in names:
+                train_rows = sessions != name
+                m_train, o_train = self._windows(L[train_rows], labels[train_rows], sessions[train_rows], rng)
+                centroids, known, precision = self._centroids_and_precision(m_train, o_train, n_classes)
+                m_held, o_held = self._windows(L[~train_rows], labels[~train_rows], sessions[~train_rows], rng)
+                seen = known[o_held]  # a person missing from the other sessions cannot be held out
+                if seen.any():
+                    held_distances.append(self._distance(m_held[seen], centroids, known, precision))
+        self.cross_session_ = bool(held_distances)
+        self.sessions_ = int(len(names))
+        if self.cross_session_:
+            self.radius_ = self._quantile(np.concatenate(held_distances))
+        else:
+            self.radius_ = self.in_session_radius_ * SINGLE_SESSION_MARGIN
         if not self.radius_ > 0:
             self.radius_ = 1.0  # one frame per person: no spread to calibrate on, distances stay absolute
         self.frames_ = self.frames
         return self
 
-    def _distance(self, window_means_z: np.ndarray) -> np.ndarray:
-        """Root-mean-square distance per dimension to the nearest centroid ``(W,)``."""
-        diff = window_means_z[:, None, :] - self.centroids_[None]
-        return np.sqrt(np.einsum("wcd,wcd->wc", diff, diff).min(axis=1) / diff.shape[2])
+    def _quantile(self, distances: np.ndarray) -> float:
+        return float(np.quantile(distances, self.quantile)) if len(distances) else 0.0
 
-    def score_means(self, window_means: np.ndarray) -> np.ndarray:
-        """Novelty ``(W,)`` of windows given the mean of their frames' features ``(W, d)``."""
-        means = np.atleast_2d(np.asarray(window_means, dtype=np.float64))
-        return self._distance((means - self.mean_) / self.scale_) / self.radius_
+    def with_centroids(self, adrs, labels, n_classes: int) -> "WindowNovelty":
+        """A copy knowing other people (their centroids from ``adrs``), keeping this covariance and radius.
 
-    def score(self, features: np.ndarray) -> np.ndarray:
-        """Novelty ``(W,)`` of windows of frame features ``(W, F, d)``."""
-        return self.score_means(np.asarray(features, dtype=np.float64).mean(axis=1))
+        For the on-line models: a few dozen frames per diver in one session
+        give their centroids, while the spread of windows around a person —
+        the camera's and the estimator's, not the person's — and the
+        cross-session radius carry over from the pre-trained calibration.
+        """
+        L = _log_adrs(adrs)
+        labels = np.asarray(labels, dtype=np.int64)
+        medians, owners = self._windows(L, labels, np.zeros(len(L), dtype=int), np.random.default_rng(self.seed))
+        other = WindowNovelty(self.frames, self.quantile, self.windows_per_group, self.seed)
+        counts = np.bincount(owners, minlength=n_classes)
+        sums = np.zeros((n_classes, L.shape[1]))
+        np.add.at(sums, owners, medians)
+        other.centroids_ = sums / np.maximum(counts, 1)[:, None]
+        other.known_ = counts > 0
+        other.precision_ = self.precision_
+        other.radius_, other.in_session_radius_ = self.radius_, self.in_session_radius_
+        other.cross_session_, other.sessions_, other.frames_ = self.cross_session_, self.sessions_, self.frames_
+        return other
 
+    # -- scoring ------------------------------------------------------------------------------
+    @staticmethod
+    def _distance(medians, centroids, known, precision) -> np.ndarray:
+        """Root-mean-square Mahalanobis distance per dimension to the nearest known centroid ``(W,)``."""
+        diff = medians[:, None, :] - centroids[known][None]
+        d2 = np.einsum("wcd,de,wce->wc", diff, precision, diff, optimize=True)
+        return np.sqrt(np.maximum(d2.min(axis=1), 0.0) / medians.shape[1])
+
+    def score_medians(self, log_adr_medians: np.ndarray) -> np.ndarray:
+        """Novelty ``(W,)`` of windows given the median log-ADRs of their frames ``(W, 45)``."""
+        medians = np.atleast_2d(np.asarray(log_adr_medians, dtype=np.float64))
+        return self._distance(medians, self.centroids_, self.known_, self.precision_) / self.radius_
+
+    def score(self, adrs: np.ndarray) -> np.ndarray:
+        """Novelty ``(W,)`` of windows of ADRs ``(W, F, 45)``."""
+        return self.score_medians(window_location(_log_adrs(adrs)))
+
+    # -- persistence --------------------------------------------------------------------------
     def to_arrays(self) -> dict[str, np.ndarray]:
-        return {"novelty_mean": self.mean_, "novelty_scale": self.scale_, "novelty_centroids": self.centroids_,
-                "novelty_radius": np.array(self.radius_), "novelty_frames": np.array(self.frames_)}
+        centroids = np.where(self.known_[:, None], self.centroids_, np.nan)
+        return {"novelty_centroids": centroids, "novelty_precision": self.precision_,
+                "novelty_radius": np.array(self.radius_), "novelty_frames": np.array(self.frames_),
+                "novelty_cross_session": np.array(self.cross_session_)}
 
     @classmethod
-    def from_arrays(cls, arrays: dict, n_features: int, n_classes: int) -> "CentroidNovelty":
+    def from_arrays(cls, arrays: dict, n_features: int, n_classes: int) -> "WindowNovelty":
         """Rebuild from :meth:`to_arrays`; ValueError names a missing or misshapen array."""
-        shapes = {"novelty_mean": (n_features,), "novelty_scale": (n_features,),
-                  "novelty_centroids": (n_classes, n_features), "novelty_radius": (), "novelty_frames": ()}
+        shapes = {"novelty_centroids": (n_classes, n_features), "novelty_precision": (n_features, n_features),
+                  "novelty_radius": (), "novelty_frames": (), "novelty_cross_session": ()}
         for key, shape in shapes.items():
             if key not in arrays:
                 raise ValueError(f"missing array {key!r}")
             if tuple(np.shape(arrays[key])) != shape:
                 raise ValueError(f"array {key!r} has shape {tuple(np.shape(arrays[key]))} (expected {shape})")
-            if not np.isfinite(arrays[key]).all():
+        centroids = np.asarray(arrays["novelty_centroids"], dtype=np.float64)
+        known = np.isfinite(centroids).all(axis=1)
+        for key in ("novelty_precision", "novelty_radius"):
+            if not np.isfinite(np.asarray(arrays[key], dtype=np.float64)).all():
                 raise ValueError(f"array {key!r} contains NaN or infinite values")
-        if float(arrays["novelty_radius"]) <= 0 or (np.asarray(arrays["novelty_scale"]) <= 0).any():
-            raise ValueError("arrays 'novelty_radius' and 'novelty_scale' must be positive")
+        if not known.any():
+            raise ValueError("array 'novelty_centroids' has no finite centroid")
+        if float(arrays["novelty_radius"]) <= 0 or int(arrays["novelty_frames"]) < 1:
+            raise ValueError("arrays 'novelty_radius' and 'novelty_frames' must be positive")
         model = cls(frames=int(arrays["novelty_frames"]))
-        model.mean_ = np.asarray(arrays["novelty_mean"], dtype=np.float64)
-        model.scale_ = np.asarray(arrays["novelty_scale"], dtype=np.float64)
-        model.centroids_ = np.asarray(arrays["novelty_centroids"], dtype=np.float64)
+        model.centroids_ = np.where(known[:, None], centroids, 0.0)
+        model.known_ = known
+        model.precision_ = np.asarray(arrays["novelty_precision"], dtype=np.float64)
         model.radius_ = float(arrays["novelty_radius"])
+        model.in_session_radius_ = float("nan")  # not stored: only the radius in force matters
+        model.cross_session_ = bool(arrays["novelty_cross_session"])
+        model.sessions_ = 0
         model.frames_ = int(arrays["novelty_frames"])
         return model

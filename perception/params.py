@@ -165,25 +165,36 @@ class IdentifyParams:
     reject_threshold: float = 0.5
     """Open-set rejection: below this confidence the answer is "none of the
     known divers"."""
-    reject_novelty: float | None = 2.0
+    reject_novelty: float | None = 1.0
     """Open-set rejection by distance (:mod:`perception.novelty`): a window
-    whose mean feature lies farther than this many calibration radii from
+    whose median log-ADRs lie farther than this many calibration radii from
     every known person's centroid is "none of the known divers" too; None
-    turns it off. One radius = the ``novelty_quantile`` of the people's own
-    (bootstrapped) training windows; on the default synthetic set known
-    people's test windows, from another session, reach 1.9 radii and
-    unknown people's start at 1.5 (embedded models) and 2.6 (raw ADRs)."""
+    turns it off. One radius = the ``novelty_quantile`` of known people's
+    windows from a session held out of the calibration (leave one session
+    out), so 1 keeps ~99 % of known people's windows from a new session."""
     novelty_quantile: float = 0.99
     """Calibration radius of the distance rejection: this quantile of the
-    nearest-centroid distances of random F-frame training windows."""
-    method: str = "mean_proba"
-    """How the F frames become one decision: ``"vote"`` (majority of per-frame
-    predictions), ``"mean_proba"`` (average of per-frame probabilities) or
-    ``"aggregate"`` (median ADR of the F frames, classified once). Measured on
-    the default synthetic set (``diverid evaluate``, mean over the 10 models
-    and F = 10…100): mean_proba 99.8 %, vote 99.2 %, aggregate 98.5 %
-    (aggregate hurts the KNN models: the median pose of a test session falls
-    between training neighbourhoods)."""
+    nearest-centroid distances of held-out F-frame windows."""
+    method: str = "auto"
+    """How the F frames become one decision (:data:`perception.identify.METHODS`):
+    ``"vote"`` (the paper's majority of per-frame predictions),
+    ``"mean_proba"``, ``"aggregate"`` (median ADR classified once),
+    ``"likelihood"`` (summed calibrated per-frame log-probabilities) or
+    ``"window"`` (a head on window statistics); ``"auto"`` takes each model's
+    method chosen by cross-session accuracy at training (recorded in the
+    models directory)."""
+    window_samples: int = 100
+    """Random F-frame windows drawn per person and session to train the
+    window heads and to calibrate the open-set radius."""
+    calibration_folds: int = 3
+    """Sessions held out in turn (leave one session out, at most this many
+    folds) to calibrate the confidences and choose the method at training."""
+    calibration_frames_per_subject: int = 300
+    """Training frames per person kept (at random) in each calibration fold's
+    models: the folds only measure, and smaller folds train several times
+    faster."""
+    calibration_windows_per_subject: int = 40
+    """Random held-out windows per person and fold the calibration scores."""
 
 
 @dataclass(frozen=True)

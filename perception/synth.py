@@ -128,7 +128,7 @@ PRESETS: dict[str, SynthPreset] = {p.name: p for p in (
     SynthPreset("clean", 0.1, 1.0, "a careful estimator on clear footage: per-frame accuracy about 0.8"),
     SynthPreset("realistic", 0.2, 1.0, "underwater footage: per-frame accuracy about 0.5, "
                                        "a third of the poses filtered out"),
-    SynthPreset("harsh", 0.3, 1.5, "murky water, a weak estimator: per-frame accuracy about 0.35, "
+    SynthPreset("harsh", 0.3, 1.0, "murky water, a weak estimator: per-frame accuracy about 0.35, "
                                    "two thirds of the poses filtered out"),
 )}
 """The named difficulty presets, easiest first."""
@@ -312,8 +312,12 @@ def _render_sessions(subjects, frames: int, sessions, split: str, config: SynthC
     return dataclasses.replace(KeypointDataset.concatenate(parts), source=f"<synthetic {split}>")
 
 
-def preset_config(name: str = DEFAULT_PRESET, **changes) -> SynthConfig:
+def preset_config(name: str = DEFAULT_PRESET, noise_scale: float | None = None,
+                  failure_scale: float | None = None, **changes) -> SynthConfig:
     """The :class:`SynthConfig` of preset ``name`` (see :data:`PRESETS`), with ``changes``.
+
+    ``noise_scale`` and ``failure_scale`` (see :func:`with_noise`, relative to
+    the default :class:`ObservationModel`) replace the preset's own.
 
     Raises:
         InputError: an unknown preset name.
@@ -321,7 +325,9 @@ def preset_config(name: str = DEFAULT_PRESET, **changes) -> SynthConfig:
     if name not in PRESETS:
         raise InputError(f"unknown preset {name!r} (expected one of {', '.join(PRESETS)})", "preset")
     preset = PRESETS[name]
-    return with_noise(dataclasses.replace(SynthConfig(), **changes), preset.noise_scale, preset.failure_scale)
+    return with_noise(dataclasses.replace(SynthConfig(), **changes),
+                      preset.noise_scale if noise_scale is None else noise_scale,
+                      preset.failure_scale if failure_scale is None else failure_scale)
 
 
 def with_noise(config: SynthConfig, noise_scale: float | None = None,

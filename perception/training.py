@@ -19,12 +19,15 @@ import numpy as np
 
 from .classifiers import MODEL_NAMES, MODEL_SPECS, ONLINE_MODEL_NAMES, ADRClassifier, make_head
 from .datasets import KeypointDataset
-from .embedding import EmbeddingModel, check_features
+from .embedding import EmbeddingModel, check_features, encode_labels
 from .errors import InputError
 from .features import NUM_ADRS, adr
 from .filtering import FilterReport, PoseFilter
 from .models import ModelSet
-from .novelty import CentroidNovelty
+from .calibration import TemperatureScaling, expected_calibration_error, negative_log_likelihood
+from .identify import all_method_logits
+from .novelty import SINGLE_SESSION_MARGIN, WindowNovelty, calibration_of
+from .windows import random_windows
 from .params import PaperParams, TrainingSchedule
 
 MIN_FRAMES_PER_SUBJECT = 10
@@ -84,52 +87,36 @@ def _check_subjects(features: FeatureSet, data: KeypointDataset, minimum: int) -
                          f"{minimum} each). Rejections per rule: {features.report.rejections}", data.source)
 
 
-def novelty_calibration(params: PaperParams, seed: int = 0) -> CentroidNovelty:
+def novelty_calibration(params: PaperParams, seed: int = 0) -> WindowNovelty:
     """The open-set distance calibration a model is fitted with (F-frame windows)."""
-    return CentroidNovelty(frames=params.identify.frames, quantile=params.identify.novelty_quantile, seed=seed)
+    return WindowNovelty(frames=params.identify.frames, quantile=params.identify.novelty_quantile,
+                         windows_per_group=params.identify.window_samples, seed=seed)
 
 
-def train_all(train: KeypointDataset, params: PaperParams = PaperParams(),
-              schedule: TrainingSchedule | str = "fast", seed: int = 0, epochs: int | None = None,
-              progress: bool = True, log=None) -> ModelSet:
-    """Train both embeddings and all 10 models on a labelled keypoint dataset.
+def make_model(name: str, params: PaperParams, embedding: EmbeddingModel | None, seed: int = 0,
+               novelty: bool = True) -> ADRClassifier:
+    """Model ``name`` untrained: its per-frame head, window head and (optionally) novelty calibration."""
+    spec = MODEL_SPECS[name]
+    return ADRClassifier(make_head(spec.head, params.classifier, seed), embedding, name,
+                         novelty_calibration(params, seed) if novelty else None,
+                         window_head=make_head(spec.head, params.classifier, seed),
+                         window_frames=params.identify.frames, window_samples=params.identify.window_samples,
+                         seed=seed)
 
-    Args:
-        train: the training set (divers and swimmers; ``role`` tells which).
-        params: every paper parameter (filter, embedding, classifiers, identify).
-        schedule: the embedding's training schedule or its name.
-        seed: reproducibility of every random step.
-        epochs: override the schedule's epoch count.
-        progress: show tqdm progress bars on stderr.
-        log: optional ``callable(str)`` receiving one line per finished step.
 
-    Raises:
-        InputError: fewer than 2 subjects or 2 divers, or a subject with too
-            few poses left after filtering.
-    """
+def _fit_models(feats: FeatureSet, params: PaperParams, schedule, seed: int, epochs: int | None,
+                progress: bool, say, novelty: bool = True, desc: str = "training"):
+    """Both embeddings and the 10 models on ``feats``: ``(embeddings, models, info)``."""
     from tqdm.auto import tqdm
 
-    say = log or (lambda _line: None)
-    feats = extract_features(train, params)
-    say(feats.report.summary())
-    _check_subjects(feats, train, MIN_FRAMES_PER_SUBJECT)
-    roles = feats.roles
-    divers = sorted(s for s, r in roles.items() if r == "diver")
-    if len(roles) < 2:
-        raise InputError(f"only one subject {sorted(roles)} (expected at least 2 to tell apart)", train.source)
-    if len(divers) < 2:
-        raise InputError(f"{len(divers)} diver(s) {divers} (expected at least 2 subjects with role "
-                         "'diver' for the Diver models)", train.source)
     sets = {"All": np.ones(len(feats), dtype=bool), "Diver": feats.role == "diver"}
     steps = ["embedding All", "embedding Diver", *MODEL_NAMES]
-    bar = tqdm(steps, desc="training", unit="step", disable=not progress)
+    bar = tqdm(steps, desc=desc, unit="step", disable=not progress)
     embeddings: dict[str, EmbeddingModel] = {}
     models: dict[str, ADRClassifier] = {}
-    info: dict = {"train_data": train.source, "filter": feats.report.to_dict(), "subjects": roles,
-                  "seed": seed, "schedule": schedule if isinstance(schedule, str) else schedule.name,
-                  "embeddings": {}, "models": {}}
+    info: dict = {"embeddings": {}, "models": {}}
     for step in bar:
-        bar.set_description(f"training {step}")
+        bar.set_description(f"{desc} {step}")
         if step.startswith("embedding "):
             set_name = step.split()[1]
             rows = sets[set_name]
@@ -147,15 +134,152 @@ def train_all(train: KeypointDataset, params: PaperParams = PaperParams(),
             continue
         spec = MODEL_SPECS[step]
         rows = sets[spec.training_set]
-        model = ADRClassifier(make_head(spec.head, params.classifier, seed),
-                              embeddings[spec.training_set] if spec.embedded else None, step,
-                              novelty_calibration(params, seed))
-        model.fit(feats.adrs[rows], feats.subject[rows])
+        model = make_model(step, params, embeddings[spec.training_set] if spec.embedded else None, seed, novelty)
+        model.fit(feats.adrs[rows], feats.subject[rows], feats.session[rows])
         models[step] = model
         acc = model.score(feats.adrs[rows], feats.subject[rows])
         info["models"][step] = {"train_accuracy": acc, "classes": model.classes_.tolist()}
         say(f"{step}: train accuracy {acc:.4f}")
     bar.close()
+    return embeddings, models, info
+
+
+def calibration_folds(feats: FeatureSet, params: PaperParams, seed: int = 0) -> tuple[str, list]:
+    """How the decisions are calibrated: ``(basis, [(train_rows, held_rows), ...])``.
+
+    Two or more sessions: leave one session out (at most
+    ``identify.calibration_folds`` folds, sessions spread over the list).
+    One session: nothing can measure a session shift; the last quarter of
+    every person's frames (in recording order) is held out instead — a
+    within-session calibration, flagged as such.
+    """
+    sessions = np.unique(feats.session)
+    if len(sessions) >= 2:
+        k = min(len(sessions), max(1, params.identify.calibration_folds))
+        chosen = sessions[np.linspace(0, len(sessions) - 1, k).round().astype(int)]
+        return "cross-session", [(np.flatnonzero(feats.session != s), np.flatnonzero(feats.session == s))
+                                 for s in chosen]
+    held = np.zeros(len(feats), dtype=bool)
+    for subject in np.unique(feats.subject):
+        rows = np.flatnonzero(feats.subject == subject)
+        rows = rows[np.argsort(feats.frame[rows], kind="stable")]
+        held[rows[len(rows) - len(rows) // 4:]] = True
+    return "within-session", [(np.flatnonzero(~held), np.flatnonzero(held))]
+
+
+def _subsample(feats: FeatureSet, rows: np.ndarray, per_subject: int, rng) -> np.ndarray:
+    keep = []
+    for subject in np.unique(feats.subject[rows]):
+        mine = rows[feats.subject[rows] == subject]
+        keep.append(mine if len(mine) <= per_subject else np.sort(rng.choice(mine, per_subject, replace=False)))
+    return np.concatenate(keep)
+
+
+def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], params: PaperParams,
+                        schedule, seed: int = 0, epochs: int | None = None, progress: bool = False,
+                        say=lambda _line: None) -> dict:
+    """Calibrate every model's confidences and choose its decision method on held-out sessions.
+
+    Each fold trains the embeddings and models afresh without its held-out
+    rows (on at most ``identify.calibration_frames_per_subject`` frames per
+    person), scores random F-frame windows of the held-out rows with every
+    method, and the pooled scores fit one temperature per model and method
+    (:class:`~perception.calibration.TemperatureScaling`). A model's method is
+    the one most often right on the held-out windows (ties: the lowest
+    negative log-likelihood). Sets ``temperatures`` and ``method`` of every
+    model in ``models``; returns the report stored in the models directory.
+    """
+    ident = params.identify
+    basis, folds = calibration_folds(feats, params, seed)
+    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
+    pooled: dict[str, dict[str, list]] = {name: {} for name in models}
+    truths: dict[str, list] = {name: [] for name in models}
+    for k, (train_rows, held_rows) in enumerate(folds):
+        train_rows = _subsample(feats, train_rows, ident.calibration_frames_per_subject, rng)
+        fold = feats.select(train_rows)
+        _, fold_models, _ = _fit_models(fold, params, schedule, seed, epochs, progress, lambda _line: None,
+                                        novelty=False, desc=f"calibration fold {k + 1}/{len(folds)}")
+        held = feats.select(held_rows)
+        idx, owner = random_windows(held.subject, ident.frames, ident.calibration_windows_per_subject, rng)
+        for name, model in fold_models.items():
+            known = np.isin(owner, model.classes_)
+            if not known.any():
+                continue
+            logits = all_method_logits(model, held.adrs[idx[known]])
+            truths[name].append(np.searchsorted(model.classes_, owner[known]))
+            for method, values in logits.items():
+                pooled[name].setdefault(method, []).append(values)
+        say(f"calibration fold {k + 1}/{len(folds)} ({basis}): held out {len(held_rows)} frames"
+            + (f" of session {held.session[0]}" if basis == "cross-session" else ""))
+    report = {"basis": basis, "folds": len(folds), "frames": ident.frames, "models": {}}
+    for name, model in models.items():
+        if not truths[name]:
+            continue
+        truth = np.concatenate(truths[name])
+        table = {}
+        for method, parts in pooled[name].items():
+            logits = np.concatenate(parts)
+            scaling = TemperatureScaling().fit(logits, truth)
+            posterior = scaling.predict_proba(logits)
+            correct = np.argmax(posterior, axis=1) == truth
+            table[method] = {"accuracy": float(correct.mean()), "temperature": scaling.temperature_,
+                             "nll": negative_log_likelihood(logits, truth, scaling.temperature_),
+                             "ece": expected_calibration_error(posterior.max(axis=1), correct)}
+        chosen = min(table, key=lambda m: (-table[m]["accuracy"], table[m]["nll"]))
+        model.temperatures = {m: v["temperature"] for m, v in table.items()}
+        model.method = chosen
+        report["models"][name] = {"method": chosen, "windows": int(len(truth)), "methods": table}
+        say(f"{name}: decision method {chosen} ({100 * table[chosen]['accuracy']:.1f} % of "
+            f"{len(truth)} held-out windows, temperature {table[chosen]['temperature']:.2f})")
+    return report
+
+
+def train_all(train: KeypointDataset, params: PaperParams = PaperParams(),
+              schedule: TrainingSchedule | str = "fast", seed: int = 0, epochs: int | None = None,
+              progress: bool = True, log=None, calibrate: bool = True) -> ModelSet:
+    """Train both embeddings and all 10 models on a labelled keypoint dataset.
+
+    Args:
+        train: the training set (divers and swimmers; ``role`` tells which;
+            ``session`` which recording each frame is from).
+        params: every paper parameter (filter, embedding, classifiers, identify).
+        schedule: the embedding's training schedule or its name.
+        seed: reproducibility of every random step.
+        epochs: override the schedule's epoch count.
+        progress: show tqdm progress bars on stderr.
+        log: optional ``callable(str)`` receiving one line per finished step.
+        calibrate: calibrate the decisions across sessions
+            (:func:`calibrate_decisions`); False leaves every model on the
+            documented fallbacks of :mod:`perception.identify`.
+
+    Raises:
+        InputError: fewer than 2 subjects or 2 divers, or a subject with too
+            few poses left after filtering.
+    """
+    say = log or (lambda _line: None)
+    feats = extract_features(train, params)
+    say(feats.report.summary())
+    _check_subjects(feats, train, MIN_FRAMES_PER_SUBJECT)
+    roles = feats.roles
+    divers = sorted(s for s, r in roles.items() if r == "diver")
+    if len(roles) < 2:
+        raise InputError(f"only one subject {sorted(roles)} (expected at least 2 to tell apart)", train.source)
+    if len(divers) < 2:
+        raise InputError(f"{len(divers)} diver(s) {divers} (expected at least 2 subjects with role "
+                         "'diver' for the Diver models)", train.source)
+    embeddings, models, fitted = _fit_models(feats, params, schedule, seed, epochs, progress, say)
+    info: dict = {"train_data": train.source, "filter": feats.report.to_dict(), "subjects": roles,
+                  "seed": seed, "schedule": schedule if isinstance(schedule, str) else schedule.name,
+                  "sessions": sorted(set(feats.session.tolist())), **fitted}
+    novelty = calibration_of(next(iter(models.values())))
+    if novelty is not None:
+        info["novelty"] = {"cross_session": novelty.cross_session_, "sessions": novelty.sessions_}
+        say(f"open-set radius: {'cross-session (leave one of ' + str(novelty.sessions_) + ' sessions out)' if novelty.cross_session_ else f'one session only: in-session radius x {SINGLE_SESSION_MARGIN}'}")
+    if calibrate:
+        info["calibration"] = calibrate_decisions(feats, models, params, schedule, seed, epochs, progress, say)
+        if info["calibration"]["basis"] != "cross-session":
+            say("warning: the training data has one session; confidences and the decision method were "
+                "calibrated within it and may be optimistic on a new dive")
     return ModelSet(embeddings, models, params, info)
 
 
@@ -163,10 +287,16 @@ def train_online_models(adrs, labels, pretrained: ModelSet, params: PaperParams 
                         seed: int = 0) -> ModelSet:
     """Train Table II's six on-line models on features collected in the water.
 
+    Every model gets its window head too. One session of a few dozen frames
+    per diver cannot calibrate anything, so each model takes from the
+    pre-trained model of the same name its decision method, its temperatures
+    and its open-set covariance and radius (:meth:`WindowNovelty.with_centroids`),
+    with centroids from the divers in the water.
+
     Args:
         adrs: ``(M, 45)`` filtered ADRs of the divers present (e.g. 3 × F rows).
         labels: ``(M,)`` the label given to each diver during collection.
-        pretrained: supplies the pre-trained All and Diver embeddings.
+        pretrained: supplies the pre-trained All and Diver embeddings and calibrations.
         params: classifier parameters (default: those of ``pretrained``).
 
     Returns:
@@ -189,8 +319,16 @@ def train_online_models(adrs, labels, pretrained: ModelSet, params: PaperParams 
     for name in ONLINE_MODEL_NAMES:
         spec = MODEL_SPECS[name]
         emb = pretrained.embeddings[spec.training_set] if spec.embedded else None
-        models[name] = ADRClassifier(make_head(spec.head, params.classifier, seed), emb, name,
-                                     novelty_calibration(params, seed)).fit(X, y)
+        model = make_model(name, params, emb, seed, novelty=False).fit(X, y)
+        source = pretrained.models.get(name)
+        prior = calibration_of(source) if source is not None else None
+        if prior is not None:
+            _, yi = encode_labels(y)
+            model.novelty = prior.with_centroids(X, yi, len(model.classes_))
+        if source is not None:
+            model.temperatures = dict(source.temperatures)
+            model.method = source.method
+        models[name] = model
     info = {"online": True, "subjects": {s: "diver" for s in np.unique(y).tolist()},
             "frames": {s: int(n) for s, n in zip(*np.unique(y, return_counts=True))}}
     return ModelSet(pretrained.embeddings, models, params, info)

@@ -8,12 +8,10 @@
 * ``subjects.json`` next to the models: which ANSUR II person each label of
   the training set is (:func:`write_subjects`, :func:`load_subjects`), so the
   simulator puts the very people the models were trained on in the water.
-* :func:`ensure_pretrained` — a mission whose models directory does not exist
-  yet trains it on first run, with exactly the commands of ``models/README.md``::
 
-      diverid synth --out SYNTH_DIR
-      diverid train --data SYNTH_DIR/train.csv --out MODELS_DIR
-      python -m mission.integration.models subjects SYNTH_DIR/train.csv MODELS_DIR
+A mission whose models directory does not exist is refused by ``diverid
+validate`` and ``run`` alike (never trained silently); ``models/README.md``
+gives the three commands that make one.
 """
 
 from __future__ import annotations
@@ -168,11 +166,11 @@ def load_model_set(models_dir: Path):
 def model_check(models_dir: Path, model: str, framework: str) -> tuple[str, str] | None:
     """Models-directory check of the ``sim`` backend (see :data:`mission.spec.ModelCheck`).
 
-    A directory that does not exist yet is accepted: :func:`ensure_pretrained`
-    trains it on first run. One that exists must be a models directory
-    (``manifest.json``), for the online framework too (its models are trained
-    on the pre-trained embeddings); the files themselves are checked when
-    they are loaded, before anything moves.
+    A directory that does not exist is left to the loader's preflight, which
+    refuses it (:mod:`mission.wiring`). One that exists must be a models
+    directory (``manifest.json``), for the online framework too (its models
+    are trained on the pre-trained embeddings); the files themselves are
+    checked when they are loaded, before anything moves.
     """
     from ..spec import manifest_model_check
 
@@ -249,43 +247,6 @@ def load_subjects(models_dir: str | Path) -> dict[str, dict]:
 
 
 # --------------------------------------------------------------------------- first run
-
-def ensure_pretrained(models_dir: Path, *, seed: int = 0, stream=None,
-                      synth_args: Sequence[str] = (), train_args: Sequence[str] = ()) -> None:
-    """Train the pre-trained models into ``models_dir`` if it does not exist.
-
-    Runs the very commands of ``models/README.md`` (synthetic set with the
-    default configuration, the fast schedule, ``subjects.json``), saying so on
-    ``stream`` (stderr). A directory that exists is left alone.
-
-    Args:
-        synth_args, train_args: extra options of ``diverid synth`` and
-            ``diverid train`` (e.g. a smaller set); none by default.
-    """
-    from perception.cli import run_cli
-
-    models_dir = Path(os.path.normpath(models_dir))
-    if models_dir.exists():
-        return
-    stream = stream or sys.stderr
-    print(f"diverid: no pre-trained models in {models_dir}; training them now from the "
-          "synthetic set (first run only, a few minutes; see models/README.md)",
-          file=stream, flush=True)
-    with tempfile.TemporaryDirectory(prefix="diverid-synth-") as tmp, \
-            contextlib.redirect_stdout(stream):
-        staging = models_dir.with_name(models_dir.name + ".partial")
-        for argv in (["synth", "--out", tmp, "--seed", str(seed), *synth_args],
-                     ["train", "--data", str(Path(tmp) / "train.csv"), "--out", str(staging),
-                      "--schedule", "fast", "--seed", str(seed), "--no-progress", *train_args]):
-            code = run_cli("diverid", ["perception"], "first-run training", argv)
-            if code != 0:
-                raise InputError(f"first-run training failed (diverid {' '.join(argv)} exited "
-                                 f"{code}); train the models as models/README.md says",
-                                 str(models_dir))
-        write_subjects(Path(tmp) / "train.csv", staging)
-        staging.replace(models_dir)  # appears complete or not at all
-    print(f"diverid: trained models saved to {models_dir}", file=stream, flush=True)
-
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m mission.integration.models subjects TRAIN.csv MODELS_DIR``."""

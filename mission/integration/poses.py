@@ -19,9 +19,8 @@ def mission_pose_filter(spec: MissionSpec):
     """The models' pose filter with ``perception.filter``'s pixel thresholds."""
     from perception.filtering import PoseFilter
 
-    from .models import ensure_pretrained, load_model_set
+    from .models import load_model_set
 
-    ensure_pretrained(spec.models_path)
     thresholds = spec.perception.filter
     return PoseFilter(dataclasses.replace(
         load_model_set(spec.models_path).params.filter,

@@ -295,7 +295,6 @@ def build_sim_perception(spec: MissionSpec, clock: Clock, shared: dict) -> SimPe
     """``perception.backend: sim``: the simulated divers seen by the vehicle's camera."""
     from drivers.sim.camera import CameraMount, SimCamera, SimPoseBackend
     from perception.camera import CAMERA_PRESETS
-    from .models import ensure_pretrained
     from .world import body_source, build_world
 
     pose = shared.get("vehicle_pose")
@@ -303,7 +302,6 @@ def build_sim_perception(spec: MissionSpec, clock: Clock, shared: dict) -> SimPe
         raise InputError(f"found perception.backend sim with vehicle.driver "
                          f"{spec.vehicle.driver!r}, expected vehicle.driver: mavlink (the sim "
                          "camera rides on the simulated vehicle)", spec.where("perception.backend"))
-    ensure_pretrained(spec.models_path)
     sim = spec.simulator
     world, subjects = build_world(spec)  # divers face the vehicle per simulator.face_vehicle
     camera = SimCamera(world, CAMERA_PRESETS[sim.camera],
@@ -321,9 +319,8 @@ def build_sim_perception(spec: MissionSpec, clock: Clock, shared: dict) -> SimPe
 
 def build_pretrained_models(spec: MissionSpec, clock: Clock, shared: dict):
     """Offline identity models: ``parameters.model`` of ``parameters.models_dir``."""
-    from .models import ModelSetIdentity, ensure_pretrained, load_model_set
+    from .models import ModelSetIdentity, load_model_set
 
-    ensure_pretrained(spec.models_path)
     models = load_model_set(spec.models_path)
     if spec.parameters.model not in models.models:
         raise InputError(f"found {spec.parameters.model!r}, expected one of the models in "
@@ -335,9 +332,8 @@ def build_pretrained_models(spec: MissionSpec, clock: Clock, shared: dict):
 
 def build_online_trainer(spec: MissionSpec, clock: Clock, shared: dict):
     """Online trainer of ``parameters.model`` on the pre-trained embeddings."""
-    from .models import OnlineTrainer, ensure_pretrained, load_model_set
+    from .models import OnlineTrainer, load_model_set
 
-    ensure_pretrained(spec.models_path)
     return OnlineTrainer(load_model_set(spec.models_path), spec.parameters.model,
                          spec.parameters.reject_threshold, seed=spec.parameters.seed,
                          reject_novelty=spec.parameters.reject_novelty)

@@ -25,7 +25,7 @@ parameters:
   model: All_NN_SVM          # trained online on the pre-trained embedding
   models_dir: ../../models   # relative to this file
   reject_threshold: 0.5
-  reject_novelty: 2.0        # open set: a diver this far (calibration radii) from all known is nobody known
+  reject_novelty: 1.0        # open set: a diver farther than this (cross-session radii) from all known is nobody known
   tick_rate: 20.0            # Hz of the control loop
   seed: 1
   clock: simulated           # real on a robot

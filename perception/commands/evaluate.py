@@ -24,7 +24,7 @@ def _frame_counts(text: str) -> tuple[int, ...]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from perception.evaluation import FRAME_COUNTS
-    from perception.identify import METHODS
+    from perception.identify import AUTO, METHODS
 
     parser.add_argument("--models", required=True, type=Path, metavar="MODELS_DIR",
                         help="a directory written by 'diverid train'")
@@ -35,8 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write accuracy_vs_frames.png and tsne_embeddings.png here")
     parser.add_argument("--frames", type=_frame_counts, default=FRAME_COUNTS, metavar="F1,F2,...",
                         help="frames per decision to tabulate (default %s)" % ",".join(map(str, FRAME_COUNTS)))
-    parser.add_argument("--method", choices=METHODS, default=None,
-                        help="decision method to report (default: the models' identify method)")
+    parser.add_argument("--method", choices=(AUTO, *METHODS), default=None,
+                        help="decision method to report and to use for the open set (default: the models' "
+                             "identify method, 'auto': each model's own, chosen at training)")
     parser.add_argument("--tsne-samples", type=int, default=500, metavar="N",
                         help="points per t-SNE panel (default 500)")
 

@@ -65,16 +65,15 @@ def _sessions(sessions, camera, distance):
 def run(args: argparse.Namespace) -> int:
     from perception.datasets import write_keypoint_csv
     from perception.errors import InputError
-    from perception.synth import SynthConfig, generate, preset_config, with_noise
+    from perception.synth import SynthConfig, generate, preset_config
 
     base = SynthConfig()
     try:
         config = preset_config(
-            args.preset, n_divers=args.divers, n_swimmers=args.swimmers, train_frames=args.train_frames,
+            args.preset, args.noise, args.failures, n_divers=args.divers, n_swimmers=args.swimmers, train_frames=args.train_frames,
             test_frames=args.test_frames, seed=args.seed, sex=args.sex,
             train=_sessions(base.train, args.train_camera, args.train_distance),
             test=_sessions(base.test, args.test_camera, args.test_distance))
-        config = with_noise(config, noise_scale=args.noise, failure_scale=args.failures)
         train, test = generate(config)
     except InputError as exc:  # name the command-line option, not the config field
         location = exc.location or ""

@@ -1,5 +1,5 @@
 """The parts that join perception and the simulator to the mission: the model
-adapters, the subjects file, the simulated divers, first-run training."""
+adapters, the subjects file, the simulated divers."""
 
 from __future__ import annotations
 
@@ -12,8 +12,7 @@ import pytest
 
 from drivers.sim.camera import SimCamera, SimPoseBackend
 from drivers.sim.world import Diver, World
-from mission.integration.models import (ModelSetIdentity, OnlineTrainer, ensure_pretrained,
-                                        load_model_set, load_subjects, main as models_main,
+from mission.integration.models import (ModelSetIdentity, OnlineTrainer, load_model_set, load_subjects, main as models_main,
                                         subjects_from_dataset, write_subjects)
 from mission.integration.world import body_of, build_world, draw_people
 from mission.spec import load_mission
@@ -73,21 +72,25 @@ def test_streaming_evidence_decides_like_the_whole_batch():
 
 def test_strangers_in_the_water_are_nobody_the_models_know():
     """Open set in the simulated water: ANSUR people the models never saw lie
-    farther from every known diver than the divers the models were trained on;
-    the raw-ADR model rejects all of them and none of its divers."""
+    farther from every known diver than the divers the models were trained on.
+
+    Golden test: it pins the shipped models' figures (seed 0). The distance
+    rule keeps every diver (novelty 0.6-0.7 cross-session radii) and rejects
+    three of these five strangers; the other two (0.95, 0.97) are people
+    whose proportions lie close to a known diver's, and are taken for them —
+    the README's open-set section states this limit."""
     subjects = load_subjects(MODELS)
     divers = [subjects[f"diver_{i}"]["ansur_subject_id"] for i in range(1, 5)]
     strangers = draw_people(5, np.random.default_rng(5), {s["ansur_subject_id"] for s in subjects.values()})
     for name in ("Diver_SVM", "Diver_NN_SVM"):
         models = ModelSetIdentity(load_model_set(MODELS), name, 0.5)
-        assert models.identifier.params.reject_novelty == 2.0  # the model set's own parameter
+        assert models.identifier.params.reject_novelty == 1.0  # the model set's own parameter
         known = [models.identify(filtered_adrs(p, 3, 50)) for p in divers]
         unknown = [models.identify(filtered_adrs(p, 3, 50)) for p in strangers]
         assert [r.label for r in known] == ["diver_1", "diver_2", "diver_3", "diver_4"]
-        assert np.median([r.novelty for r in unknown]) > max(r.novelty for r in known)
-        if name == "Diver_SVM":
-            assert all(r.label is None for r in unknown)  # four of them by distance alone
-            assert sum(r.novelty > 2.0 for r in unknown) >= 4
+        assert max(r.novelty for r in known) < 0.8
+        assert min(r.novelty for r in unknown) > max(r.novelty for r in known)
+        assert sum(r.label is None for r in unknown) >= 3
     lenient = ModelSetIdentity(load_model_set(MODELS), "Diver_SVM", 0.5, reject_novelty=None)
     assert lenient.identifier.params.reject_novelty is None
     assert lenient.identify(filtered_adrs(strangers[0], 3, 50)).novelty is None
@@ -185,25 +188,6 @@ def test_the_simulator_section_sets_whether_divers_face_the_vehicle():
     assert motion.attention_range_m == 5.0
     off, _ = build_world(load_mission(_helpers.OFFLINE, ["simulator.face_vehicle=false"]))
     assert not off.motion.face_vehicle and off.motion.heading_wander_rad > 0
-
-
-@pytest.mark.slow
-def test_first_run_trains_the_models_it_is_missing(tmp_path):
-    stream = tmp_path / "stderr.txt"
-    target = tmp_path / "models"
-    with stream.open("w") as f:
-        ensure_pretrained(target, stream=f,
-                          synth_args=["--divers", "2", "--swimmers", "1", "--train-frames", "40",
-                                      "--test-frames", "5"],
-                          train_args=["--epochs", "2"])
-    said = stream.read_text()
-    assert "no pre-trained models in" in said and "training them now" in said
-    assert (target / "manifest.json").is_file() and not (tmp_path / "models.partial").exists()
-    assert sorted(load_subjects(target)) == ["diver_1", "diver_2", "swimmer_1"]
-    assert set(load_model_set(target).models) >= {"All_NN_SVM", "Diver_NN_SVM"}
-    before = (target / "manifest.json").stat().st_mtime_ns
-    ensure_pretrained(target, stream=stream.open("a"))  # there already: left alone
-    assert (target / "manifest.json").stat().st_mtime_ns == before
 
 
 def test_the_missions_filter_thresholds_reach_the_pose_filter_in_the_water():

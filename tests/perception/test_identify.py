@@ -1,9 +1,9 @@
-"""Deciding an identity from F frames: the three methods, confidence, open-set rejection."""
+"""Deciding an identity from F frames: the five methods, confidence, open-set rejection."""
 
 import numpy as np
 import pytest
 
-from perception.identify import METHODS, Identification, Identifier, window_scores
+from perception.identify import AUTO, FALLBACK_METHOD, METHODS, Identification, Identifier, window_posterior
 from perception.params import IdentifyParams
 
 
@@ -27,24 +27,50 @@ def frames(*probas):
     return X
 
 
+FRAME_METHODS = tuple(m for m in METHODS if m != "window")  # the fake model has no window head
+
+
 def test_methods_and_default():
-    assert METHODS == ("vote", "mean_proba", "aggregate")
-    assert IdentifyParams().method in METHODS
-    assert IdentifyParams().frames == 50
+    assert METHODS == ("vote", "mean_proba", "aggregate", "likelihood", "window")
+    assert IdentifyParams().method == AUTO and IdentifyParams().frames == 50
+    # a model without a chosen method falls back; one with a choice uses it
+    assert Identifier(TableModel()).method == FALLBACK_METHOD
+    chosen = TableModel()
+    chosen.method = "likelihood"
+    assert Identifier(chosen).method == "likelihood"
+    with pytest.raises(ValueError, match="window heads"):
+        Identifier(TableModel(), method="window")
+
+
+def test_likelihood_is_the_normalised_product_tempered_by_the_calibration():
+    adrs = frames([0.5, 0.4, 0.1], [0.5, 0.4, 0.1], [0.1, 0.9, 0.0])
+    product = np.array([0.5 * 0.5 * 0.1, 0.4 * 0.4 * 0.9, 0.1 * 0.1 * 1e-4])  # 0 clipped to the log floor
+    model = TableModel()
+    model.temperatures = {"likelihood": 1.0}
+    out = Identifier(model, method="likelihood").identify(adrs)
+    assert out.label == "bob"
+    assert out.confidence == pytest.approx(product[1] / product.sum(), rel=1e-6)
+    model.temperatures = {"likelihood": 2.0}  # a temperature of 2: the square root of each frame's probability
+    tempered = np.sqrt(product) / np.sqrt(product).sum()
+    assert Identifier(model, method="likelihood").identify(adrs).confidence == pytest.approx(tempered[1])
+    # uncalibrated: the F frames weigh as one (temperature F), a conservative confidence
+    uncalibrated = Identifier(TableModel(), method="likelihood").identify(adrs)
+    geometric = product ** (1 / 3) / (product ** (1 / 3)).sum()
+    assert uncalibrated.confidence == pytest.approx(geometric[1])
 
 
 def test_vote_counts_frame_winners():
     adrs = frames([0.5, 0.4, 0.1], [0.5, 0.4, 0.1], [0.1, 0.9, 0.0])
     out = Identifier(TableModel(), method="vote").identify(adrs)
-    assert out.label == "alice" and out.confidence == pytest.approx(2 / 3)
-    assert out.probabilities == pytest.approx({"alice": 2 / 3, "bob": 1 / 3, "carol": 0.0})
+    assert out.label == "alice" and out.confidence == pytest.approx(2 / 3, rel=1e-3)
+    assert out.probabilities == pytest.approx({"alice": 2 / 3, "bob": 1 / 3, "carol": 0.0}, rel=1e-3, abs=1e-3)
     assert out.method == "vote"
 
 
 def test_mean_proba_can_disagree_with_vote():
     adrs = frames([0.5, 0.4, 0.1], [0.5, 0.4, 0.1], [0.1, 0.9, 0.0])
     out = Identifier(TableModel(), method="mean_proba").identify(adrs)
-    assert out.label == "bob" and out.confidence == pytest.approx(1.7 / 3)
+    assert out.label == "bob" and out.confidence == pytest.approx(1.7 / 3, rel=1e-3)
 
 
 def test_aggregate_classifies_the_median_frame_once():
@@ -53,7 +79,7 @@ def test_aggregate_classifies_the_median_frame_once():
     out = Identifier(model, method="aggregate").identify(adrs)
     assert model.calls == [1]
     assert out.label == "alice"  # median (0.6, 0.2, 0.1) normalised
-    assert out.confidence == pytest.approx(0.6 / 0.9)
+    assert out.confidence == pytest.approx(0.6 / 0.9, rel=1e-3)
 
 
 def test_open_set_rejection_below_threshold():
@@ -61,7 +87,7 @@ def test_open_set_rejection_below_threshold():
     ident = Identifier(TableModel(), IdentifyParams(reject_threshold=0.5), method="mean_proba")
     out = ident.identify(adrs)
     assert out.label is None and not out.known
-    assert out.best == "alice" and out.confidence == pytest.approx(0.4)
+    assert out.best == "alice" and out.confidence == pytest.approx(0.4, rel=1e-3)
     strict = Identifier(TableModel(), IdentifyParams(reject_threshold=0.3), method="mean_proba")
     assert strict.identify(adrs).label == "alice"
 
@@ -74,7 +100,7 @@ def test_labels_and_identification_type():
     assert sum(out.probabilities.values()) == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", FRAME_METHODS)
 def test_evidence_accumulated_frame_by_frame_decides_the_same(method):
     rng = np.random.default_rng(0)
     adrs = frames(*rng.dirichlet([1, 1, 1], size=50))
@@ -91,7 +117,7 @@ def test_evidence_accumulated_frame_by_frame_decides_the_same(method):
         ev.identify()
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", FRAME_METHODS)
 def test_windows_are_vectorised_like_single_calls(method):
     rng = np.random.default_rng(1)
     windows = np.stack([frames(*rng.dirichlet([1, 1, 1], size=10)) for _ in range(4)])
@@ -102,8 +128,9 @@ def test_windows_are_vectorised_like_single_calls(method):
         assert ident.labels[best[w]] == single.best
         assert conf[w] == pytest.approx(single.confidence)
         assert accepted[w] == single.known
-    scores = window_scores(TableModel(), windows, method)
-    np.testing.assert_allclose(scores.sum(axis=1), 1.0)
+    posterior = window_posterior(TableModel(), windows, method)
+    np.testing.assert_allclose(posterior.sum(axis=1), 1.0)
+    np.testing.assert_allclose(posterior.max(axis=1), conf)
 
 
 def test_bad_input_is_refused():
@@ -116,3 +143,36 @@ def test_bad_input_is_refused():
         ident.identify(np.ones((0, 45)))
     with pytest.raises(ValueError, match="unknown identification method"):
         Identifier(TableModel(), method="psychic")
+
+
+class SklearnModel:
+    """A scikit-learn classifier on ADRs in the model interface (what the methods are checked against)."""
+
+    def __init__(self, estimator):
+        self.estimator = estimator
+        self.classes_ = estimator.classes_
+
+    def predict_proba(self, X):
+        return self.estimator.predict_proba(np.asarray(X))
+
+
+@pytest.mark.parametrize("method", FRAME_METHODS)
+def test_each_frame_method_against_a_scikit_learn_reference(method):
+    from sklearn.linear_model import LogisticRegression
+
+    rng = np.random.default_rng(4)
+    centres = rng.normal(0, 1, (3, 45))
+    X = np.concatenate([c + 1.5 * rng.normal(size=(100, 45)) for c in centres])
+    y = np.repeat(["a", "b", "c"], 100)
+    reference = LogisticRegression(max_iter=500).fit(X, y)
+    windows = np.stack([c + 1.5 * rng.normal(size=(12, 45)) for c in centres for _ in range(3)])
+    P = reference.predict_proba(windows.reshape(-1, 45)).reshape(9, 12, 3)
+    expected = {"vote": np.stack([(P.argmax(2) == c).mean(1) for c in range(3)], axis=1),
+                "mean_proba": P.mean(1),
+                "aggregate": reference.predict_proba(np.median(windows, axis=1)),
+                "likelihood": np.exp(np.log(np.maximum(P, 1e-4)).sum(1))}
+    model = SklearnModel(reference)
+    model.temperatures = {method: 1.0}
+    got = window_posterior(model, windows, method)
+    want = np.maximum(expected[method], 1e-4) if method != "likelihood" else expected[method]
+    np.testing.assert_allclose(got, want / want.sum(axis=1, keepdims=True), rtol=1e-6, atol=1e-12)

@@ -8,54 +8,84 @@ import pytest
 from perception.errors import InputError
 from perception.identify import METHODS
 from perception.models import ModelSet
-from perception.novelty import ARRAY_KEYS, CentroidNovelty
+from perception.novelty import ARRAY_KEYS, SINGLE_SESSION_MARGIN, WindowNovelty
 from perception.params import override
 from perception.training import train_online_models
 
 import learning_fakes as fakes
 
 
-def clusters(n_per, centres, spread, rng):
-    X = np.concatenate([c + spread * rng.normal(size=(n_per, len(c))) for c in centres])
-    return X, np.repeat(np.arange(len(centres)), n_per)
+def clusters(n_per, centres, spread, rng, shift=0.0):
+    """Positive ADR-like rows: log-normal around each centre, a session ``shift`` added in log space."""
+    L = np.concatenate([c + shift + spread * rng.normal(size=(n_per, len(c))) for c in centres])
+    return np.exp(L), np.repeat(np.arange(len(centres)), n_per)
+
+
+def sessions_of(rng, centres, n_per, spread, shifts):
+    parts = [clusters(n_per, centres, spread, rng, shift) for shift in shifts]
+    X = np.concatenate([p[0] for p in parts])
+    y = np.concatenate([p[1] for p in parts])
+    return X, y, np.repeat([f"s{i}" for i in range(len(shifts))], len(centres) * n_per)
 
 
 def test_known_windows_score_low_and_a_stranger_high():
     rng = np.random.default_rng(0)
-    centres = rng.normal(0, 3, (3, 8))
-    X, y = clusters(400, centres, 1.0, rng)
-    nov = CentroidNovelty(frames=20).fit(X, y, 3)
-    known = np.stack([centres[1] + rng.normal(size=(20, 8)) for _ in range(50)])
-    stranger = np.stack([rng.normal(0, 3, 8) + rng.normal(size=(20, 8)) for _ in range(50)])
-    assert np.quantile(nov.score(known), 0.95) < 1.5
-    assert np.median(nov.score(stranger)) > 3.0
-    # the calibration radius is the 99 % quantile of training windows: ~1 % of them score above 1
-    train_windows = np.stack([X[y == 0][rng.integers(0, 400, 20)] for _ in range(400)])
-    assert 0.0 < np.mean(nov.score(train_windows) > 1.0) < 0.05
+    centres = rng.normal(0, 0.3, (3, 45))
+    X, y = clusters(400, centres, 0.1, rng)
+    nov = WindowNovelty(frames=20).fit(X, y, 3)
+    assert not nov.cross_session_ and nov.radius_ == pytest.approx(nov.in_session_radius_ * SINGLE_SESSION_MARGIN)
+    known = np.exp(np.stack([centres[1] + 0.1 * rng.normal(size=(20, 45)) for _ in range(50)]))
+    stranger = np.exp(np.stack([rng.normal(0, 0.3, 45) + 0.1 * rng.normal(size=(20, 45)) for _ in range(50)]))
+    assert np.quantile(nov.score(known), 0.95) < 1.0
+    assert np.min(nov.score(stranger)) > 3.0
 
 
-def test_a_few_frames_per_person_still_calibrate():
+def test_the_radius_is_calibrated_across_sessions():
+    """Known people from a new session (shifted) stay inside a cross-session radius, not an in-session one."""
+    rng = np.random.default_rng(5)
+    centres = rng.normal(0, 0.3, (3, 45))
+    shifts = [rng.normal(0, 0.02, 45) for _ in range(3)]  # each session moves everyone a little
+    X, y, sessions = sessions_of(rng, centres, 150, 0.1, shifts)
+    cross = WindowNovelty(frames=20).fit(X, y, 3, sessions)
+    assert cross.cross_session_ and cross.sessions_ == 3
+    assert cross.radius_ > 1.2 * cross.in_session_radius_
+    new_dive, ny = clusters(100, centres, 0.1, rng, rng.normal(0, 0.02, 45))
+    windows = np.stack([new_dive[ny == c][rng.choice(100, 20, replace=False)] for c in range(3) for _ in range(30)])
+    assert np.mean(cross.score(windows) > 1.0) < 0.1
+    in_session = cross.score(windows) * cross.radius_ / cross.in_session_radius_
+    assert np.mean(in_session > 1.0) > 0.5  # the training session's own spread would reject them
+
+
+def test_a_few_frames_per_person_still_calibrate_and_online_centroids_keep_the_radius():
     """Online: ~F frames per diver; the bootstrap still gives a positive radius."""
     rng = np.random.default_rng(1)
-    X, y = clusters(50, rng.normal(0, 3, (3, 16)), 0.5, rng)
-    nov = CentroidNovelty(frames=50).fit(X, y, 3)
+    centres = rng.normal(0, 0.3, (3, 45))
+    X, y = clusters(50, centres, 0.05, rng)
+    nov = WindowNovelty(frames=50).fit(X, y, 3)
     assert nov.radius_ > 0 and np.isfinite(nov.radius_)
-    assert nov.score(X[y == 2][None]).item() < 0.5  # the person's own frames sit on the centroid
+    others = rng.normal(0, 0.3, (2, 45))
+    Xo, yo = clusters(60, others, 0.05, rng)
+    online = nov.with_centroids(Xo, yo, 2)
+    assert online.radius_ == nov.radius_ and online.precision_ is nov.precision_
+    assert online.score(Xo[yo == 1][None, :50]).item() < 1.0
+    assert nov.score(Xo[yo == 1][None, :50]).item() > 1.0
 
 
 def test_arrays_round_trip_and_bad_arrays_are_named():
     rng = np.random.default_rng(2)
-    X, y = clusters(30, rng.normal(0, 3, (2, 4)), 1.0, rng)
-    nov = CentroidNovelty(frames=10).fit(X, y, 2)
+    X, y = clusters(30, rng.normal(0, 0.3, (2, 45)), 0.1, rng)
+    nov = WindowNovelty(frames=10).fit(X, y, 2)
     arrays = nov.to_arrays()
     assert set(arrays) == set(ARRAY_KEYS)
-    back = CentroidNovelty.from_arrays(arrays, 4, 2)
-    windows = X[:40].reshape(4, 10, 4)
+    back = WindowNovelty.from_arrays(arrays, 45, 2)
+    windows = X[:40].reshape(4, 10, 45)
     np.testing.assert_array_equal(back.score(windows), nov.score(windows))
     with pytest.raises(ValueError, match="novelty_centroids"):
-        CentroidNovelty.from_arrays(arrays, 4, 3)
+        WindowNovelty.from_arrays(arrays, 45, 3)
     with pytest.raises(ValueError, match="positive"):
-        CentroidNovelty.from_arrays({**arrays, "novelty_radius": np.array(0.0)}, 4, 2)
+        WindowNovelty.from_arrays({**arrays, "novelty_radius": np.array(0.0)}, 45, 2)
+    with pytest.raises(ValueError, match="NaN"):
+        WindowNovelty.from_arrays({**arrays, "novelty_precision": np.full((45, 45), np.nan)}, 45, 2)
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +168,7 @@ def test_corrupt_calibration_is_named(trained, tmp_path):
     shutil.copytree(directory, bad)
     with np.load(bad / "All_NN.npz") as npz:
         arrays = {k: npz[k] for k in npz.files}
-    arrays["novelty_centroids"] = arrays["novelty_centroids"][:, :3]
+    arrays["novelty_centroids"] = arrays["novelty_centroids"][:, :3]  # not 45 log-ADRs
     np.savez(bad / "All_NN.npz", **arrays)
     with pytest.raises(InputError, match="open-set calibration of All_NN") as err:
         ModelSet.load(bad)

@@ -54,10 +54,17 @@ def test_evaluate_prints_tables_and_writes_json_and_plots(workspace, capsys):
     for name in MODEL_NAMES:
         entry = result["models"][name]
         assert 0.0 <= entry["frame_accuracy"] <= 1.0
-        assert set(entry["vote_accuracy"]) == {"1", "10", "25", "50", "100"}
-        assert entry["vote_accuracy"]["50"] is not None
-        assert entry["vote_accuracy"]["100"] is None  # 60 test frames per subject: no window of 100
-        assert set(entry["method_accuracy"]) == {"vote", "mean_proba", "aggregate"}
+        assert set(entry["decision_accuracy"]) == {"1", "10", "25", "50", "100"}
+        assert entry["decision_accuracy"]["50"] is not None
+        assert entry["decision_accuracy"]["100"] is None  # 60 test frames per subject: no window of 100
+        assert set(entry["method_accuracy"]) == {"vote", "mean_proba", "aggregate", "likelihood", "window"}
+        assert entry["method"] in entry["method_accuracy"]  # chosen at training ("auto")
+        assert entry["decision_accuracy"] == entry["method_accuracy"][entry["method"]]
+        assert 0.0 <= entry["calibration"][entry["method"]]["ece"] <= 1.0
+    assert result["calibration"] == "within-session"  # the fake set has one session
+    assert "Confidence calibration at F=50" in out and "AUC" in out
+    roc = result["models"]["Diver_SVM"]["open_set"]["roc"]
+    assert 0.0 <= roc["auc"] <= 1.0 and roc["operating_point"]["threshold"] == result["reject_novelty"]
     # Diver models only score divers; the swimmers are their open-set unknowns
     assert result["models"]["Diver_SVM"]["open_set"]["unknown_subjects"] == ["S0", "S1"]
     assert "open_set" not in result["models"]["All_SVM"]
@@ -70,7 +77,7 @@ def test_evaluate_frames_option(workspace, capsys):
     code, out, err = run_cli(capsys, "evaluate", "--models", workspace / "models", "--data",
                              workspace / "test.csv", "--frames", "1,5", "--method", "vote")
     assert code == 0, err
-    assert "F=5" in out and "vote decisions" in out
+    assert "F=5" in out and "method vote" in out
 
 
 def test_malformed_csv_exits_2_without_traceback(tmp_path):
@@ -167,5 +174,6 @@ def test_synth_train_evaluate_end_to_end(tmp_path, capsys):
     assert code == 0, err
     result = json.loads((tmp_path / "eval.json").read_text())
     assert set(result["models"]) == set(MODEL_NAMES)
-    assert result["models"]["All_NN_SVM"]["vote_accuracy"]["50"] is not None
+    assert result["models"]["All_NN_SVM"]["decision_accuracy"]["50"] is not None
+    assert result["calibration"] == "cross-session"  # synth's three training sessions
     assert (tmp_path / "plots" / "tsne_embeddings.png").stat().st_size > 5000
