@@ -329,6 +329,13 @@ class MavlinkVehicle:
         heartbeat_hz: our GCS heartbeat rate.
         telemetry_rates_hz: message name → rate requested on connect
             (defaults to :data:`DEFAULT_TELEMETRY_RATES_HZ`).
+        stop_default_streams: on connect, first ask the vehicle to stop
+            every stream it sends on this link unasked (REQUEST_DATA_STREAM
+            MAV_DATA_STREAM_ALL, stop; ArduSub's SRx_ defaults are ~30
+            message types), so only ``telemetry_rates_hz`` arrives. Off by
+            default: on a BlueROV2 the autopilot's link may be shared with
+            QGroundControl through a router; the in-process simulator
+            (:meth:`drivers.sim.lockstep.Lockstep.on_loopback`) turns it on.
         vehicle_system_id: only talk to this system (default: the first
             vehicle heard).
         command_retry_s: resend interval of unconfirmed arm/mode commands.
@@ -342,7 +349,8 @@ class MavlinkVehicle:
                  link_timeout_s: float = 3.0, input_timeout_s: float = 0.5, heartbeat_hz: float = 1.0,
                  telemetry_rates_hz: Mapping[str, float] | None = None,
                  vehicle_system_id: int | None = None, command_retry_s: float = 1.0,
-                 pump: Callable[[], object] | None = None, statustext_history: int = 100):
+                 pump: Callable[[], object] | None = None, statustext_history: int = 100,
+                 stop_default_streams: bool = False):
         for name, value in (("control_rate_hz", control_rate_hz), ("link_timeout_s", link_timeout_s),
                             ("input_timeout_s", input_timeout_s),
                             ("heartbeat_hz", heartbeat_hz), ("command_retry_s", command_retry_s)):
@@ -360,6 +368,7 @@ class MavlinkVehicle:
                 raise ValueError(f"MavlinkVehicle telemetry_rates_hz[{name!r}] must be a finite "
                                  f"number of Hz (0 or less: off), got {hz!r}")
             self._rate_requests.append((msg_id, float(hz)))
+        self.stop_default_streams = bool(stop_default_streams)
 
         self.url = url
         self.clock = clock
@@ -680,6 +689,9 @@ class MavlinkVehicle:
             self._wait(deadline)
 
     def _request_rates(self) -> None:
+        if self.stop_default_streams:  # before the intervals, which it would otherwise reset
+            self._send(self._conn.mav.request_data_stream_encode(
+                self.target_system, self.target_component, mavlink.MAV_DATA_STREAM_ALL, 0, 0))
         for msg_id, hz in self._rate_requests:
             interval_us = 1e6 / hz if hz > 0 else -1
             self._command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)

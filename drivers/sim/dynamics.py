@@ -31,10 +31,25 @@ of a BlueROV2 Underwater Robot", J. Mar. Sci. Eng. 10(12):1898, 2022).
 The thrust limits are *effective* forces: bollard thrust of four vectored
 T200s is higher (about 100 N), but the propellers lose thrust with speed;
 we size the limit so that full forward thrust gives Blue Robotics' quoted top
-speed of about 1.5 m/s against Wu's drag, and the yaw torque so that full
-yaw gives about 2 rad/s. Sway uses the surge limit (symmetric vectored
-frame); heave has two vertical thrusters and about 0.9 m/s. Each thruster
-group follows its demand with a first-order lag (T200 spin-up, ~0.1 s).
+speed of about 1.5 m/s against Wu's drag. Sway uses the surge limit
+(symmetric vectored frame); heave has two vertical thrusters and about
+0.9 m/s. Each thruster group follows its demand with a first-order lag (T200
+spin-up, ~0.1 s).
+
+Yaw is calibrated to ArduSub SITL (ArduPilot 4.7.0-dev, vectored frame),
+measured with the same probe (issue 11): MANUAL_CONTROL ``r = +400`` in
+MANUAL — a yaw demand of 0.2 at the default pilot gain — turns SITL at
+27 °/s (this model before calibration: 48 °/s). SITL's submarine model
+(``libraries/SITL/SIM_Submarine.cpp``) makes each thruster's thrust
+``output·|output|·thrust``, quadratic in the command (a T200's curve is close
+to that), against quadratic drag, so its steady yaw rate grows in proportion
+to the demand. The yaw torque here follows the same curve,
+``N = max_torque_yaw_nm · d·|d|``, with the maximum sized so that ``d = 0.2``
+gives 27 °/s against Wu's yaw drag (0.07·0.471 + 1.55·0.471² = 0.377 N m =
+0.04·N_max → N_max = 9.43 N m; full yaw ≈ 2.4 rad/s, where SITL's
+proportional law extrapolates to 2.36 rad/s). Surge, sway and heave keep
+the linear effective-force model above: the SITL measurements give no
+figure for them.
 """
 
 from __future__ import annotations
@@ -70,14 +85,15 @@ class DynamicsParams:
     max_force_sway_n: float = 47.0
     max_force_heave_n: float = 33.0
     """Two vertical thrusters: 5.18*0.88 + 36.99*0.88**2 ≈ 33 N → ~0.9 m/s."""
-    max_torque_yaw_nm: float = 6.34
-    """0.07*2 + 1.55*2**2 ≈ 6.3 N m → ~2 rad/s at full yaw."""
+    max_torque_yaw_nm: float = 9.43
+    """Yaw torque at full demand; the torque is ``max_torque_yaw_nm · d·|d|`` (quadratic
+    thruster curve, as ArduSub SITL's): d = 0.2 → 0.377 N m → 27 °/s (SITL's figure)."""
     net_buoyancy_n: float = 1.0
     """Slightly positive, as BlueROV2 pilots trim theirs (≈100 g of lift)."""
     thruster_time_constant_s: float = 0.1
     max_substep_s: float = 0.02
-    """Integration step bound: below half the fastest time constant (yaw, ~45 ms
-    at 2 rad/s), where semi-implicit Euler is stable and close to exact."""
+    """Integration step bound: below half the fastest time constant (yaw, ~40 ms
+    at 2.4 rad/s), where semi-implicit Euler is stable and close to exact."""
 
 
 @dataclass
@@ -194,7 +210,7 @@ class VehicleDynamics:
         force_x = t.surge * p.max_force_surge_n
         force_y = t.sway * p.max_force_sway_n
         force_z = -t.heave * p.max_force_heave_n - p.net_buoyancy_n  # heave up = -z
-        torque = t.yaw * p.max_torque_yaw_nm
+        torque = t.yaw * abs(t.yaw) * p.max_torque_yaw_nm  # quadratic thruster curve (see above)
 
         du = (force_x + m_v * v * r - (p.drag_linear_surge + p.drag_quadratic_surge * abs(u)) * u) / m_u
         dv = (force_y - m_u * u * r - (p.drag_linear_sway + p.drag_quadratic_sway * abs(v)) * v) / m_v

@@ -72,9 +72,12 @@ class Lockstep:
             dt: default tick length.
             autopilot_options: keyword arguments for :class:`SimulatedAutopilot`
                 (its ``gcs_system_id`` defaults to the driver's).
-            **vehicle_options: keyword arguments for :class:`MavlinkVehicle`.
+            **vehicle_options: keyword arguments for :class:`MavlinkVehicle`
+                (``stop_default_streams`` defaults to True: the driver asks
+                only for what it reads, on this private link).
         """
         clock = SimClock() if clock is None else clock
+        vehicle_options.setdefault("stop_default_streams", True)
         vehicle = MavlinkVehicle("udpin:127.0.0.1:0", clock=clock, **vehicle_options)
         try:
             options = dict(autopilot_options or {})

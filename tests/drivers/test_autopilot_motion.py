@@ -55,18 +55,21 @@ def test_positive_yaw_increases_heading(mode):
     with start(mode, VehicleState(z=2.0, yaw=0.2)) as ls:
         fly(ls, 0.5, Setpoint(yaw=0.5))
         turned = wrap_angle(ls.autopilot.state.yaw - 0.2)
-        assert turned > 0.1
+        assert turned > 0.05
         assert ls.vehicle.telemetry.yaw == pytest.approx(ls.autopilot.state.yaw, abs=0.05)
     with start(mode, VehicleState(z=2.0, yaw=0.2)) as ls:
         fly(ls, 0.5, Setpoint(yaw=-0.5))
-        assert wrap_angle(ls.autopilot.state.yaw - 0.2) < -0.1
+        assert wrap_angle(ls.autopilot.state.yaw - 0.2) < -0.05
 
 
 def test_full_yaw_rate_in_stabilize_matches_ardusub_scaling():
     with start("STABILIZE", VehicleState(z=2.0)) as ls:
         fly(ls, 4.0, Setpoint(yaw=1.0))
-        # ACRO_YAW_P 3.375 × 45 °/s × JS_GAIN 0.5 ≈ 1.33 rad/s
-        assert ls.autopilot.state.r == pytest.approx(math.radians(3.375 * 45) * 0.5, rel=0.05)
+        # r = 1000 at JS_GAIN 0.5: 200 µs past 1500, less the 20 µs dead zone (RC4_DZ × gain), over
+        # the 380 µs left to 1900 → 4500 × 180/380 cd × ACRO_YAW_P 3.375 = 71.9 °/s, flown at 0.9 of it
+        target = math.radians(45.0 * 180.0 / 380.0 * 3.375)
+        assert ls.autopilot.yaw_rate_target(0.5) == pytest.approx(target)
+        assert ls.autopilot.state.r == pytest.approx(0.9 * target, rel=0.03)
 
 
 @pytest.mark.parametrize("mode", ["MANUAL", "STABILIZE"])
@@ -146,7 +149,7 @@ def test_bluerov2_top_speeds():
     assert settle(Wrench(surge=1.0)).u == pytest.approx(1.5, abs=0.05)
     assert settle(Wrench(sway=1.0)).v == pytest.approx(1.33, abs=0.05)
     assert -settle(Wrench(heave=1.0)).w == pytest.approx(0.86, abs=0.05)
-    assert settle(Wrench(yaw=1.0)).r == pytest.approx(2.0, abs=0.05)
+    assert settle(Wrench(yaw=1.0)).r == pytest.approx(2.44, abs=0.05)  # quadratic thrusters, as SITL
 
 
 def test_horizontal_thrust_is_shared():

@@ -45,8 +45,8 @@ def test_not_ready_within_the_timeout_is_a_clear_failure(booting):
 
 def test_a_mode_the_vehicle_cannot_fly_fails_at_the_timeout_with_its_reason(booting):
     start = booting.clock.now()
-    with pytest.raises(CommandError, match=r"refused mode AUTO: MAV_RESULT_FAILED \(Mode change to "
-                                           r"AUTO failed: needs a stored mission\), still after 1 s"):
+    with pytest.raises(CommandError, match=r"refused mode AUTO: MAV_RESULT_FAILED \(Mode change failed: "
+                                           r"AUTO requires position\), still after 1 s"):
         booting.vehicle.set_mode("AUTO", timeout=1.0)
     assert booting.clock.now() - start <= 1.0 + 2 * DT
 

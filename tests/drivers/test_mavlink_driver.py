@@ -266,3 +266,21 @@ def test_mode_table_matches_ardusub():
     # ArduSub/mode.h Mode::Number
     assert ARDUSUB_MODES == {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "CIRCLE": 7,
                              "SURFACE": 9, "POSHOLD": 16, "MANUAL": 19, "MOTOR_DETECT": 20, "SURFTRAK": 21}
+
+
+@pytest.mark.parametrize("stop", [True, False])
+def test_the_driver_can_turn_off_the_streams_it_does_not_read(stop):
+    """ArduSub streams ~30 message types unasked; with ``stop_default_streams`` (the in-process
+    simulator's default) the driver stops them on its link and gets only what it asked for."""
+    with Lockstep.on_loopback(dt=DT, stop_default_streams=stop) as ls:
+        ls.vehicle.connect()
+        ls.tick()
+        before = ls.vehicle.received_from[ls.autopilot.system_id]
+        ls.run(2.0, each_tick=ls.vehicle.update)
+        received = ls.vehicle.received_from[ls.autopilot.system_id] - before
+        asked = 2 * (20 + 20 + 10 + 1 + 1)  # ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, SYS_STATUS, HEARTBEAT
+        if stop:
+            assert asked - 4 <= received <= asked + 4
+        else:
+            assert received > asked + 50  # RAW_IMU, VFR_HUD, AHRS2, SERVO_OUTPUT_RAW, ... besides
+        assert ls.vehicle.telemetry.position is not None and math.isfinite(ls.vehicle.telemetry.depth)

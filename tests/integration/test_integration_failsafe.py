@@ -15,7 +15,7 @@ import integration_helpers as _helpers
 
 def test_link_lost_during_approach_aborts_with_neutral_and_a_record(tmp_path):
     spec = load_mission(_helpers.OFFLINE, [_helpers.PLACED, "parameters.target=diver_2",
-                                           "world.link_lost_at=6.0"])
+                                           "world.link_lost_at=4.0"])
     parts = build_parts(spec)
     try:
         engine = Engine(spec, vehicle=parts.vehicle, perception=parts.perception,
@@ -33,8 +33,8 @@ def test_link_lost_during_approach_aborts_with_neutral_and_a_record(tmp_path):
     assert result.outcome == "aborted" and not result.success
     assert "vehicle link lost" in result.reason and "no heartbeat from vehicle" in result.reason
     assert result.final_state == "APPROACH"
-    # Lost at 6 s, detected once no heartbeat came for link_timeout (3 s, heartbeats at 1 Hz).
-    assert 8.0 <= result.time <= 9.5
+    # Lost at 4 s, detected once no heartbeat came for link_timeout (3 s, heartbeats at 1 Hz).
+    assert 6.0 <= result.time <= 7.5
     abort = engine.log.of("abort")[0]
     assert abort["state"] == "APPROACH" and abort["neutral_failed"] is None
     assert engine.log.records[-1]["event"] == "summary"

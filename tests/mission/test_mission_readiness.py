@@ -29,8 +29,8 @@ def test_a_mission_started_with_the_autopilot_booting_waits_arms_and_succeeds():
     engine, result = fly_just_booted()
     assert result.outcome == "success", result.reason
     notes = [r["message"] for r in engine.log.of("vehicle")]
-    assert any("not ready for mode ALT_HOLD: MAV_RESULT_FAILED (ALT_HOLD need alt estimate)" in n
-               for n in notes)
+    assert any("not ready for mode ALT_HOLD: MAV_RESULT_FAILED (Mode change failed: ALT_HOLD need alt "
+               "estimate)" in n for n in notes)
     assert engine.log.of("transition")[0]["t"] >= 3.0  # INIT left once the vehicle was ready
 
 
@@ -38,5 +38,6 @@ def test_a_readiness_timeout_too_short_fails_naming_what_was_missing():
     engine, result = fly_just_booted("vehicle.ready_timeout=1")
     assert result.outcome == "aborted" and result.final_state == "INIT"
     assert result.reason == ("CommandError in state INIT: vehicle refused mode ALT_HOLD: "
-                             "MAV_RESULT_FAILED (ALT_HOLD need alt estimate), still after 1 s")
+                             "MAV_RESULT_FAILED (Mode change failed: ALT_HOLD need alt estimate), "
+                             "still after 1 s")
     assert engine.log.of("abort")[0]["neutral"] == "confirmed"
