@@ -20,6 +20,15 @@ clock and as fast as the CPU allows on a simulated one (the scripted vehicle).
 A source that ends, or breaks for good, ends the stream: the DRP then goes
 stale and the mission carries on (its states handle a lost diver). Frames
 that cannot be read or processed are skipped and counted (:attr:`frames_skipped`).
+
+No vehicle position is needed. The DRP is the diver relative to the camera:
+range, bearing and elevation come from the image (and the camera's tilt on
+the vehicle); the vehicle's heading (ATTITUDE) only keeps a diver's world
+bearing while the vehicle turns, so divers already checked stay excluded.
+On a vehicle that sends no LOCAL_POSITION_NED — ArduSub until its EKF has an
+origin (10–40 s after boot), a sub without GPS or DVL for good — the port
+works from attitude and depth alone (:class:`VehicleAttitude`) and says so
+once: a log warning and a notice (:meth:`CameraPerception.take_notices`).
 """
 
 from __future__ import annotations
@@ -30,7 +39,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 
+import logging
+
 from drivers.clock import Clock
+from drivers.vehicle import Telemetry
 from perception.errors import InputError
 
 from ..ports import DRP
@@ -41,6 +53,44 @@ from .poses import TrackedPoses, TrackedPosesFeatures, mission_pose_filter
 MissionOverlay = Callable[[], tuple[str | None, str | None, float | None]]
 
 _EPS = 1e-9
+_log = logging.getLogger(__name__)
+
+#: Said once when the vehicle reports a heading but no local position.
+ATTITUDE_ONLY_NOTICE = ("no LOCAL_POSITION_NED from the vehicle (no EKF origin yet, or no GPS/DVL): "
+                        "the camera's DRP works from attitude (ATTITUDE heading) and depth "
+                        "(GLOBAL_POSITION_INT) alone")
+
+
+class VehicleAttitude:
+    """The vehicle's heading for the camera port, from its telemetry's attitude alone.
+
+    Args:
+        telemetry: returns the vehicle's latest :class:`~drivers.vehicle.Telemetry`.
+
+    Calling it returns the heading (rad, None while unknown) whether or not a
+    local position exists; the first time there is a heading and no position,
+    :data:`ATTITUDE_ONLY_NOTICE` is logged and kept for :meth:`take_notices`.
+    """
+
+    def __init__(self, telemetry: Callable[[], Telemetry | None]):
+        self.telemetry = telemetry
+        self.attitude_only = False
+        """The vehicle was seen with a heading and no local position."""
+        self._notices: list[str] = []
+
+    def __call__(self) -> float | None:
+        t = self.telemetry()
+        if t is None or not math.isfinite(t.yaw):
+            return None
+        if t.position is None and not self.attitude_only:
+            self.attitude_only = True
+            _log.warning("%s", ATTITUDE_ONLY_NOTICE)
+            self._notices.append(ATTITUDE_ONLY_NOTICE)
+        return float(t.yaw)
+
+    def take_notices(self) -> list[str]:
+        notices, self._notices = self._notices, []
+        return notices
 
 
 class CameraPerception(TrackedPosesFeatures):
@@ -151,6 +201,11 @@ class CameraPerception(TrackedPosesFeatures):
             if self._annotate is not None:
                 self._annotate[1].close()
 
+    def take_notices(self) -> list[str]:
+        """What the mission log should record since the last call (the attitude-only notice)."""
+        take = getattr(self.vehicle_yaw, "take_notices", None)
+        return take() if callable(take) else []
+
     # -- internals
     def _yaw(self) -> float | None:
         yaw = self.vehicle_yaw() if self.vehicle_yaw is not None else None
@@ -222,7 +277,11 @@ def _source_spec(spec: MissionSpec) -> str | int:
 
 
 def _vehicle_yaw(shared: dict) -> Callable[[], float | None] | None:
+    from .sim import TelemetryPose
+
     pose = shared.get("vehicle_pose")
+    if isinstance(pose, TelemetryPose):  # a MAVLink vehicle: its heading, position or not
+        return VehicleAttitude(pose.telemetry)
     if pose is not None:
         return lambda: (p[3] if (p := pose()) is not None else None)
     world = shared.get("scripted_world")
