@@ -297,6 +297,7 @@ def bench_presets(args) -> int:
             run = {"preset": preset, "seed": seed, "train_s": t_train,
                    "frame": e["frame_accuracy"], "decision": e["decision_accuracy"][f], "method": e["method"],
                    "known_rejected": e["known_rejection_rate"], "ece": e["calibration"][e["method"]]["ece"],
+                   "wrong_accepted": e["accepted_wrong_rate"],
                    "windows": e["windows"][f],
                    "unknown_rejected_min": min(m["open_set"]["rejection_rate"] for m in diver_models),
                    "unknown_rejected_median": float(np.median([m["open_set"]["rejection_rate"]
@@ -310,11 +311,11 @@ def bench_presets(args) -> int:
             runs.append(run)
             print(f"   {preset:<10} seed {seed}: All_NN_SVM per frame {100 * run['frame']:.1f} %, F={f} "
                   f"({run['method']}) {100 * run['decision']:.1f} % of {run['windows']} windows, known rejected "
-                  f"{100 * run['known_rejected']:.1f} %, ECE {100 * run['ece']:.1f} %; Diver models reject "
+                  f"{100 * run['known_rejected']:.1f} %, wrong accepted {100 * run['wrong_accepted']:.1f} %, ECE {100 * run['ece']:.1f} %; Diver models reject "
                   f"{100 * run['unknown_rejected_min']:.0f}-{100 * max(1e-9, run['unknown_rejected_median']):.0f} % "
                   f"(min-median) of swimmers; sklearn LDA summed {100 * run['lda_summed']:.1f} %, window SVC "
                   f"{100 * run['svc_window_median']:.1f} %; trained in {t_train:.0f} s", flush=True)
-    keys = ("frame", "decision", "known_rejected", "ece", "unknown_rejected_min", "diver_known_rejected_max",
+    keys = ("frame", "decision", "known_rejected", "wrong_accepted", "ece", "unknown_rejected_min", "diver_known_rejected_max",
             "auc_min", "mean_decision_all_models", "lda_frame", "lda_summed", "svc_window_median", "train_s")
     print(f"\n   medians over seeds {seeds}")
     print(f"   {'preset':<10}" + "".join(f"{k:>14}" for k in keys[:-1]) + f"{'train s':>10}")

@@ -187,12 +187,14 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
         idx, owner = window_indices(feats, rows, id_frames)
         known_novelty = None
         if len(idx):
-            best, confidence, _, posterior, known_novelty = identifier._decide(feats.adrs[idx])
+            best, confidence, accepted, posterior, known_novelty = identifier._decide(feats.adrs[idx])
             correct = best == np.searchsorted(classes, owner)
             entry["subject_accuracy"] = {s: float(correct[owner == s].mean()) for s in np.unique(owner)}
             known_rej = _rejections(confidence, known_novelty, threshold, reject_novelty)
             entry["known_rejection_rate"] = known_rej["rate"]
             entry["known_rejection"] = known_rej
+            # the worst outcome for a known person: a wrong name, accepted (the robot obeys the wrong diver)
+            entry["accepted_wrong_rate"] = float(np.mean(accepted & ~correct))
             if known_novelty is None and novelty_of is not None:
                 known_novelty = novelty_of.score(feats.adrs[idx])
         subj = entry["subject_accuracy"]
@@ -271,11 +273,15 @@ def format_tables(result: dict) -> str:
     lines.append(f"Models: per-frame accuracy and accuracy of decisions over F frames (%), method "
                  f"{result['decision_method']}" + (f" (calibrated {result['calibration']})"
                                                    if result.get("calibration") else " (uncalibrated)"))
-    header = f"  {'model':<13}{'method':>11}{'train':>8}{'test':>8}" + "".join(f"{'F=' + f:>8}" for f in fcs)
+    header = (f"  {'model':<13}{'method':>11}{'train':>8}{'test':>8}" + "".join(f"{'F=' + f:>8}" for f in fcs)
+              + f"{'known rejected':>16}{'wrong accepted':>16}")
     lines += [header, "  " + "-" * (len(header) - 2)]
     for name, e in result["models"].items():
         lines.append(f"  {name:<13}{e['method']:>11}{_pct(e['train_accuracy']):>8}{_pct(e['frame_accuracy']):>8}"
-                     + "".join(f"{_pct(e['decision_accuracy'].get(f)):>8}" for f in fcs))
+                     + "".join(f"{_pct(e['decision_accuracy'].get(f)):>8}" for f in fcs)
+                     + f"{_pct(e.get('known_rejection_rate')):>16}{_pct(e.get('accepted_wrong_rate')):>16}")
+    lines.append(f"  (at F={result['identify_frames']}, of the model's own people's windows: known rejected = "
+                 "called nobody known; wrong accepted = another known person's name, not rejected)")
     lines.append("")
     f_id = result["identify_frames"]
     lines.append(f"Confidence calibration at F={f_id}: expected calibration error per method (%, 0 = the "

@@ -17,10 +17,14 @@ real bodies:
 
 The defaults keep the task honest: training and test data come from
 different sessions — another camera (720p vs 1080p), another distance band
-(1–3.5 m vs 3–6 m), another camera height — so a model must generalise across
-viewpoints, as on the robot. With the default noise a sensible anthropometric
-filter rejects a noticeable share of the poses and single frames are often
-misidentified, while a decision over 50 frames can be right.
+(1–3.5 m in three training sessions vs 3–6 m), another camera height — so a
+model must generalise across viewpoints, as on the robot. The three training
+sessions let training calibrate its decisions across sessions. Named
+difficulty presets (:data:`PRESETS`: ``clean``, ``realistic``, ``harsh``) set
+the pose estimator's noise: with ``clean`` a sensible anthropometric filter
+rejects a noticeable share of the poses and single frames are often
+misidentified, while a decision over 50 frames can be right; ``realistic``
+brings per-frame accuracy to about one half, ``harsh`` lower still.
 
 Frames are sampled from video about twice a second: posture is drawn afresh
 per frame, the camera path is smooth (AR(1) with ``camera_smoothness``).

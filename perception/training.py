@@ -222,7 +222,10 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
             scaling = TemperatureScaling().fit(logits, truth)
             posterior = scaling.predict_proba(logits)
             correct = np.argmax(posterior, axis=1) == truth
+            per_fold = [TemperatureScaling().fit(part, fold_truth).temperature_
+                        for part, fold_truth in zip(parts, truths[name])]
             table[method] = {"accuracy": float(correct.mean()), "temperature": scaling.temperature_,
+                             "fold_temperatures": per_fold,
                              "nll": negative_log_likelihood(logits, truth, scaling.temperature_),
                              "ece": expected_calibration_error(posterior.max(axis=1), correct)}
         chosen = min(table, key=lambda m: (-table[m]["accuracy"], table[m]["nll"]))

@@ -54,9 +54,13 @@ def test_pretrained_models_identify_the_people_they_were_trained_on():
     assert models.identify(np.empty((0, 45))).label is None
 
 
-def test_streaming_evidence_decides_like_the_whole_batch():
+@pytest.mark.parametrize("name", ["All_NN_SVM", "All_NN", "Diver_KNN"])
+def test_streaming_evidence_decides_like_the_whole_batch_with_the_models_chosen_method(name):
     subjects = load_subjects(MODELS)
-    models = ModelSetIdentity(load_model_set(MODELS), "All_NN_SVM", 0.5)
+    model_set = load_model_set(MODELS)
+    models = ModelSetIdentity(model_set, name, 0.5)
+    # the mission decides with the method chosen at training (recorded in the models directory)
+    assert model_set[name].method is not None and models.identifier.method == model_set[name].method
     adrs = filtered_adrs(subjects["diver_3"]["ansur_subject_id"], 2, 50)
     evidence = models.evidence()
     assert evidence.identify().label is None  # nothing collected yet
