@@ -5,6 +5,14 @@ estimators take them, the CLI exposes them as options and a mission YAML's
 ``parameters`` section overrides them by field name. Change a default here
 and it changes everywhere.
 
+They are also the one place that says what each field accepts: every
+dataclass checks its fields when it is made (``__post_init__``, one rule per
+field: type, range or choices), so ``IdentifyParams(frames=0)`` raises
+:class:`InvalidParameter` whoever builds it — :func:`override` (``--param``)
+and the models-directory loader (:func:`perception.models.params_from_dict`)
+report it as one :class:`~perception.errors.InputError` naming the
+assignment or the manifest field.
+
 Reference: Hong, Enan & Sattar, "Diver Identification Using Anthropometric
 Data Ratios for Underwater Multi-Human-Robot Collaboration" (the paper).
 """
@@ -12,7 +20,171 @@ Data Ratios for Underwater Multi-Human-Robot Collaboration" (the paper).
 from __future__ import annotations
 
 import dataclasses
+import importlib
+import math
 from dataclasses import dataclass, field
+
+
+class InvalidParameter(ValueError):
+    """A parameter outside what it can mean: ``owner.name`` is ``value``, ``expected`` says what fits.
+
+    :func:`override` reports it as an :class:`~perception.errors.InputError`
+    naming the ``--param`` assignment; a models directory's manifest, naming
+    the manifest and the field.
+    """
+
+    def __init__(self, owner: str, name: str, value, expected: str):
+        self.owner, self.name, self.value, self.expected = owner, name, value, expected
+        super().__init__(f"{owner}.{name} is {value!r} (expected {expected})")
+
+
+class _Rule:
+    """What one field accepts: ``check(value)`` returns it (normalised) or raises ValueError(expected)."""
+
+    expected = ""
+
+    def check(self, value):
+        raise NotImplementedError
+
+
+def _fmt(x) -> str:
+    return f"{x:d}" if isinstance(x, int) else f"{x:g}"
+
+
+class _Number(_Rule):
+    """A finite int or float in a range (``integer``: ints only; floats are normalised to float)."""
+
+    def __init__(self, low=None, high=None, *, integer=False, low_open=False, high_open=False):
+        self.low, self.high, self.integer = low, high, integer
+        self.low_open, self.high_open = low_open, high_open
+        kind = "an integer" if integer else "a number"
+        low, high = (None if v is None else int(v) if integer else v for v in (low, high))
+        if low is not None and low == high:
+            self.expected = f"{_fmt(low)}"
+        elif low is not None and high is not None and not (low_open or high_open):
+            self.expected = f"{kind} from {_fmt(low)} to {_fmt(high)}"
+        elif low is not None and high is not None:
+            self.expected = f"{kind} in {'(' if low_open else '['}{_fmt(low)}, {_fmt(high)}{')' if high_open else ']'}"
+        elif low is not None:
+            self.expected = f"{kind} {'>' if low_open else '>='} {_fmt(low)}"
+        else:
+            self.expected = f"a finite {kind[2:].lstrip()}" if not integer else kind
+
+    def check(self, value):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(self.expected)
+        if self.integer and not isinstance(value, int):
+            raise ValueError(self.expected)
+        if not math.isfinite(value):
+            raise ValueError(self.expected)
+        if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
+            raise ValueError(self.expected)
+        if self.high is not None and (value > self.high or (self.high_open and value == self.high)):
+            raise ValueError(self.expected)
+        return value if self.integer else float(value)
+
+
+class _Optional(_Rule):
+    def __init__(self, rule: _Rule):
+        self.rule = rule
+        self.expected = f"{rule.expected}, or none"
+
+    def check(self, value):
+        return None if value is None else self.rule.check(value)
+
+
+class _Choice(_Rule):
+    """One of some strings (``choices`` may be a callable, for lists kept elsewhere)."""
+
+    def __init__(self, choices):
+        self._choices = choices
+
+    @property
+    def choices(self) -> tuple[str, ...]:
+        return tuple(self._choices() if callable(self._choices) else self._choices)
+
+    @property
+    def expected(self):
+        return "one of " + ", ".join(repr(c) for c in self.choices)
+
+    def check(self, value):
+        if not isinstance(value, str) or value not in self.choices:
+            raise ValueError(self.expected)
+        return value
+
+
+class _Sizes(_Rule):
+    """Layer widths: a non-empty list of integers in a range."""
+
+    def __init__(self, high: int, most: int):
+        self.high, self.most = high, most
+        self.expected = f"1 to {most} layer widths, integers from 1 to {high}"
+
+    def check(self, value):
+        if not isinstance(value, (tuple, list)) or not 1 <= len(value) <= self.most or any(
+                isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= self.high for v in value):
+            raise ValueError(self.expected)
+        return tuple(value)
+
+
+class _Bool(_Rule):
+    expected = "true or false"
+
+    def check(self, value):
+        if not isinstance(value, bool):
+            raise ValueError(self.expected)
+        return value
+
+
+class _Gamma(_Rule):
+    expected = "'scale', 'auto' or a number > 0"
+
+    def check(self, value):
+        if isinstance(value, str) and value in ("scale", "auto"):
+            return value
+        try:
+            return _Number(0, None, low_open=True).check(value)
+        except ValueError:
+            raise ValueError(self.expected) from None
+
+
+def _identify_methods() -> tuple[str, ...]:
+    # the one list of decision methods lives in perception.identify (which imports this module)
+    identify = importlib.import_module("perception.identify")
+    return (identify.AUTO, *identify.METHODS)
+
+
+_WIDTH = 16384
+"""Widest network layer accepted (the paper's widest is 1,024): a models
+directory's manifest cannot make the loader build a network of any size."""
+_COUNT = 1_000_000
+"""Largest count (epochs, batch size, neighbours, frames per subject): beyond is a typo."""
+MAX_FRAMES = 100_000
+"""Largest number of frames per decision and of windows drawn per group (arrays
+of windows × frames rows are built from them)."""
+
+
+def _validate(params, rules: dict[str, _Rule], owner: str, pairs=()) -> None:
+    """Check (and normalise) every field of a frozen parameter dataclass against ``rules``.
+
+    ``pairs``: ``(low field, high field)`` that must be in order.
+
+    Raises:
+        InvalidParameter: naming the first field that does not fit.
+    """
+    for f in dataclasses.fields(params):
+        value = getattr(params, f.name)
+        try:
+            checked = rules[f.name].check(value)
+        except ValueError as exc:
+            raise InvalidParameter(owner, f.name, value, str(exc)) from None
+        if checked is not value:
+            object.__setattr__(params, f.name, checked)
+    for low, high in pairs:
+        if getattr(params, low) > getattr(params, high):
+            raise InvalidParameter(owner, high, getattr(params, high),
+                                   f"{low} <= {high}, found {getattr(params, low):g} > "
+                                   f"{getattr(params, high):g}")
 
 
 @dataclass(frozen=True)
@@ -52,6 +224,16 @@ class FilterParams:
     must stay below this."""
 
 
+    def __post_init__(self):
+        _validate(self, {
+            "hw_min": _Number(0), "k_th": _Number(0), "sw_min": _Number(0),
+            "similar_tolerance": _Number(0, 1),
+            "upper_to_lower_arm_min": _Number(0, low_open=True), "upper_to_lower_arm_max": _Number(0, low_open=True),
+            "torso_to_shoulder_min": _Number(0, low_open=True), "torso_to_shoulder_max": _Number(0, low_open=True),
+            "torso_to_thigh_max": _Number(0, low_open=True),
+        }, "filter", pairs=[("upper_to_lower_arm_min", "upper_to_lower_arm_max"),
+                            ("torso_to_shoulder_min", "torso_to_shoulder_max")])
+
 @dataclass(frozen=True)
 class EmbeddingParams:
     """Embedding network and its triplet-loss training (paper Table I, §IV-B)."""
@@ -69,6 +251,17 @@ class EmbeddingParams:
     :class:`TrainingSchedule`)."""
     leaky_relu_slope: float = 0.01
 
+
+    def __post_init__(self):
+        from .features import NUM_ADRS
+
+        _validate(self, {
+            "input_dim": _Number(NUM_ADRS, NUM_ADRS, integer=True),
+            "hidden_dims": _Sizes(_WIDTH, 16), "output_dim": _Number(1, _WIDTH, integer=True),
+            "margin": _Number(0, 2, low_open=True), "learning_rate": _Number(0, 10, low_open=True),
+            "batch_size": _Number(1, _COUNT, integer=True), "epochs": _Number(1, _COUNT, integer=True),
+            "leaky_relu_slope": _Number(0, 1, high_open=True),
+        }, "embedding")
 
 @dataclass(frozen=True)
 class TrainingSchedule:
@@ -114,6 +307,18 @@ class TrainingSchedule:
     machine a step of the paper network took 120 ms on one thread and 590 ms
     on two when the other core was busy (spin-waiting workers)."""
 
+    def __post_init__(self):
+        _validate(self, {
+            "name": _Choice(("fast", "paper")), "epochs": _Number(1, _COUNT, integer=True),
+            "optimizer": _Choice(("sgd", "adam")), "learning_rate": _Number(0, 10, low_open=True),
+            "momentum": _Number(0, 1, high_open=True), "batch_size": _Number(1, _COUNT, integer=True),
+            "mining": _Choice(("random", "batch_hard", "semi_hard")),
+            "standardize": _Bool(),
+            "validation_fraction": _Number(0, 1, high_open=True),
+            "patience": _Number(0, _COUNT, integer=True), "min_delta": _Number(0, 1),
+            "threads": _Number(1, 1024, integer=True),
+        }, "schedule")
+
     @classmethod
     def paper(cls, embedding: EmbeddingParams = EmbeddingParams()) -> "TrainingSchedule":
         """The paper's published schedule (§IV-B)."""
@@ -156,6 +361,15 @@ class ClassifierParams:
     """RBF kernel width; ``"scale"`` = 1 / (n_features * X.var()) as in scikit-learn."""
 
 
+    def __post_init__(self):
+        _validate(self, {
+            "knn_k": _Number(1, _COUNT, integer=True), "classifier_hidden": _Number(1, _WIDTH, integer=True),
+            "classifier_epochs": _Number(1, _COUNT, integer=True),
+            "classifier_learning_rate": _Number(0, 10, low_open=True),
+            "classifier_batch_size": _Number(1, _COUNT, integer=True),
+            "svm_c": _Number(0, None, low_open=True), "svm_gamma": _Gamma(),
+        }, "classifier")
+
 @dataclass(frozen=True)
 class IdentifyParams:
     """Deciding a diver's identity from a batch of frames (paper §III-B)."""
@@ -197,6 +411,17 @@ class IdentifyParams:
     """Random held-out windows per person and fold the calibration scores."""
 
 
+    def __post_init__(self):
+        _validate(self, {
+            "frames": _Number(1, MAX_FRAMES, integer=True), "reject_threshold": _Number(0, 1),
+            "reject_novelty": _Optional(_Number(0, None, low_open=True)),
+            "novelty_quantile": _Number(0, 1, low_open=True), "method": _Choice(_identify_methods),
+            "window_samples": _Number(1, MAX_FRAMES, integer=True),
+            "calibration_folds": _Number(1, 1000, integer=True),
+            "calibration_frames_per_subject": _Number(1, _COUNT, integer=True),
+            "calibration_windows_per_subject": _Number(1, MAX_FRAMES, integer=True),
+        }, "identify")
+
 @dataclass(frozen=True)
 class PaperParams:
     """All of the above, as one object a mission or CLI can override."""
@@ -205,6 +430,12 @@ class PaperParams:
     embedding: EmbeddingParams = field(default_factory=EmbeddingParams)
     classifier: ClassifierParams = field(default_factory=ClassifierParams)
     identify: IdentifyParams = field(default_factory=IdentifyParams)
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, f.default_factory):
+                raise InvalidParameter("params", f.name, value, f"a {f.default_factory.__name__}")
 
 
 def replace(params, **changes):
@@ -253,8 +484,10 @@ def override(params: PaperParams, assignments, option: str = "--param") -> Paper
     ``embedding.margin=0.2``, ``classifier.knn_k=7``, ``identify.frames=25``).
 
     Raises:
-        InputError: naming the assignment, for an unknown section or field or
-            a value of the wrong type.
+        InputError: naming the assignment, for an unknown section or field, a
+            value of the wrong type or one outside the field's range or
+            choices (``identify.frames=0``, ``classifier.svm_gamma=banana``,
+            ``identify.method=bogus``).
     """
     from .errors import InputError
 
@@ -276,5 +509,9 @@ def override(params: PaperParams, assignments, option: str = "--param") -> Paper
             value = None
         else:
             value = _convert(text, 0.0 if current is None else current, where)
-        params = dataclasses.replace(params, **{section: dataclasses.replace(part, **{name: value})})
+        try:  # every field's range or choices, checked by the dataclass (see _validate)
+            params = dataclasses.replace(params, **{section: dataclasses.replace(part, **{name: value})})
+        except InvalidParameter as exc:
+            raise InputError(f"found {text!r}, expected {exc.expected} (the default is "
+                             f"{getattr(type(part)(), name)!r})", where) from None
     return params

@@ -13,13 +13,28 @@ HELP = ("Evaluate a models directory on a test keypoint dataset: per-frame accur
 
 
 def _frame_counts(text: str) -> tuple[int, ...]:
+    from perception.params import MAX_FRAMES
+
     try:
         values = tuple(int(v) for v in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of integers") from None
-    if not values or min(values) < 1:
-        raise argparse.ArgumentTypeError("frame counts must be positive integers")
+        raise argparse.ArgumentTypeError(f"{text[:80]!r} is not a comma-separated list of integers") from None
+    if not values or min(values) < 1 or max(values) > MAX_FRAMES:
+        raise argparse.ArgumentTypeError(f"frame counts must be integers from 1 to {MAX_FRAMES}")
     return values
+
+
+def _check_windows(result: dict, frame_counts) -> list[str]:
+    """InputError when a model has test frames but no window of any F; notes for F without windows."""
+    from perception.errors import InputError
+
+    for name, entry in result["models"].items():
+        if entry["frame_accuracy"] is not None and not any(entry["windows"].get(str(f)) for f in frame_counts):
+            raise InputError(f"no window of {min(frame_counts)} frames for model {name}: none of its test "
+                             f"subjects has that many filtered frames ({entry['test_frames']} in all); "
+                             "ask for fewer frames per decision", "--frames")
+    return [f"F={f}: no window of {f} frames (no test subject has that many filtered frames)"
+            for f in frame_counts if not any(e["windows"].get(str(f)) for e in result["models"].values())]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -48,6 +63,9 @@ def run(args: argparse.Namespace) -> int:
     from perception.evaluation import evaluate, format_tables, save_plots
     from perception.models import ModelSet
 
+    for option, path in (("--json", args.json), ("--plots", args.plots)):
+        if path is not None and "\x00" in str(path):
+            raise InputError("contains a NUL character (expected a path)", option)
     if args.json is not None and args.json.is_dir():
         raise InputError("is a directory (expected a JSON file path)", str(args.json))
     if args.tsne_samples < 5:
@@ -56,12 +74,22 @@ def run(args: argparse.Namespace) -> int:
     data = read_keypoint_csv(args.data)
     result = evaluate(models, data, frame_counts=args.frames, method=args.method)
     result["models_dir"] = str(args.models)
+    notes = _check_windows(result, args.frames)
     print(format_tables(result))
+    for note in notes:
+        print(note)
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        try:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(result, indent=2) + "\n")
+        except (OSError, ValueError) as exc:
+            raise InputError(f"cannot be written ({getattr(exc, 'strerror', None) or exc})", str(args.json)) from None
         print(f"wrote {args.json}")
     if args.plots is not None:
-        for path in save_plots(result, models, data, args.plots, tsne_samples=args.tsne_samples):
+        try:
+            written = save_plots(result, models, data, args.plots, tsne_samples=args.tsne_samples)
+        except OSError as exc:
+            raise InputError(f"cannot be written ({exc.strerror or exc})", str(args.plots)) from None
+        for path in written:
             print(f"wrote {path}")
     return 0

@@ -36,8 +36,17 @@ def run(args: argparse.Namespace) -> int:
     from perception.params import PaperParams, override
     from perception.training import train_all
 
-    if args.epochs is not None and args.epochs < 1:
-        raise InputError(f"is {args.epochs} (expected a positive number of epochs)", "--epochs")
+    from perception.params import InvalidParameter, TrainingSchedule
+
+    if args.epochs is not None:
+        try:
+            TrainingSchedule(epochs=args.epochs)
+        except InvalidParameter as exc:
+            raise InputError(f"is {args.epochs} (expected {exc.expected} epochs)", "--epochs") from None
+    if not 0 <= args.seed < 2 ** 63:
+        raise InputError(f"is {args.seed} (expected an integer from 0 to 2**63 - 1)", "--seed")
+    if "\x00" in str(args.out):
+        raise InputError("contains a NUL character (expected a directory path)", "--out")
     if args.out.exists() and not args.out.is_dir():
         raise InputError("exists and is not a directory (expected a models directory)", str(args.out))
     params = override(PaperParams(), args.param)

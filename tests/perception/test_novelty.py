@@ -7,7 +7,7 @@ import pytest
 
 from perception.errors import InputError
 from perception.identify import METHODS
-from perception.models import ModelSet
+from perception.models import ModelSet, write_hashes
 from perception.novelty import ARRAY_KEYS, SINGLE_SESSION_MARGIN, WindowNovelty
 from perception.params import override
 from perception.training import train_online_models
@@ -156,6 +156,7 @@ def test_models_without_calibration_load_with_confidence_rejection_only(trained,
     with np.load(old / "Diver_SVM.npz") as npz:
         arrays = {k: npz[k] for k in npz.files if k not in ARRAY_KEYS}
     np.savez(old / "Diver_SVM.npz", **arrays)
+    write_hashes(old)  # an edited file is refused until its hash is recorded again
     loaded = ModelSet.load(old)
     assert loaded["Diver_SVM"].novelty is None
     out = loaded.identifier("Diver_SVM").identify(_frames(test, "D0"))
