@@ -81,6 +81,8 @@ from .vehicle import NEUTRAL, LinkLostError, Setpoint, Telemetry
 # when a dialect is loaded, so set it before mavutil is imported.
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
+
+from .signing import accept_unsigned, read_signing_key  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 #: ArduSub flight modes (``custom_mode`` numbers), from ArduSub/mode.h
@@ -342,6 +344,13 @@ class MavlinkVehicle:
         pump: called to make progress while a blocking helper waits (see
             the module docstring); may also be assigned later.
         statustext_history: STATUSTEXT lines kept in the telemetry.
+        signing_key: MAVLink 2 signing (:mod:`drivers.signing`): the vehicle's
+            32-byte key (bytes, 64 hex digits or a key file's path). With one,
+            every packet sent is signed and only packets signed with it are
+            read (RADIO_STATUS / RADIO excepted, as ArduPilot does); the rest
+            are dropped and counted in :attr:`signing_rejected`. None: no
+            signing (a vehicle that signs is still heard: pymavlink reads
+            signed packets without checking them).
     """
 
     def __init__(self, url: str, *, clock: Clock, gcs_system_id: int = 255,
@@ -350,7 +359,7 @@ class MavlinkVehicle:
                  telemetry_rates_hz: Mapping[str, float] | None = None,
                  vehicle_system_id: int | None = None, command_retry_s: float = 1.0,
                  pump: Callable[[], object] | None = None, statustext_history: int = 100,
-                 stop_default_streams: bool = False):
+                 stop_default_streams: bool = False, signing_key: bytes | str | None = None):
         for name, value in (("control_rate_hz", control_rate_hz), ("link_timeout_s", link_timeout_s),
                             ("input_timeout_s", input_timeout_s),
                             ("heartbeat_hz", heartbeat_hz), ("command_retry_s", command_retry_s)):
@@ -385,6 +394,15 @@ class MavlinkVehicle:
 
         self._conn = open_connection(url, source_system=self.gcs_system_id,
                                      source_component=self.gcs_component_id)
+        if signing_key is not None:
+            try:
+                key = read_signing_key(signing_key)
+            except ValueError as exc:
+                self._conn.close()
+                raise ValueError(f"MavlinkVehicle signing_key: found {exc}") from None
+            self._conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=accept_unsigned)
+        self.signing = signing_key is not None
+        """Whether packets are signed and only signed packets are read."""
         self._link = CheckedLink(self._conn)
         self._conn.mav.file = self._link  # every packet goes through the checked write
         self._telemetry = Telemetry(sources=dict(TELEMETRY_SOURCES))
@@ -416,6 +434,12 @@ class MavlinkVehicle:
     @property
     def telemetry(self) -> Telemetry:
         return self._telemetry
+
+    @property
+    def signing_rejected(self) -> int:
+        """Packets dropped for a missing or wrong signature (with a :attr:`signing` key)."""
+        signing = self._conn.mav.signing
+        return signing.reject_count if self.signing else 0  # (every refusal goes through the callback)
 
     @property
     def connected(self) -> bool:

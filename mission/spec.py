@@ -166,6 +166,26 @@ class VehicleSpec:
                                   "On an abort (failsafe, exception, link loss, Ctrl-C/SIGTERM) "
                                   "request disarm once neutral is on the wire; the outcome is "
                                   "recorded in the log's abort record and summary.")
+    signing_key: str | None = param(
+        Nullable(PathStr(what="a 32-byte MAVLink signing key: 64 hex digits or a key file's path")), None,
+        "MAVLink 2 message signing: the vehicle's 32-byte key, as 64 hex digits or the path of a "
+        "file holding them (or the 32 raw bytes; relative to this file). Every packet is then "
+        "signed and only packets signed with it are read; the simulator signs and accepts only "
+        "signed packets too, as ArduSub does once signing is set up. null (default): unsigned.")
+
+
+def _check_signing_key(vehicle: VehicleSpec, root: Node, ck: Checker, base_dir: Path) -> None:
+    """``vehicle.signing_key`` must give a 32-byte key (a key file must exist and hold one)."""
+    if vehicle.signing_key is None:
+        return
+    from drivers.signing import read_signing_key  # no MAVLink stack: a plain file and hex check
+
+    try:
+        read_signing_key(vehicle.signing_key, base_dir)
+    except ValueError as exc:
+        found, _, expected = str(exc).rpartition(", expected ")
+        ck.error(_find(root, "vehicle", "signing_key") or _find(root, "vehicle") or root,
+                 "vehicle.signing_key", found or str(exc), expected or "a 32-byte key")
 
 
 _FILTER = FilterParams()
@@ -1241,6 +1261,7 @@ def _build(doc: _Document, root: Node, ck: Checker, source: str, base_dir: Path,
             ck.error(set_node, path, f"approach_tolerance {tolerance:g} m with "
                      f"approach_distance {distance:g} m", "a tolerance less than the distance")
     _check_world(doc.world, root, ck)
+    _check_signing_key(doc.vehicle, root, ck, base_dir)
     if doc.simulator.distance_max < doc.simulator.distance_min:
         ck.error(_find(root, "simulator", "distance_max") or _find(root, "simulator"),
                  "simulator.distance_max", f"{doc.simulator.distance_max:g} m",

@@ -26,6 +26,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="vehicle MAVLink system id (default: 1)")
     parser.add_argument("--gcs-system-id", metavar="ID", type=int, default=255,
                         help="system id whose pilot input is accepted (ArduSub SYSID_MYGCS, default: 255)")
+    parser.add_argument("--signing-key", metavar="KEY|FILE", default=None,
+                        help="MAVLink 2 signing, as on an ArduSub board after SETUP_SIGNING: the 32-byte "
+                             "key as 64 hex digits, or a file holding them (or the 32 bytes); then "
+                             "everything sent is signed and only packets signed with it are accepted "
+                             "(RADIO_STATUS excepted)")
     parser.add_argument("--boot", action="store_true",
                         help="start just booted, as ArduSub is: arming refused for 2 s, ALT_HOLD "
                              "refused and status CRITICAL until an altitude estimate (3 s), no "
@@ -46,18 +51,28 @@ def run(args: argparse.Namespace) -> int:
         if not 1 <= value <= 255:
             raise InputError(f"must be a MAVLink system id in 1..255, got {value}", flag)
 
+    key = None
+    if args.signing_key is not None:
+        from ..signing import read_signing_key
+
+        try:
+            key = read_signing_key(args.signing_key)
+        except ValueError as exc:
+            raise InputError(f"found {exc}", "--signing-key") from None
+
     def event(text: str) -> None:
         print(f"diverid sim: {text}", flush=True)
 
     try:
         autopilot = SimulatedAutopilot(args.mavlink, clock=RealClock(), system_id=args.system_id,
                                        gcs_system_id=args.gcs_system_id, rate_hz=args.rate, on_event=event,
-                                       boot=args.boot)
+                                       boot=args.boot, signing_key=key)
     except ValueError as exc:
         raise InputError(str(exc), "--mavlink") from None
     print(f"diverid sim: simulated ArduSub BlueROV2 (system {args.system_id}) on {args.mavlink}; "
           f"accepting pilot input from GCS {args.gcs_system_id}; mode {autopilot.mode}, disarmed"
-          + ("; just booted (not ready yet)" if args.boot else ""), flush=True)
+          + ("; just booted (not ready yet)" if args.boot else "")
+          + ("; MAVLink 2 signing: only signed packets accepted" if key is not None else ""), flush=True)
     try:
         autopilot.run_realtime(args.duration)
     finally:

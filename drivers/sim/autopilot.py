@@ -112,6 +112,7 @@ from simple_pid import PID
 from ..clock import Clock, SimClock
 from ..mavlink import (ARDUSUB_MODE_NAMES, ARDUSUB_MODES, mavlink, non_finite_fields, open_connection,
                        read_messages)
+from ..signing import accept_unsigned, read_signing_key
 from .dynamics import (DynamicsParams, VehicleDynamics, VehicleState, Wrench, ZERO_WRENCH, saturate_horizontal,
                        wrap_angle)
 
@@ -315,13 +316,20 @@ class SimulatedAutopilot:
         on_event: called with one human-readable line on arming, mode
             changes, failsafes and GCS contact.
         boot: start in the just-booted state (see the module docstring).
+        signing_key: MAVLink 2 signing set up, as on an ArduSub board after
+            SETUP_SIGNING (:mod:`drivers.signing`: bytes, 64 hex digits or a
+            key file's path): everything sent is signed and only packets
+            signed with this key are accepted (RADIO_STATUS / RADIO
+            excepted); the others are dropped, counted in
+            :attr:`signing_rejected` and reported by ``on_event``.
     """
 
     def __init__(self, url: str = "udpout:127.0.0.1:14550", *, clock: Clock, system_id: int = 1,
                  component_id: int = 1, gcs_system_id: int = 255, params: AutopilotParams | None = None,
                  dynamics: DynamicsParams | None = None, initial_state: VehicleState | None = None,
                  rate_hz: float = 100.0, home: tuple[float, float] = (44.9727, -93.2354),
-                 on_event: Callable[[str], object] | None = None, boot: bool = False):
+                 on_event: Callable[[str], object] | None = None, boot: bool = False,
+                 signing_key: bytes | str | None = None):
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"SimulatedAutopilot rate_hz must be a positive number, got {rate_hz!r}")
         self.url = url
@@ -341,6 +349,16 @@ class SimulatedAutopilot:
 
         self._conn = open_connection(url, source_system=self.system_id, source_component=self.component_id)
         self._mav = self._conn.mav
+        self.signing = signing_key is not None
+        """Whether only signed packets are accepted (and everything sent is signed)."""
+        if self.signing:
+            try:
+                key = read_signing_key(signing_key)
+            except ValueError as exc:
+                self._conn.close()
+                raise ValueError(f"SimulatedAutopilot signing_key: found {exc}") from None
+            self._conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=accept_unsigned)
+        self._signing_reported = 0
         self.dynamics = VehicleDynamics(dynamics, initial_state)
         self.received_from: dict[int, int] = {}
         """Packets read per source system id (dropped ones included)."""
@@ -497,7 +515,17 @@ class SimulatedAutopilot:
             self.received_from[src] = self.received_from.get(src, 0) + 1
             if self.receive_enabled:
                 self._handle(msg, src)
+        rejected = self.signing_rejected
+        if rejected > self._signing_reported and (self._signing_reported == 0 or rejected >= 2 * self._signing_reported):
+            self._event(f"refused {rejected} packet(s) without a valid signature (signing is set up)")
+            self._signing_reported = rejected
         return len(messages)
+
+    @property
+    def signing_rejected(self) -> int:
+        """Packets refused for a missing or wrong signature (with a signing key)."""
+        signing = self._mav.signing
+        return signing.reject_count if self.signing else 0  # (every refusal goes through the callback)
 
     def close(self) -> None:
         self._conn.close()

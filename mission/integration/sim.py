@@ -38,6 +38,8 @@ from drivers.vehicle import Setpoint, Telemetry
 from perception.errors import InputError
 
 from ..ports import DRP
+from drivers.sim.water import PRESETS as WATER_PRESETS
+
 from ..spec import MissionSpec
 from .poses import TrackedPoses, TrackedPosesFeatures, mission_pose_filter
 
@@ -62,10 +64,15 @@ class LockstepVehicle:
         mission_clock: the engine's simulated clock.
         link_lost_at: mission time at which the autopilot stops transmitting
             (a cut downlink; the driver then detects the loss), or None.
+        current: the water's current (:class:`drivers.sim.water.WaterCurrent`),
+            or None for still water: before every simulation step the
+            vehicle's dynamics get the water's velocity at that mission time.
     """
 
-    def __init__(self, lockstep, mission_clock: SimClock, *, link_lost_at: float | None = None):
+    def __init__(self, lockstep, mission_clock: SimClock, *, link_lost_at: float | None = None,
+                 current=None):
         self.lockstep = lockstep
+        self.current = current
         self.driver = lockstep.vehicle
         self.autopilot = lockstep.autopilot
         self.mission_clock = mission_clock
@@ -133,6 +140,9 @@ class LockstepVehicle:
         if self.link_lost_at is not None and \
                 self.lockstep.clock.now() - self.start_time >= self.link_lost_at - _EPS:
             self.autopilot.transmit_enabled = False  # the downlink is cut from now on
+        if self.current is not None:
+            self.autopilot.dynamics.water_velocity = self.current.velocity(
+                self.lockstep.clock.now() - self.start_time)
         self.lockstep.tick(dt)
 
 
@@ -188,12 +198,21 @@ class SimPerception(TrackedPosesFeatures):
             cannot be seen (simulated occlusion).
         start_time: clock time of the mission start.
         bodies: ``'models'`` or ``'ansur'``, who the divers are (for the log).
+        latency: seconds from a frame's capture to its detections reaching
+            the DRP estimator and the pose queue (the camera's latency).
+        frame_drop_rate: share of the frames lost (seeded by ``seed``).
+        seed: the frame-drop stream's seed.
+        water: the :class:`drivers.sim.water.WaterConditions` (for the log's
+            ``world`` record: preset figures, current, strangers).
+        roles: ``{label: 'diver' | 'stranger'}`` (ground truth, for the log).
     """
 
     def __init__(self, world, camera, backend, estimator, pose_filter,
                  pose: Callable[[], VehiclePose | None], *, subjects: dict[str, int],
                  hidden: dict[str, list[tuple[float, float]]] | None = None,
-                 start_time: float = 0.0, bodies: str = "models"):
+                 start_time: float = 0.0, bodies: str = "models", latency: float = 0.0,
+                 frame_drop_rate: float = 0.0, seed: int = 0, water=None,
+                 roles: dict[str, str] | None = None, preset: str | None = None):
         self.world = world
         self.camera = camera
         self.backend = backend
@@ -206,26 +225,56 @@ class SimPerception(TrackedPosesFeatures):
         self.bodies = bodies
         self.tracked = TrackedPoses(pose_filter)
         self.frames = 0
+        self.latency = float(latency)
+        self.frame_drop_rate = float(frame_drop_rate)
+        self.frames_dropped = 0
+        self._drops = np.random.default_rng([int(seed), 9]) if frame_drop_rate > 0 else None
+        self._pending: list[tuple[float, float, list, float]] = []
+        self.water = water
+        self.roles = dict(roles or {})
+        self.preset = preset
 
     def update(self, now: float) -> None:
         pose = self.pose()
         if pose is not None:  # divers facing the vehicle turn toward where it is now
             self.world.tell_vehicle(now, pose)
         times = self.camera.due_times(now)
-        if len(times) == 0 or pose is None:
+        if (len(times) == 0 or pose is None) and not self._pending:
             return
-        tracked = []
-        for t in times.tolist():  # frames are sequential: the tracker needs them in order
-            detections = self.backend.detect(self.camera.capture(t, pose))
-            if self.hidden:
-                detections = [d for d in detections if not self._hidden(d.track_id, t)]
-            estimate = self.estimator.update(detections, t, vehicle_yaw=pose[3])
-            if estimate is not None and estimate.timestamp == t and \
-                    estimate.detection is not None and estimate.detection.keypoints is not None:
-                tracked.append(estimate.detection.keypoints)
-        self.frames += len(times)
-        if tracked:
-            self.tracked.add(np.stack(tracked))
+        tracked: list[tuple[int, np.ndarray]] = []
+        if pose is not None:
+            for t in times.tolist():  # frames are sequential: the tracker needs them in order
+                frame = self.camera.capture(t, pose)
+                self.frames += 1
+                if self._drops is not None and self._drops.random() < self.frame_drop_rate:
+                    self.frames_dropped += 1    # lost on the way: never reaches the estimator
+                    continue
+                detections = self.backend.detect(frame)
+                if self.hidden:
+                    detections = [d for d in detections if not self._hidden(d.track_id, t)]
+                if self.latency > 0:
+                    self._pending.append((t + self.latency, t, detections, pose[3]))
+                else:
+                    self._track(t, t, detections, pose[3], tracked)
+        if self._pending:
+            due = 0
+            for arrival, t, detections, yaw in self._pending:
+                if arrival > now + _EPS:
+                    break
+                self._track(arrival, t, detections, yaw, tracked)
+                due += 1
+            del self._pending[:due]
+        for track in dict.fromkeys(k for k, _ in tracked):   # in order, one batch per track
+            self.tracked.add(np.stack([kps for k, kps in tracked if k == track]), track=track)
+
+    def _track(self, arrival: float, t: float, detections, yaw: float,
+               tracked: list[tuple[int, np.ndarray]]) -> None:
+        """One frame's detections (taken at ``t``, arriving at ``arrival``) to the
+        DRP estimator; the tracked diver's pose, if any, to ``tracked``."""
+        estimate = self.estimator.update(detections, arrival, vehicle_yaw=yaw)
+        if estimate is not None and estimate.timestamp == t and \
+                estimate.detection is not None and estimate.detection.keypoints is not None:
+            tracked.append((estimate.track, estimate.detection.keypoints))
 
     def drp(self, now: float) -> DRP | None:
         estimate = self.estimator.latest(now)
@@ -238,17 +287,27 @@ class SimPerception(TrackedPosesFeatures):
         detection = estimate.detection
         return DRP(distance=estimate.distance, bearing=bearing, elevation=estimate.elevation,
                    age=estimate.age, source=estimate.source, timestamp=estimate.timestamp,
-                   track=detection.track_id if detection is not None else None)
+                   track=detection.track_id if detection is not None else None,
+                   track_id=estimate.track)
 
     def ground_truth(self) -> dict:
         """Where the divers are at the start and who they are: the mission log's
         ``world`` record (:meth:`mission.ports.PerceptionPort.ground_truth`)."""
         position, heading = self.world.centres(self.start_time)
-        return {"bodies": self.bodies, "divers": [
+        truth = {"bodies": self.bodies, "divers": [
             {"label": d.label, "subject": self.subjects.get(d.label),
              "position": [float(v) for v in position[i]], "heading": float(heading[i]),
-             "stature": float(d.body.stature)}
+             "stature": float(d.body.stature),
+             **({"role": self.roles[d.label]} if d.label in self.roles else {})}
             for i, d in enumerate(self.world.divers)]}
+        if self.preset is not None and self.water is not None:   # not calm: what the water is like
+            w = self.water
+            current = getattr(self, "current", None)
+            truth["water"] = {"preset": self.preset, "visibility": w.visibility_m,
+                              "strangers": w.strangers + w.swimmers,
+                              "current": list(current.velocity(0.0)) if current else [0.0, 0.0],
+                              "current_speed": w.current_speed, "gust_speed": w.gust_speed}
+        return truth
 
     def close(self) -> None:
         self.backend.close()
@@ -267,6 +326,15 @@ def build_mavlink_vehicle(spec: MissionSpec, clock: Clock, shared: dict):
     v = spec.vehicle
     options = {"gcs_system_id": v.gcs_system_id, "control_rate_hz": v.control_rate,
                "link_timeout_s": v.link_timeout}
+    key = None
+    if v.signing_key is not None:  # checked by the loader: a key, or a file holding one
+        from drivers.signing import read_signing_key
+
+        try:
+            key = read_signing_key(v.signing_key, spec.base_dir)
+        except ValueError as exc:
+            raise InputError(f"found {exc}", spec.where("vehicle.signing_key")) from None
+        options["signing_key"] = key
     if isinstance(clock, SimClock):
         if spec.perception.backend != "sim":
             raise InputError(f"found the simulated clock with perception.backend "
@@ -278,7 +346,8 @@ def build_mavlink_vehicle(spec: MissionSpec, clock: Clock, shared: dict):
 
         lockstep = Lockstep.on_loopback(
             SimClock(clock.now()), dt=1.0 / spec.parameters.tick_rate,
-            autopilot_options={"initial_state": VehicleState(z=spec.simulator.depth)}, **options)
+            autopilot_options={"initial_state": VehicleState(z=spec.simulator.depth), "signing_key": key},
+            **options)
         vehicle = LockstepVehicle(lockstep, clock, link_lost_at=spec.world.link_lost_at)
         shared["vehicle_pose"] = vehicle.pose
         return vehicle
@@ -295,7 +364,7 @@ def build_sim_perception(spec: MissionSpec, clock: Clock, shared: dict) -> SimPe
     """``perception.backend: sim``: the simulated divers seen by the vehicle's camera."""
     from drivers.sim.camera import CameraMount, SimCamera, SimPoseBackend
     from perception.camera import CAMERA_PRESETS
-    from .world import body_source, build_world
+    from .world import body_source, build_world, role_of, water_conditions
 
     pose = shared.get("vehicle_pose")
     if pose is None:
@@ -307,14 +376,25 @@ def build_sim_perception(spec: MissionSpec, clock: Clock, shared: dict) -> SimPe
     camera = SimCamera(world, CAMERA_PRESETS[sim.camera],
                        mount=CameraMount(pitch_rad=math.radians(sim.camera_pitch_deg)),
                        rate_hz=spec.perception.camera_rate)
-    backend = SimPoseBackend(seed=spec.parameters.seed, visibility_m=sim.visibility,
-                             pose_max_range_m=sim.pose_max_range)
+    water = water_conditions(spec)
+    backend = SimPoseBackend(water.observation(), seed=spec.parameters.seed,
+                             visibility_m=water.visibility_m,
+                             pose_max_range_m=water.pose_max_range_m,
+                             turbidity=water.turbidity(), turbidity_noise=water.turbidity_noise,
+                             attenuation=water.attenuation,
+                             mutual_occlusion=water.mutual_occlusion)
     estimator = camera.drp_estimator(stale_after_s=spec.perception.drp_stale_after)
     pose_filter = mission_pose_filter(spec)
     hidden = {d.label: [(s.start, s.end) for s in d.hidden] for d in spec.world.divers or ()}
-    return SimPerception(world, camera, backend, estimator, pose_filter, pose,
-                         subjects=subjects, hidden=hidden, start_time=clock.now(),
-                         bodies=body_source(spec))
+    calm = sim.preset == "calm" and water == WATER_PRESETS["calm"]
+    perception = SimPerception(world, camera, backend, estimator, pose_filter, pose,
+                               subjects=subjects, hidden=hidden, start_time=clock.now(),
+                               bodies=body_source(spec), latency=water.latency_s,
+                               frame_drop_rate=water.frame_drop_rate, seed=spec.parameters.seed,
+                               water=water, preset=None if calm else sim.preset,
+                               roles=None if calm else {label: role_of(label) for label in subjects})
+    perception.current = shared.get("water_current")
+    return perception
 
 
 def build_pretrained_models(spec: MissionSpec, clock: Clock, shared: dict):
