@@ -46,6 +46,10 @@ class DRP:
         track: identifier of the perception track; it changes when another
             diver is tracked. Simulators may put the true diver here, for
             evaluation only — the mission's decisions never use it.
+        track_id: the perception tracker's own number for the track (it
+            changes when the tracker starts a new track), for the mission's
+            decisions (tell divers apart, notice a switch); None when the
+            port has no tracker.
     """
 
     distance: float
@@ -55,6 +59,7 @@ class DRP:
     source: str = "pose"
     timestamp: float = math.nan
     track: str | None = None
+    track_id: int | None = None
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,8 @@ import yaml
 from yaml.error import Mark
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
+from drivers.sim.water import DEFAULT_PRESET as DEFAULT_WATER_PRESET
+from drivers.sim.water import PRESETS as WATER_PRESETS
 from perception.camera import CAMERA_PRESETS
 from perception.errors import InputError, InputErrors
 from perception.params import FilterParams, IdentifyParams
@@ -140,6 +142,11 @@ class Parameters:
     clock: str = param(Str(choices=("auto", "simulated", "real")), "auto",
                        "Time source: 'simulated' runs as fast as the CPU allows; 'auto' is "
                        "simulated for the scripted vehicle, real otherwise.")
+    max_attempts: int = param(Int(1, 100), 3,
+                              "Attempts at one diver (APPROACH entered for it): once this many "
+                              "have failed (the diver lost, not held in time, or the collection "
+                              "lost), the diver is marked checked as unidentified and SEARCH "
+                              "moves on to the next one.")
 
 
 @dataclass(frozen=True)
@@ -346,6 +353,9 @@ class WorldSpec:
                                        "(failsafe tests).")
 
 
+_PRESET = " Default: the preset's."
+
+
 @dataclass(frozen=True)
 class SimulatorSpec:
     """The simulated water behind vehicle.driver: mavlink and perception.backend: sim.
@@ -389,10 +399,77 @@ class SimulatorSpec:
                         "Camera preset of the vehicle's camera (perception.camera presets).")
     camera_pitch_deg: float = param(Float(-90, 90, unit="deg"), 0.0,
                                     "Tilt of the camera on the vehicle, positive up.")
-    visibility: float = param(Float(exclusive_minimum=0, unit="m"), 12.0,
-                              "Divers farther away are not seen at all.")
-    pose_max_range: float = param(Float(exclusive_minimum=0, unit="m"), 6.0,
-                                  "Beyond this range the pose estimator gives a person box only.")
+    preset: str = param(Str(choices=tuple(WATER_PRESETS)), DEFAULT_WATER_PRESET,
+                        "Difficulty of the simulated water: calm (clear, upright divers facing "
+                        "the robot, the training set's estimator, no strangers, still water: the "
+                        "simulator as it always was), pool (a pool test dive: another session's "
+                        "estimator noise, tilts and turns, bubbles, a stranger, several people in "
+                        "view, camera latency and drops) or open_water (murky and moving: less "
+                        "visibility varying with depth and time, more failures, strangers and a "
+                        "swimmer, a current with gusts). Every knob below overrides the preset's "
+                        "value (drivers.sim.water.PRESETS).")
+    visibility: float | None = param(Nullable(Float(exclusive_minimum=0, unit="m")), None,
+                            'Turbidity: underwater visibility at the surface; divers farther away are not seen at all (calm 12 m).' + _PRESET)
+    pose_max_range: float | None = param(Nullable(Float(exclusive_minimum=0, unit="m")), None,
+                            'Beyond this range the pose estimator gives a person box only (calm 6 m).' + _PRESET)
+    noise_scale: float | None = param(Nullable(Float(0, 5)), None,
+                            "Pose estimator underwater: keypoint noise SD in COCO OKS units (the training set's: 0.1)." + _PRESET)
+    pixel_noise: float | None = param(Nullable(Float(0, 100, unit="px")), None,
+                            "Keypoint noise independent of the person's size (blur, heatmap stride)." + _PRESET)
+    fast_arm_rate: float | None = param(Nullable(Float(0, 1)), None,
+                            'Per arm and frame: the arm moved fast and the wrist (and partly the elbow) is thrown off.' + _PRESET)
+    swap_rate: float | None = param(Nullable(Float(0, 1)), None,
+                            'Per frame: the whole body labelled left-for-right.' + _PRESET)
+    pair_swap_rate: float | None = param(Nullable(Float(0, 1)), None,
+                            'Per frame: one left/right pair of joints exchanged.' + _PRESET)
+    miss_rate: float | None = param(Nullable(Float(0, 1)), None,
+                            'Per keypoint and frame: the joint is not reported.' + _PRESET)
+    garbage_rate: float | None = param(Nullable(Float(0, 1)), None,
+                            "Per frame: the whole pose scattered over the person's box." + _PRESET)
+    tilt_deg: float | None = param(Nullable(Float(0, 90, unit="deg")), None,
+                            'Divers hover at a tilt: SD of their pitch (roll: half of it), drawn per behaviour slot.' + _PRESET)
+    horizontal_rate: float | None = param(Nullable(Float(0, 1)), None,
+                            'Share of behaviour slots a diver swims horizontally (pitched 80 deg).' + _PRESET)
+    turn_away_rate: float | None = param(Nullable(Float(0, 1)), None,
+                            'Share of behaviour slots a diver turns away (100-180 deg off its heading).' + _PRESET)
+    behaviour_period_s: float | None = param(Nullable(Float(exclusive_minimum=0, maximum=3600, unit="s")), None,
+                            'Length of a behaviour slot (attitude changes smoothly between slots).' + _PRESET)
+    bubble_rate: float | None = param(Nullable(Float(0, 1)), None,
+                            "Share of breaths whose exhaled bubbles hide the diver's head and shoulders." + _PRESET)
+    breath_period_s: float | None = param(Nullable(Float(exclusive_minimum=0, maximum=60, unit="s")), None,
+                            'Time between breaths.' + _PRESET)
+    bubble_duration_s: float | None = param(Nullable(Float(0, 60, unit="s")), None,
+                            "How long a breath's bubbles hide the joints." + _PRESET)
+    visibility_depth_loss: float | None = param(Nullable(Float(0, 1)), None,
+                            'Turbidity: share of the visibility lost per metre of depth.' + _PRESET)
+    visibility_variation: float | None = param(Nullable(Float(0, 0.9)), None,
+                            "Turbidity: relative amplitude of the visibility's variation over time." + _PRESET)
+    visibility_period_s: float | None = param(Nullable(Float(exclusive_minimum=0, maximum=86400, unit="s")), None,
+                            'Period of that variation.' + _PRESET)
+    turbidity_noise: float | None = param(Nullable(Float(0, 5)), None,
+                            'Extra keypoint noise (OKS units) at the visibility range, growing with (range/visibility)^2.' + _PRESET)
+    attenuation: float | None = param(Nullable(Float(0, 10)), None,
+                            'Detection confidence falls by exp(-attenuation * range / visibility).' + _PRESET)
+    mutual_occlusion: bool | None = param(Nullable(Bool()), None,
+                            'Keypoints of a diver on the silhouette of a nearer one are not reported.' + _PRESET)
+    strangers: int | None = param(Nullable(Int(0, 10)), None,
+                            'ANSUR II people the models never saw, in dive gear, among the divers.' + _PRESET)
+    swimmers: int | None = param(Nullable(Int(0, 10)), None,
+                            'Never-seen people without gear (swimmer posture) among the divers.' + _PRESET)
+    arc_deg: float | None = param(Nullable(Float(exclusive_minimum=0, maximum=360, unit="deg")), None,
+                            'Everyone stands within this arc of bearings from the start (360: evenly around it; less: several in view at once).' + _PRESET)
+    current_speed: float | None = param(Nullable(Float(0, 2, unit="m/s")), None,
+                            'Steady water current carrying the vehicle.' + _PRESET)
+    current_direction_deg: float | None = param(Nullable(Float(0, 360, unit="deg")), None,
+                            'Where the current flows to, clockwise from north (default: drawn from the seed).' + _PRESET)
+    gust_speed: float | None = param(Nullable(Float(0, 2, unit="m/s")), None,
+                            "Amplitude of the current's gusts (along and across it)." + _PRESET)
+    gust_period_s: float | None = param(Nullable(Float(exclusive_minimum=0, maximum=3600, unit="s")), None,
+                            'Period of the gusts.' + _PRESET)
+    latency_s: float | None = param(Nullable(Float(0, 5, unit="s")), None,
+                            'Camera: a frame reaches the pose estimator this long after capture.' + _PRESET)
+    frame_drop_rate: float | None = param(Nullable(Float(0, 1)), None,
+                            'Camera: share of frames lost.' + _PRESET)
 
 
 @dataclass(frozen=True)

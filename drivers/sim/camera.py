@@ -43,6 +43,9 @@ from .world import World
 _LEFT = np.array([n.startswith("left_") for n in COCO_KEYPOINTS])
 _RIGHT = np.array([n.startswith("right_") for n in COCO_KEYPOINTS])
 _FACE = np.array([n in ("nose", "left_eye", "right_eye") for n in COCO_KEYPOINTS])
+#: What a diver's exhaled bubbles hide: the head and the shoulders.
+_BUBBLE_HIDES = np.array([n in ("nose", "left_eye", "right_eye", "left_ear", "right_ear",
+                                "left_shoulder", "right_shoulder") for n in COCO_KEYPOINTS])
 
 
 def _clip(value: float, low: float, high: float) -> float:
@@ -112,6 +115,8 @@ class SimScene:
             :func:`perception.observation.person_scale_px`).
         vehicle_pose: ``(north, east, down, yaw)`` at capture.
         camera_position: ``(3,)`` NED position of the camera.
+        bubbles: ``(D,)`` the diver's exhaled bubbles hide its head and
+            shoulders (None: the world has no bubbles).
     """
 
     camera: PinholeCamera
@@ -129,6 +134,7 @@ class SimScene:
     scale_px: np.ndarray
     vehicle_pose: tuple[float, float, float, float]
     camera_position: np.ndarray
+    bubbles: np.ndarray | None = None
 
 
 def _vehicle_pose(pose) -> tuple[float, float, float, float]:
@@ -312,11 +318,14 @@ class SimCamera:
         bearing = np.arctan2(rightward, forward)
         elevation = np.arctan2(-rel_down, horizontal)
         range_m = np.hypot(horizontal, rel_down)
+        behaviour = getattr(self.world, "behaviour", None)
+        bubbles = (self.world.bubbles(t, keep)
+                   if behaviour is not None and behaviour.bubble_rate else None)
         return SimScene(camera=cam, labels=state.labels, pixels=pixels, box=box,
                         visible_fraction=visible, in_front=in_front,
                         range_m=range_m, depth_m=depth, bearing=bearing, elevation=elevation,
                         view_angle=view, stature_px=stature_px, scale_px=scale,
-                        vehicle_pose=pose, camera_position=position)
+                        vehicle_pose=pose, camera_position=position, bubbles=bubbles)
 
     def capture(self, t: float, vehicle_pose) -> Frame:
         """One frame at time ``t`` from ``vehicle_pose = (north, east, down, yaw)``."""
@@ -357,6 +366,16 @@ class SimPoseBackend:
         reveal_labels: put the true diver label in ``track_id`` and the
             ground truth in ``extras['truth']`` (evaluation and logs only;
             decisions must not use them).
+        turbidity: visibility varying with depth and time
+            (:class:`drivers.sim.water.Turbidity`); None: ``visibility_m`` always.
+        turbidity_noise: extra keypoint noise (OKS units) at the visibility
+            range, growing with ``(range / visibility)²``.
+        attenuation: detection confidence falls by ``exp(-attenuation ·
+            range / visibility)`` (light absorbed and scattered on the way).
+        mutual_occlusion: keypoints of a diver that fall on the silhouette of
+            a nearer one are not reported.
+        occluder_width: the silhouette of a nearer diver, as a share of its
+            box width (arms stick out of the torso's outline).
     """
 
     name = "sim"
@@ -367,7 +386,9 @@ class SimPoseBackend:
                  pose_max_range_m: float = 6.0, frontal_limit_deg: float = 45.0,
                  back_view_deg: float = 110.0, occlusion_miss_rate: float = 0.9,
                  min_pose_keypoints: int = 8, box_noise: float = 0.02,
-                 reveal_labels: bool = True):
+                 reveal_labels: bool = True, turbidity=None, turbidity_noise: float = 0.0,
+                 attenuation: float = 0.0, mutual_occlusion: bool = False,
+                 occluder_width: float = 0.6):
         self.observation = ObservationModel() if observation is None else observation
         self.seed = int(seed)
         self.visibility_m = visibility_m
@@ -381,6 +402,11 @@ class SimPoseBackend:
         self.min_pose_keypoints = min_pose_keypoints
         self.box_noise = box_noise
         self.reveal_labels = reveal_labels
+        self.turbidity = turbidity if turbidity is not None and turbidity.varies else None
+        self.turbidity_noise = float(turbidity_noise)
+        self.attenuation = float(attenuation)
+        self.mutual_occlusion = bool(mutual_occlusion)
+        self.occluder_width = float(occluder_width)
         if not 0 <= frontal_limit_deg < back_view_deg <= 180:
             raise InputError(f"need 0 <= frontal_limit_deg < back_view_deg <= 180, got "
                              f"{frontal_limit_deg!r} and {back_view_deg!r}", "SimPoseBackend")
@@ -417,10 +443,13 @@ class SimPoseBackend:
         stature_px = scene.stature_px.tolist()
         in_front = scene.in_front.tolist()
         back_view = math.radians(self.back_view_deg)
+        visibility = (self.visibility_m if self.turbidity is None else
+                      self.turbidity.visibility(float(frame.timestamp),
+                                                float(scene.camera_position[2])))
         seen, posed = [], []
         for i in range(n):
             box_h = _clip(boxes[i][3], 0.0, height) - _clip(boxes[i][1], 0.0, height)
-            if (in_front[i] and range_m[i] <= self.visibility_m
+            if (in_front[i] and range_m[i] <= visibility
                     and visible[i] >= self.min_visible_fraction and box_h >= self.min_box_height_px):
                 seen.append(i)
                 if (stature_px[i] >= self.min_pose_height_px and range_m[i] <= self.pose_max_range_m
@@ -443,6 +472,16 @@ class SimPoseBackend:
             away = _FACE & (view > math.pi / 2)[:, None]
             hidden = (far | away) & (rng.random(far.shape) < (self.occlusion_miss_rate * turn)[:, None])
             hidden |= away
+            if scene.bubbles is not None:
+                hidden |= _BUBBLE_HIDES & scene.bubbles[rows][:, None]
+            if self.mutual_occlusion and n > 1:
+                hidden |= self._occluded(scene, rows, kps)
+            if self.turbidity_noise > 0:
+                ratio = scene.range_m[rows] / visibility
+                from perception.keypoints import COCO_OKS_SIGMAS
+                sd = (self.turbidity_noise * ratio * ratio * scene.scale_px[rows])[:, None] \
+                    * 2.0 * COCO_OKS_SIGMAS
+                kps[..., :2] += rng.normal(size=kps[..., :2].shape) * sd[..., None]
             kps[hidden] = (np.nan, np.nan, 0.0)
             reported = np.isfinite(kps[..., 0]).sum(axis=1).tolist()
             poses = {i: kps[j].copy() for j, i in enumerate(posed)
@@ -458,8 +497,10 @@ class SimPoseBackend:
             noisy = (_clip(min(n0, n2), 0.0, width), _clip(min(n1, n3), 0.0, height),
                      _clip(max(n0, n2), 0.0, width), _clip(max(n1, n3), 0.0, height))
             # Confidence falls with range (turbidity) and with how much is cut off.
-            ratio = range_m[i] / self.visibility_m
+            ratio = range_m[i] / visibility
             score = _clip(0.95 - 0.5 * (ratio * ratio), 0.3, 0.95) * (0.5 + 0.5 * visible[i])
+            if self.attenuation:
+                score *= math.exp(-self.attenuation * ratio)
             extras = {}
             if self.reveal_labels:
                 extras["truth"] = {"label": scene.labels[i], "range_m": range_m[i],
@@ -471,6 +512,23 @@ class SimPoseBackend:
                 timestamp=float(frame.timestamp), image_size=(width, height),
                 track_id=scene.labels[i] if self.reveal_labels else None, extras=extras))
         out.sort(key=lambda d: d.box[0])
+        return out
+
+    def _occluded(self, scene: SimScene, rows: np.ndarray, kps: np.ndarray) -> np.ndarray:
+        """``(len(rows), 17)``: keypoints of the posed divers ``rows`` that fall on
+        the silhouette (its box narrowed to ``occluder_width`` of its width) of
+        a diver nearer along the optical axis."""
+        out = np.zeros(kps.shape[:2], bool)
+        box = scene.box
+        depth = np.where(np.isfinite(scene.depth_m), scene.depth_m, np.inf)
+        centre = (box[:, 0] + box[:, 2]) / 2
+        half = self.occluder_width * (box[:, 2] - box[:, 0]) / 2
+        x, y = scene.pixels[rows, :, 0], scene.pixels[rows, :, 1]   # true positions
+        for j, i in enumerate(rows.tolist()):
+            nearer = np.flatnonzero((depth < depth[i] - 0.2) & scene.in_front)
+            for o in nearer.tolist():
+                out[j] |= ((np.abs(x[j] - centre[o]) <= half[o])
+                           & (y[j] >= box[o, 1]) & (y[j] <= box[o, 3]))
         return out
 
     def close(self) -> None:

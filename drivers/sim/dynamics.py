@@ -178,6 +178,11 @@ class VehicleDynamics:
         self.state.yaw = wrap_angle(self.state.yaw)
         self.thrust = ZERO_WRENCH
         """Thrust actually produced (after the thruster lag), normalised."""
+        self.water_velocity: tuple[float, float] | None = None
+        """External-force hook: the water's ``(north, east)`` velocity (m/s), set
+        by whoever simulates a current (drivers.sim.water.WaterCurrent). The
+        body velocities are through the water (drag acts on them); the
+        current carries the vehicle on top. None: still water."""
 
     def step(self, demand: Wrench, dt: float) -> VehicleState:
         """Advance by ``dt`` seconds under ``demand``; returns the new state."""
@@ -222,6 +227,9 @@ class VehicleDynamics:
         c, sn = math.cos(s.yaw), math.sin(s.yaw)
         s.x += h * (u * c - v * sn)
         s.y += h * (u * sn + v * c)
+        if self.water_velocity is not None:
+            s.x += h * self.water_velocity[0]
+            s.y += h * self.water_velocity[1]
         s.z += h * w
         s.yaw = wrap_angle(s.yaw + h * r)
         if s.z < 0.0:  # at the surface: cannot fly out of the water

@@ -51,9 +51,15 @@ from perception.body import (Body, PoseAngles, PostureParams, load_ansur, pose_k
 from perception.errors import InputError
 from perception.keypoints import KP
 
+from .water import HORIZONTAL_PITCH_DEG, DiverBehaviour
+
 #: Extent points of a person beyond the joint centres (for person boxes):
 #: the top of the head and the soles under each ankle.
 EXTENT_POINTS = ("head_top", "left_sole", "right_sole")
+
+#: Behaviour slots drawn per diver (they repeat after that many slots:
+#: 8 s slots, 18 hours).
+BEHAVIOUR_SLOTS = 8192
 
 #: Posture key frames computed together (per diver, one seeded draw each).
 KNOT_BLOCK = 64
@@ -235,10 +241,13 @@ class World:
         motion: their natural motion (and whether they turn to face the
             vehicle, :attr:`DiverMotion.face_vehicle`).
         seed: fixes motion phases, personal posture habits and postures.
+        behaviour: divers tilting, swimming horizontally, turning away and
+            their bubbles (:class:`drivers.sim.water.DiverBehaviour`); None:
+            upright, facing, no bubbles.
     """
 
     def __init__(self, divers: Sequence[Diver], *, motion: DiverMotion = DiverMotion(),
-                 seed: int = 0):
+                 seed: int = 0, behaviour: DiverBehaviour | None = None):
         self.divers = tuple(divers)
         labels = [d.label for d in self.divers]
         if len(set(labels)) != len(labels):
@@ -281,6 +290,8 @@ class World:
         # of changes to the facing history, so a new tell invalidates it.
         self._history_version = 0
         self._motion_memo: tuple | None = None
+        self.behaviour = behaviour if behaviour is not None and behaviour.active else None
+        self._init_behaviour()
         head_clearance = self._rest_position[:, 2] - (self._stature - self._centre_height)
         for diver, clearance in zip(self.divers, head_clearance):
             if clearance < m.bob_amplitude_m:
@@ -300,7 +311,10 @@ class World:
                  depth: float = 2.5, depth_jitter_m: float = 0.3,
                  bearing_jitter_deg: float = 20.0, facing_jitter_deg: float = 15.0,
                  sex: str | None = None, gear: bool = True,
-                 motion: DiverMotion = DiverMotion()) -> "World":
+                 motion: DiverMotion = DiverMotion(), arc_deg: float = 360.0,
+                 postures: Sequence[PostureParams] | None = None,
+                 gears: Sequence[bool] | None = None,
+                 behaviour: DiverBehaviour | None = None) -> "World":
         """Place divers around the vehicle's start so it has to search for them.
 
         Bearings from the start are spread evenly around the circle (a random
@@ -325,6 +339,11 @@ class World:
             bearing_jitter_deg, facing_jitter_deg: placement randomness.
             gear: divers wear BCD and tank.
             motion: their natural motion.
+            arc_deg: the people stand within this arc of bearings (360:
+                evenly around the start; less: several in view at once).
+            postures, gears: per person, instead of a diver's posture and ``gear``
+                (e.g. swimmers: no gear, a swimmer's posture).
+            behaviour: attitude and bubbles (see :class:`World`).
         """
         rng = np.random.default_rng([int(seed), 1])
         if subjects is None:
@@ -350,7 +369,8 @@ class World:
         if start.shape != (4,) or not np.all(np.isfinite(start)):
             raise InputError(f"is {vehicle_start!r} (expected north, east, down, yaw)",
                              "vehicle_start")
-        spacing = 2 * np.pi / max(n, 1)
+        spacing = (2 * np.pi / max(n, 1) if arc_deg >= 360
+                   else math.radians(arc_deg) / max(n - 1, 1))
         jitter = min(math.radians(bearing_jitter_deg), 0.45 * spacing)
         bearing = (rng.uniform(0, 2 * np.pi) + spacing * np.arange(n)
                    + rng.uniform(-jitter, jitter, n))
@@ -359,10 +379,65 @@ class World:
         north = start[0] + distance * np.cos(bearing)
         east = start[1] + distance * np.sin(bearing)
         facing = bearing + np.pi + np.radians(rng.uniform(-facing_jitter_deg, facing_jitter_deg, n))
-        divers = [Diver(labels[i], bodies[i], (north[i], east[i], down[i]),
-                        float(np.mod(facing[i] + np.pi, 2 * np.pi) - np.pi), gear=gear)
-                  for i in range(n)]
-        return cls(divers, motion=motion, seed=seed)
+        extra = {}
+        divers = []
+        for i in range(n):
+            if postures is not None:
+                extra["posture"] = postures[i]
+            divers.append(Diver(labels[i], bodies[i], (north[i], east[i], down[i]),
+                                float(np.mod(facing[i] + np.pi, 2 * np.pi) - np.pi),
+                                gear=gear if gears is None else bool(gears[i]), **extra))
+        return cls(divers, motion=motion, seed=seed, behaviour=behaviour)
+
+    # ----------------------------------------------------------- behaviour
+
+    def _init_behaviour(self) -> None:
+        """Per-diver, per-slot attitude and bubble draws (own stream: the
+        other draws are the same with or without behaviour)."""
+        b, n = self.behaviour, len(self.divers)
+        if b is None:
+            return
+        rng = np.random.default_rng([self.seed, 5])
+        k = BEHAVIOUR_SLOTS
+        away = rng.random((n, k)) < b.turn_away_rate
+        away_angle = np.radians(rng.uniform(100.0, 180.0, (n, k))) * rng.choice([-1.0, 1.0], (n, k))
+        horizontal = rng.random((n, k)) < b.horizontal_rate
+        pitch = np.radians(rng.normal(0.0, b.tilt_deg, (n, k)))
+        roll = np.radians(rng.normal(0.0, b.tilt_deg / 2, (n, k)))
+        pitch = np.where(horizontal, math.radians(HORIZONTAL_PITCH_DEG), pitch)
+        self._slot_turn = np.where(away, away_angle, 0.0)
+        self._slot_pitch, self._slot_roll = pitch, roll
+        self._slot_offset = rng.uniform(0.0, 1.0, n)   # slots start at a different time per diver
+        self._bubble_slot = rng.random((n, k)) < b.bubble_rate
+        self._breath_factor = np.exp(rng.uniform(-0.15, 0.15, n))
+        self._breath_phase = rng.uniform(0.0, 1.0, n)
+
+    def _attitude(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(turn, pitch, roll)`` ``(D,)`` radians at ``t``: each slot's values,
+        moved to the next slot's with a smoothstep over the last 30 % of a slot."""
+        b = self.behaviour
+        phase = t / b.period_s + self._slot_offset
+        k0 = np.floor(phase).astype(np.int64)
+        w = np.clip((phase - k0 - 0.7) / 0.3, 0.0, 1.0)
+        w = w * w * (3 - 2 * w)
+        rows = np.arange(len(self.divers))
+        i0, i1 = k0 % BEHAVIOUR_SLOTS, (k0 + 1) % BEHAVIOUR_SLOTS
+        return tuple((1 - w) * a[rows, i0] + w * a[rows, i1]
+                     for a in (self._slot_turn, self._slot_pitch, self._slot_roll))
+
+    def bubbles(self, t: float, index: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
+        """``(D,)``: whether each diver's exhaled bubbles hide its head and
+        shoulders from the camera at ``t`` (all False without bubbles)."""
+        n = len(self.divers)
+        b = self.behaviour
+        if b is None or not b.bubble_rate:
+            out = np.zeros(n, bool)
+        else:
+            breath = float(t) / (b.breath_period_s * self._breath_factor) + self._breath_phase
+            k = np.floor(breath).astype(np.int64)
+            active = (breath - k) * (b.breath_period_s * self._breath_factor) < b.bubble_duration_s
+            out = active & self._bubble_slot[np.arange(n), k % BEHAVIOUR_SLOTS]
+        return out if index is None else out[np.asarray(index, dtype=int).reshape(-1)]
 
     # ------------------------------------------------------------- queries
 
@@ -523,7 +598,10 @@ class World:
         """Torso centres ``(D, 3)`` (NED) and headings ``(D,)`` at ``t``,
         cheaply (no postures): what a camera needs to cull divers out of view."""
         wave, position, facing = self._motion(float(t))
-        return position, facing + self.motion.heading_wander_rad * wave[:, 3]
+        heading = facing + self.motion.heading_wander_rad * wave[:, 3]
+        if self.behaviour is not None and self.behaviour.turn_away_rate:
+            heading = heading + self._attitude(float(t))[0]
+        return position, heading
 
     def state(self, t: float, index: Sequence[int] | np.ndarray | None = None) -> WorldState:
         """The divers at time ``t`` (vectorised over divers).
@@ -561,8 +639,22 @@ class World:
         axes[:, 0, 0], axes[:, 0, 1] = s, -c
         axes[:, 1, 2] = -1.0
         axes[:, 2, 0], axes[:, 2, 1] = c, s
-        origin = position.copy()
-        origin[:, 2] += centre_height
+        if self.behaviour is not None and self.behaviour.attitude:
+            # Pitch (lean forward, about the diver's left axis) then roll
+            # (about its forward axis), around the torso centre.
+            _, pitch, roll = self._attitude(t)
+            if index is not None:
+                pitch, roll = pitch[index], roll[index]
+            left, up, fwd = axes[:, 0], axes[:, 1], axes[:, 2]
+            cp, sp = np.cos(pitch)[:, None], np.sin(pitch)[:, None]
+            up, fwd = up * cp + fwd * sp, fwd * cp - up * sp
+            cr, sr = np.cos(roll)[:, None], np.sin(roll)[:, None]
+            left, up = left * cr - up * sr, up * cr + left * sr
+            axes = np.stack([left, up, fwd], axis=1)
+            origin = position - centre_height[:, None] * up
+        else:
+            origin = position.copy()
+            origin[:, 2] += centre_height
         world = body @ axes + origin[:, None]
         return WorldState(t, labels, world, position, heading, stature)
 

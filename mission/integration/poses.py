@@ -33,18 +33,27 @@ class TrackedPoses:
     Filtering waits until the features are asked for (a batch at a time; outside
     DATA_COLLECTION the poses are simply dropped by :meth:`clear`).
 
+    Only one track's poses are queued: poses of a new track (another
+    ``track`` number than the queued ones') replace the queue, so a batch
+    never mixes two people.
+
     Attributes:
         pose_filter: the :class:`perception.filtering.PoseFilter` applied.
         kept: poses that passed the filter so far.
+        track: the tracker's number of the track queued (None: untracked).
     """
 
     def __init__(self, pose_filter):
         self.pose_filter = pose_filter
         self.kept = 0
+        self.track: int | None = None
         self._poses: list[np.ndarray] = []
 
-    def add(self, keypoints) -> None:
-        """Queue one ``(17, 3)`` pose or a ``(k, 17, 3)`` batch."""
+    def add(self, keypoints, track: int | None = None) -> None:
+        """Queue one ``(17, 3)`` pose or a ``(k, 17, 3)`` batch of track ``track``."""
+        if track is not None and track != self.track:
+            self._poses.clear()
+            self.track = track
         keypoints = np.asarray(keypoints, dtype=float)
         self._poses.append(keypoints.reshape(-1, *keypoints.shape[-2:]))
 

@@ -19,12 +19,15 @@ backend tells the world where the vehicle is).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 
 import numpy as np
 
+from drivers.sim.water import WaterConditions, preset
 from drivers.sim.world import Diver, DiverMotion, World
+from perception.body import PostureParams
 from perception.errors import InputError
 
 from ..spec import MissionSpec
@@ -68,6 +71,26 @@ def body_source(spec: MissionSpec) -> str:
     return spec.simulator.bodies or ("models" if spec.framework == "offline" else "ansur")
 
 
+#: The ``simulator:`` knobs named as :class:`WaterConditions` fields, where the names differ.
+_KNOB_FIELDS = {"visibility": "visibility_m", "pose_max_range": "pose_max_range_m"}
+#: Offset of the random stream that draws the strangers and swimmers and mixes them in.
+STRANGER_STREAM = 4
+
+
+def water_conditions(spec: MissionSpec) -> WaterConditions:
+    """``simulator.preset`` with every knob the mission sets on its own."""
+    sim = spec.simulator
+    knobs = {}
+    for f in dataclasses.fields(WaterConditions):
+        key = next((k for k, v in _KNOB_FIELDS.items() if v == f.name), f.name)
+        knobs[f.name] = getattr(sim, key)
+    try:
+        return preset(sim.preset).replace(**knobs)
+    except InputError as exc:
+        raise InputError(str(exc.args[0]) if exc.args else str(exc),
+                         spec.where("simulator")) from None
+
+
 def diver_motion(spec: MissionSpec) -> DiverMotion:
     """The divers' motion of ``simulator:``: natural or still, facing the vehicle or not."""
     sim = spec.simulator
@@ -93,6 +116,8 @@ def build_world(spec: MissionSpec) -> tuple[World, dict[str, int]]:
         known = {}
     rng = np.random.default_rng([p.seed, PEOPLE_STREAM])
     motion = diver_motion(spec)
+    water = water_conditions(spec)
+    behaviour = water.behaviour()
 
     def known_subject(label: str, where: str) -> int:
         if label not in known:
@@ -121,7 +146,7 @@ def build_world(spec: MissionSpec) -> tuple[World, dict[str, int]]:
                                 (d.distance * math.cos(bearing), d.distance * math.sin(bearing),
                                  sim.depth + d.depth),
                                 math.remainder(bearing + math.pi, math.tau)))  # facing the start
-        return World(divers, motion=motion, seed=p.seed), \
+        return World(divers, motion=motion, seed=p.seed, behaviour=behaviour), \
             {d.label: s for d, s in zip(placed, subjects)}
 
     if source == "models":
@@ -144,9 +169,33 @@ def build_world(spec: MissionSpec) -> tuple[World, dict[str, int]]:
     if len(set(labels)) != len(labels):
         raise InputError(f"found {labels}, expected each diver once",
                          spec.where("simulator.divers"))
+    diver_posture = PostureParams.for_role("diver")
+    postures, gears = [diver_posture] * len(labels), [True] * len(labels)
+    extra = water.strangers + water.swimmers
+    if extra:
+        # Strangers (in gear) and swimmers (no gear): people nobody trained on,
+        # mixed in among the divers at random places of the arc.
+        others = np.random.default_rng([p.seed, STRANGER_STREAM])
+        strangers = draw_people(extra, others, training | set(subjects))
+        labels = labels + [f"stranger_{i + 1}" for i in range(water.strangers)] \
+            + [f"stranger_swimmer_{i + 1}" for i in range(water.swimmers)]
+        subjects = subjects + strangers
+        postures += [diver_posture] * water.strangers + \
+            [PostureParams.for_role("swimmer")] * water.swimmers
+        gears += [True] * water.strangers + [False] * water.swimmers
+        order = others.permutation(len(labels))
+        labels, subjects = [labels[i] for i in order], [subjects[i] for i in order]
+        postures, gears = [postures[i] for i in order], [gears[i] for i in order]
     world = World.generate(
         subjects=[body_of(s, "simulator.divers") for s in subjects], labels=labels, seed=p.seed,
         vehicle_start=(0.0, 0.0, sim.depth, 0.0), distance_range=(sim.distance_min, sim.distance_max),
         depth=sim.depth, depth_jitter_m=sim.depth_jitter, facing_jitter_deg=sim.facing_jitter_deg,
-        motion=motion)
+        motion=motion, arc_deg=water.arc_deg, postures=postures if extra else None,
+        gears=gears if extra else None, behaviour=behaviour)
     return world, dict(zip(labels, subjects))
+
+
+def role_of(label: str) -> str:
+    """``'stranger'`` for the people :func:`build_world` adds (nobody trained on
+    them), else ``'diver'``."""
+    return "stranger" if label.startswith("stranger_") else "diver"

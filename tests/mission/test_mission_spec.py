@@ -399,5 +399,5 @@ def test_set_errors_name_the_set(mission_files):
         "--set parameters.F=many: parameters.F: found 'many' (a string), expected an integer >= 1",
         "--set parameters.Fx=3: parameters.Fx: found the unknown key 'Fx', expected one of F, "
         "approach_distance, approach_tolerance, hold_time, divers, target, model, models_dir, "
-        "reject_threshold, reject_novelty, tick_rate, seed, max_duration, log_rate, clock (did you mean F?)",
+        "reject_threshold, reject_novelty, tick_rate, seed, max_duration, log_rate, clock, max_attempts (did you mean F?)",
     ]
