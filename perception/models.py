@@ -55,6 +55,7 @@ import os
 import re
 import stat
 import sys
+import tokenize
 import zipfile
 import zlib
 from pathlib import Path
@@ -461,7 +462,8 @@ def _read_header(fp):
 
 
 _CORRUPT = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, ValueError, OSError, EOFError,
-            NotImplementedError, RuntimeError, KeyError, UnicodeDecodeError, OverflowError)
+            NotImplementedError, RuntimeError, KeyError, UnicodeDecodeError, OverflowError,
+            SyntaxError, tokenize.TokenError)  # (the last two: a damaged .npy header's text)
 
 
 def _load_arrays(path: Path, allowed: dict[str, str]) -> tuple[dict[str, np.ndarray], str]:
