@@ -41,6 +41,36 @@ class CheckedDiver:
     position: tuple[float, float] | None = None
     label: str | None = None
     unusable: bool = False
+    tracks: tuple[int, ...] = ()
+
+
+#: Two sightings are the same diver when their estimated positions are this
+#: close (vehicle position known) or, without positions, their world headings
+#: (SEARCH's ``ignore_within_m`` / ``ignore_within_deg`` defaults; the
+#: attempt count uses these).
+SAME_DIVER_WITHIN_M = 1.5
+SAME_DIVER_WITHIN_DEG = 25.0
+
+
+@dataclass
+class DiverAttempts:
+    """The tries at one diver not yet checked (APPROACH entered for it).
+
+    Attributes:
+        number: 1, 2... in the order the divers were first tried.
+        heading, position: the latest estimate of where it is (as
+            :class:`CheckedDiver`'s).
+        attempts: how many times APPROACH was entered for it.
+        tracks: the perception tracks it was seen as (``DRP.track_id``).
+        truth: ``DRP.track`` when last seen (logs only).
+    """
+
+    number: int
+    heading: float
+    position: tuple[float, float] | None
+    attempts: int = 0
+    tracks: list[int] = field(default_factory=list)
+    truth: str | None = None
 
 
 @dataclass
@@ -121,6 +151,11 @@ class MissionContext:
     #: Online, before training: the target to assign ('random' or a robot name).
     target_request: str | None = None
     divers_checked: list[CheckedDiver] = field(default_factory=list)
+    #: Divers tried and not (yet) checked, and the one being tried now.
+    attempts: list[DiverAttempts] = field(default_factory=list)
+    current_diver: DiverAttempts | None = None
+    #: Track switches noticed during collections (the evidence was dropped each time).
+    track_switches: int = 0
     decisions: list[IdentityDecision] = field(default_factory=list)
     identified: IdentityDecision | None = None
     history: list[TransitionRecord] = field(default_factory=list)
@@ -171,40 +206,113 @@ class MissionContext:
                          position[1] + horizontal * math.sin(heading))
 
     # ------------------------------------------------------------- divers checked
-    def is_checked(self, drp: DRP, within_rad: float, within_m: float) -> bool:
-        """Whether the diver a DRP sees is one already checked: same estimated
-        position (when both are known) or, without positions, same world heading."""
-        heading, position = self.diver_estimate(drp)
-        for checked in self.divers_checked:
-            if position is not None and checked.position is not None:
-                if math.dist(position, checked.position) < within_m:
-                    return True
-            elif math.isfinite(heading) and math.isfinite(checked.heading):
-                if abs(angle_difference(heading, checked.heading)) < within_rad:
-                    return True
+    @staticmethod
+    def _same(heading: float, position, track_id: int | None, other_heading: float,
+              other_position, other_tracks, within_rad: float, within_m: float) -> bool:
+        """Same diver: one of its tracks, else the same estimated position (when
+        both are known) or, without positions, the same world heading."""
+        if track_id is not None and track_id in other_tracks:
+            return True
+        if position is not None and other_position is not None:
+            return math.dist(position, other_position) < within_m
+        if math.isfinite(heading) and math.isfinite(other_heading):
+            return abs(angle_difference(heading, other_heading)) < within_rad
         return False
 
+    def is_checked(self, drp: DRP, within_rad: float, within_m: float) -> bool:
+        """Whether the diver a DRP sees is one already checked: a track it was
+        seen as (``DRP.track_id``), the same estimated position (when both are
+        known) or, without positions, the same world heading."""
+        heading, position = self.diver_estimate(drp)
+        return any(self._same(heading, position, drp.track_id, c.heading, c.position, c.tracks,
+                              within_rad, within_m) for c in self.divers_checked)
+
+    def _where(self) -> tuple[float, tuple[float, float] | None, tuple[int, ...]]:
+        """Where the diver being dealt with is: from the DRP, else the last
+        estimate of the diver being tried; and the tracks it was seen as."""
+        current = self.current_diver
+        tracks = tuple(current.tracks) if current is not None else ()
+        if self.drp is not None:
+            heading, position = self.diver_estimate(self.drp)
+            if self.drp.track_id is not None and self.drp.track_id not in tracks:
+                tracks += (self.drp.track_id,)
+            return heading, position, tracks
+        if current is not None:
+            return current.heading, current.position, tracks
+        return math.nan, None, tracks
+
     def record_checked(self, name: str, label: str | None = None) -> CheckedDiver:
-        """Mark the diver currently tracked as checked."""
-        heading, position = (self.diver_estimate(self.drp) if self.drp is not None
-                             else (math.nan, None))
-        checked = CheckedDiver(name, self.elapsed, heading, position, label)
+        """Mark the diver currently tracked (or being tried) as checked."""
+        heading, position, tracks = self._where()
+        checked = CheckedDiver(name, self.elapsed, heading, position, label, tracks=tracks)
         self.divers_checked.append(checked)
+        if self.current_diver is not None:
+            if self.current_diver in self.attempts:
+                self.attempts.remove(self.current_diver)
+            self.current_diver = None
         return checked
 
     def record_unusable(self, why: str) -> CheckedDiver:
         """Mark the diver currently tracked as checked without an identity,
         so SEARCH moves on; it counts toward ``parameters.divers`` like any
         diver checked (IDENTIFICATION's ``all_checked``)."""
+        truth = (self.drp.track if self.drp is not None else
+                 self.current_diver.truth if self.current_diver is not None else None)
         checked = self.record_checked(f"#{len(self.divers_checked) + 1}")
         checked.unusable = True
         self.note(f"diver {checked.name} marked checked without an identity: {why}",
-                  checked=checked.name, track=self.drp.track if self.drp is not None else None)
+                  checked=checked.name, track=truth)
         return checked
 
+    # ------------------------------------------------------------- attempts per diver
+    def begin_attempt(self, drp: DRP | None) -> DiverAttempts | None:
+        """APPROACH starts on the diver ``drp`` sees: count one more attempt at it
+        (the same diver as before by its track or its estimated position,
+        :data:`SAME_DIVER_WITHIN_M` / :data:`SAME_DIVER_WITHIN_DEG`)."""
+        if drp is None:
+            self.current_diver = None
+            return None
+        heading, position = self.diver_estimate(drp)
+        within = math.radians(SAME_DIVER_WITHIN_DEG)
+        diver = next((a for a in self.attempts if self._same(
+            heading, position, drp.track_id, a.heading, a.position, a.tracks, within,
+            SAME_DIVER_WITHIN_M)), None)
+        if diver is None:
+            diver = DiverAttempts(len(self.attempts) + len(self.divers_checked) + 1,
+                                  heading, position)
+            self.attempts.append(diver)
+        diver.attempts += 1
+        self.current_diver = diver
+        self.follow_diver(drp)
+        return diver
+
+    def follow_diver(self, drp: DRP | None) -> None:
+        """Keep the estimate of the diver being tried up to date."""
+        diver = self.current_diver
+        if diver is None or drp is None:
+            return
+        diver.heading, diver.position = self.diver_estimate(drp)
+        if drp.track_id is not None and drp.track_id not in diver.tracks:
+            diver.tracks.append(drp.track_id)
+        diver.truth = drp.track
+
+    def attempt_failed(self, why: str) -> bool:
+        """The attempt at the diver being tried failed (lost, not held in time,
+        collection lost). Once ``parameters.max_attempts`` attempts at it have
+        failed, it is marked checked without an identity (SEARCH moves on);
+        returns whether it was."""
+        diver = self.current_diver
+        if diver is None or diver.attempts < self.params.max_attempts:
+            return False
+        self.record_unusable(f"{diver.attempts} attempts failed (parameters.max_attempts "
+                             f"{self.params.max_attempts}; the last: {why})")
+        return True
+
     def reset_checks(self) -> None:
-        """Forget the divers checked (a new round of identification starts)."""
+        """Forget the divers checked and tried (a new round of identification starts)."""
         self.divers_checked.clear()
+        self.attempts.clear()
+        self.current_diver = None
 
     # ------------------------------------------------------------- features
     def collected_count(self) -> int:

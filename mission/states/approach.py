@@ -20,6 +20,13 @@ class ApproachState(State):
     ``parameters.approach_tolerance`` (and the diver within
     ``bearing_tolerance_deg`` of straight ahead) for ``parameters.hold_time``;
     ``lost`` when the DRP goes stale.
+
+    Every entry is one attempt at the diver (told apart by its track or its
+    estimated position, :meth:`MissionContext.begin_attempt`). When an attempt
+    fails — ``lost``, or the state's YAML ``timeout`` (the distance could not
+    be held: a current, a diver turning away) — and ``parameters.max_attempts``
+    attempts at that diver have failed, the diver is marked checked without an
+    identity, so SEARCH goes on to the next one instead of back to it.
     """
 
     outcomes = ("held", "lost")
@@ -38,12 +45,18 @@ class ApproachState(State):
     def enter(self, ctx) -> None:
         self._follower = DiverFollower(ctx.spec.control, ctx.clock.now)
         self._held_since = None
+        ctx.begin_attempt(ctx.drp)
+
+    def timed_out(self, ctx) -> None:
+        ctx.attempt_failed(f"not held within {ctx.time_in_state:g} s in {self.name}")
 
     def step(self, ctx, dt: float) -> str | None:
         drp = ctx.drp
         if drp is None:
             ctx.setpoint = Setpoint()
+            ctx.attempt_failed(f"the diver was lost in {self.name}")
             return "lost"
+        ctx.follow_diver(drp)
         p = ctx.params
         ctx.setpoint = self._follower.setpoint(drp, p.approach_distance, dt)
         within = (abs(drp.distance - p.approach_distance) <= p.approach_tolerance

@@ -24,7 +24,15 @@ class DataCollectionState(State):
     When the state's ``timeout`` fires first (the diver gave fewer than F
     usable poses in time), the diver tracked is marked checked without an
     identity (:meth:`MissionContext.record_unusable`), so SEARCH goes on to
-    another diver instead of straight back to this one.
+    another diver instead of straight back to this one. ``lost`` counts as a
+    failed attempt at the diver (``parameters.max_attempts``, see APPROACH).
+
+    Frames come only from the tracked diver (the perception port queues one
+    track's poses). When the tracker's track changes mid-collection
+    (``DRP.track_id``: the diver was lost and someone — maybe someone else —
+    is tracked now), the evidence gathered so far is dropped and the
+    collection starts again on the new track, so a decision never mixes two
+    people; each switch is noted in the log.
     """
 
     outcomes = ("collected", "next_diver", "all_collected", "lost")
@@ -38,9 +46,11 @@ class DataCollectionState(State):
     def __init__(self, name, params=None):
         super().__init__(name, params)
         self._follower: DiverFollower | None = None
+        self._track: int | None = None
 
     def enter(self, ctx) -> None:
         self._follower = DiverFollower(ctx.spec.control, ctx.clock.now)
+        self._track = ctx.drp.track_id if ctx.drp is not None else None
         ctx.perception.clear_features()
         ctx.reset_collection()
 
@@ -53,8 +63,19 @@ class DataCollectionState(State):
         drp = ctx.drp
         if drp is None:
             ctx.setpoint = Setpoint()
+            ctx.attempt_failed(f"the diver was lost in {self.name}")
             return "lost"
         ctx.setpoint = self._follower.setpoint(drp, ctx.params.approach_distance, dt)
+        if drp.track_id != self._track and drp.track_id is not None:
+            dropped = ctx.collected_count()
+            ctx.track_switches += 1
+            ctx.note(f"track switched from {self._track} to {drp.track_id} during {self.name}: "
+                     f"{dropped} poses dropped, collection restarted on the new track",
+                     dropped=dropped, track=drp.track)
+            self._track = drp.track_id
+            ctx.perception.clear_features()
+            ctx.reset_collection()
+        ctx.follow_diver(drp)
         batch = ctx.perception.take_features()
         if len(batch):
             ctx.collect(batch)
