@@ -19,6 +19,20 @@ divers were checked. Prediction accuracy = (TP + TN) / (TP + TN + FP + FN).
 Which diver the robot actually looked at comes from the simulator's true
 labels (``DRP.track``, recorded with each identity decision) — used here for
 scoring only; the mission never decides on it.
+
+Presets (``--preset``, ``simulator.preset``): the water's strangers and
+swimmers (people nobody trained on) stand among the divers. Offline the robot
+knows how many people are in the water (``parameters.divers`` counts them
+all) and checks them until it finds the target; online it trains on the first
+``parameters.divers`` people it meets and the others are strangers to its
+models. A stranger checked is an instance like any other (called the target:
+FP, the worst outcome — the robot would obey the wrong person; otherwise TN),
+and the open-set figures say what became of them: rejected as nobody known,
+named as a known diver who is not the target, or taken for the target.
+Trials that abort (a failsafe: ``max_duration``, link loss) are counted and
+scored on the decisions made before the abort; divers given up on (marked
+checked without an identity: no usable poses, ``parameters.max_attempts``)
+are counted apart — they are no instance.
 """
 
 from __future__ import annotations
@@ -37,6 +51,8 @@ from .ports import GROUND_TRUTH_RECORD
 
 #: Outcome names of one checked diver, in table order.
 INSTANCE_KINDS = ("TP", "TN", "FP", "FN")
+#: What became of the strangers checked (see :attr:`Instance.open_set`).
+OPEN_SET_FATES = ("rejected", "named", "taken_for_target")
 #: The shipped missions, by framework.
 MISSIONS_DIR = Path(__file__).resolve().parent / "missions"
 
@@ -57,6 +73,7 @@ class TrialPlan:
     seed: int
     divers: tuple[str, ...] = ()
     target: str | None = None
+    strangers: int = 0
 
     def overrides(self, framework: str) -> list[str]:
         """The ``--set`` overrides that make this trial's mission."""
@@ -64,7 +81,7 @@ class TrialPlan:
         if framework == "offline":
             sets += [f"parameters.target={self.target}", "simulator.bodies=models",
                      f"simulator.divers=[{', '.join(self.divers)}]",
-                     f"parameters.divers={len(self.divers)}"]
+                     f"parameters.divers={len(self.divers) + self.strangers}"]
         else:
             sets += ["parameters.target=random", "simulator.bodies=ansur"]
         return sets
@@ -81,6 +98,15 @@ class Instance:
     is_target: bool
     kind: str
     novelty: float | None = None
+    stranger: bool = False
+
+    @property
+    def open_set(self) -> str | None:
+        """A stranger's fate: ``rejected`` (nobody known), ``named`` (a known
+        diver, not the target) or ``taken_for_target``; None for a known diver."""
+        if not self.stranger:
+            return None
+        return "taken_for_target" if self.is_target else "rejected" if self.label is None else "named"
 
 
 @dataclass
@@ -97,13 +123,26 @@ class TrialResult:
     reason: str
     duration: float
     instances: list[Instance] = field(default_factory=list)
+    given_up: int = 0
+    track_switches: int = 0
+
+    @property
+    def aborted(self) -> bool:
+        return self.outcome == "aborted"
 
     def count(self, kind: str) -> int:
         return sum(1 for i in self.instances if i.kind == kind)
 
+    def open_set(self, fate: str) -> int:
+        return sum(1 for i in self.instances if i.open_set == fate)
+
     def to_dict(self) -> dict:
         data = asdict(self)
         data.update({k: self.count(k) for k in INSTANCE_KINDS})
+        data.update({f"stranger_{k}": self.open_set(k) for k in OPEN_SET_FATES})
+        for row, instance in zip(data["instances"], self.instances):
+            row["open_set"] = instance.open_set
+        data["aborted"] = self.aborted
         return data
 
 
@@ -127,7 +166,7 @@ def default_mission(framework: str) -> Path:
 
 
 def plan_trials(n: int, seed: int, framework: str, pool: Sequence[str] = (),
-                divers: int = 3) -> list[TrialPlan]:
+                divers: int = 3, strangers: int = 0) -> list[TrialPlan]:
     """``n`` trials, a pure function of ``seed``.
 
     Args:
@@ -142,7 +181,7 @@ def plan_trials(n: int, seed: int, framework: str, pool: Sequence[str] = (),
         if framework == "offline":
             scene = tuple(str(x) for x in rng.choice(list(pool), size=divers, replace=False))
             target = str(rng.choice(list(pool)))
-            plans.append(TrialPlan(trial, mission_seed, scene, target))
+            plans.append(TrialPlan(trial, mission_seed, scene, target, strangers))
         else:
             plans.append(TrialPlan(trial, mission_seed))
     return plans
@@ -169,6 +208,8 @@ def run_mission(path: Path, overrides: Sequence[str], log_path: Path | None = No
 
 def score_mission(engine, result, plan: TrialPlan, framework: str) -> TrialResult:
     """Score a finished mission's identity decisions against the simulator's truth."""
+    from .integration.world import role_of
+
     log = engine.log
     world = log.of(GROUND_TRUTH_RECORD)
     scene = [d["label"] for d in world[0]["divers"]] if world else list(plan.divers)
@@ -177,28 +218,38 @@ def score_mission(engine, result, plan: TrialPlan, framework: str) -> TrialResul
         # The robot's names (diver_A, ...) → who it was collecting from at the time.
         met = {r.get("diver"): r.get("track") for r in log.of("note") if r.get("diver")}
         target_truth = met.get(target)
+        known = set(met.values())
     else:
         target_truth = target
+        known = {label for label in scene if role_of(label) != "stranger"}
     instances = [Instance(d.diver, d.track, d.label, float(d.confidence), bool(d.is_target),
-                          classify(d.is_target, d.track, target_truth), d.novelty)
+                          classify(d.is_target, d.track, target_truth), d.novelty,
+                          stranger=d.track not in known)
                  for d in engine.ctx.decisions]
+    given_up = sum(1 for c in engine.ctx.divers_checked if c.unusable)
     return TrialResult(plan.trial, plan.seed, scene, target, target_truth,
                        target_truth in scene, result.outcome, result.reason, float(result.time),
-                       instances)
+                       instances, given_up, engine.ctx.track_switches)
 
 
 def run_trials(n: int, seed: int = 0, framework: str = "offline", mission: Path | None = None,
                overrides: Sequence[str] = (), logs_dir: Path | None = None,
-               on_trial: Callable[[TrialResult], None] | None = None) -> dict:
+               on_trial: Callable[[TrialResult], None] | None = None,
+               preset: str | None = None) -> dict:
     """Run ``n`` seeded trials; returns ``{"trials": [...], "prediction_accuracy": x, ...}``.
 
+    Args:
+        preset: ``simulator.preset`` of every trial (None: the mission file's).
+
     Raises:
-        InputError: a bad mission file or override, a trial whose mission
-            aborted (link loss, exception) — its reason is named.
+        InputError: a bad mission file or override.
     """
     from .integration.models import load_subjects
+    from .integration.world import water_conditions
     from .spec import load_mission
 
+    if preset is not None:
+        overrides = [f"simulator.preset={preset}", *overrides]
     path = Path(mission) if mission is not None else default_mission(framework)
     spec = load_mission(path, overrides)
     if spec.framework != framework:
@@ -214,22 +265,33 @@ def run_trials(n: int, seed: int = 0, framework: str = "offline", mission: Path 
         if len(pool) < spec.parameters.divers:
             raise InputError(f"found {spec.parameters.divers} divers per trial, expected at most "
                              f"the {len(pool)} divers the models know", spec.where("parameters.divers"))
-    plans = plan_trials(n, seed, framework, pool, spec.parameters.divers)
+    water = water_conditions(spec)
+    plans = plan_trials(n, seed, framework, pool, spec.parameters.divers,
+                        water.strangers + water.swimmers)
     results = []
     for plan in plans:
         log_path = logs_dir / f"trial-{plan.trial:02d}.jsonl" if logs_dir is not None else None
         engine, result = run_mission(path, [*overrides, *plan.overrides(framework)], log_path)
-        if result.outcome == "aborted":
-            raise InputError(f"trial {plan.trial} aborted: {result.reason}", str(path))
         trial = score_mission(engine, result, plan, framework)
         results.append(trial)
         if on_trial is not None:
             on_trial(trial)
     totals = {k: sum(t.count(k) for t in results) for k in INSTANCE_KINDS}
+    open_set = {k: sum(t.open_set(k) for t in results) for k in OPEN_SET_FATES}
+    concluded = [t.duration for t in results if not t.aborted]
     return {"framework": framework, "mission": str(path), "seed": seed, "n": n,
-            "model": spec.parameters.model, "F": spec.parameters.F,
+            "preset": spec.simulator.preset, "model": spec.parameters.model,
+            "F": spec.parameters.F,
             "trials": [t.to_dict() for t in results], "totals": totals,
-            "prediction_accuracy": prediction_accuracy(totals)}
+            "prediction_accuracy": prediction_accuracy(totals),
+            "open_set": {"strangers_checked": sum(open_set.values()), **open_set},
+            "aborted": sum(t.aborted for t in results),
+            "successes": sum(t.outcome == "success" for t in results),
+            "given_up": sum(t.given_up for t in results),
+            "track_switches": sum(t.track_switches for t in results),
+            "time_to_conclude": {"median": float(np.median(concluded)) if concluded else None,
+                                 "max": max(concluded) if concluded else None,
+                                 "concluded": len(concluded)}}
 
 
 def trial_line(trial: TrialResult | dict) -> str:
@@ -240,7 +302,13 @@ def trial_line(trial: TrialResult | dict) -> str:
     target = t["target"] or "-"
     if not t["target_present"]:
         target += " (absent)"
-    return f"{t['trial']:>5}  {scene:<34} {target:<20}{cells}   {t['outcome']}"
+    strangers = t.get("instances") or ()
+    fates = [i["open_set"] for i in strangers if i.get("open_set")]
+    extra = f"  strangers: {', '.join(fates)}" if fates else ""
+    if t.get("given_up"):
+        extra += f"  given up on {t['given_up']}"
+    return (f"{t['trial']:>5}  {scene:<34} {target:<20}{cells}   {t['outcome']:<8}"
+            f"{t['duration']:6.0f} s{extra}")
 
 
 def format_table(report: dict) -> str:
@@ -259,7 +327,18 @@ def format_table(report: dict) -> str:
                  + (f"{100 * acc:.2f} % ({totals['TP'] + totals['TN']} of {n} instances)"
                     if acc is not None else "n/a (no diver checked)")
                  + f"; {report['framework']} framework, {report['model']}, F = {report['F']}, "
-                 f"seed {report['seed']}")
+                 f"seed {report['seed']}, preset {report.get('preset', 'calm')}")
+    if "open_set" in report:
+        o, c = report["open_set"], report["time_to_conclude"]
+        lines.append(f"open set: {o['strangers_checked']} strangers checked — {o['rejected']} "
+                     f"rejected as nobody known, {o['named']} named as a known diver, "
+                     f"{o['taken_for_target']} taken for the target")
+        median = f"{c['median']:.0f} s" if c["median"] is not None else "n/a"
+        maximum = f"{c['max']:.0f} s" if c["max"] is not None else "n/a"
+        lines.append(f"missions: {report['successes']} found the target, {report['aborted']} "
+                     f"failsafe aborts; time to conclude median {median}, max {maximum} "
+                     f"({c['concluded']} concluded); {report['given_up']} divers given up on, "
+                     f"{report['track_switches']} track switches during collection")
     return "\n".join(lines)
 
 

@@ -12,6 +12,8 @@ HELP = ("Run N simulated robot trials (random divers and target per trial, seede
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from drivers.sim.water import PRESETS
+
     parser.add_argument("--n", type=int, default=16, metavar="N",
                         help="number of trials (default 16, as in the paper)")
     parser.add_argument("--seed", type=int, default=0, metavar="S",
@@ -19,6 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--framework", choices=("offline", "online"), default="offline",
                         help="offline (pre-trained models, default) or online (trained in the "
                              "water)")
+    parser.add_argument("--preset", choices=tuple(PRESETS), default=None,
+                        help="difficulty of the simulated water (simulator.preset; default: the "
+                             "mission file's, calm in the shipped ones)")
     parser.add_argument("--mission", type=Path, metavar="FILE",
                         help="mission file (default mission/missions/<framework>.yaml)")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
@@ -45,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         print(trial_line(trial), file=sys.stderr, flush=True)
 
     report = run_trials(args.n, args.seed, args.framework, args.mission, args.overrides,
-                        args.logs, on_trial=progress)
+                        args.logs, on_trial=progress, preset=args.preset)
     if args.json is not None:
         write_json(report, args.json)
     if not to_stdout:
