@@ -307,19 +307,19 @@ def trial_line(trial: TrialResult | dict) -> str:
     extra = f"  strangers: {', '.join(fates)}" if fates else ""
     if t.get("given_up"):
         extra += f"  given up on {t['given_up']}"
-    return (f"{t['trial']:>5}  {scene:<34} {target:<20}{cells}   {t['outcome']:<8}"
+    return (f"{t['trial']:>5}  {scene:<44} {target:<20}{cells}   {t['outcome']:<8}"
             f"{t['duration']:6.0f} s{extra}")
 
 
 def format_table(report: dict) -> str:
     """The trials as the paper's Table 4, with the sums and the prediction accuracy."""
-    header = f"{'trial':>5}  {'divers in the water':<34} {'target':<20}" + "".join(
+    header = f"{'trial':>5}  {'divers in the water':<44} {'target':<20}" + "".join(
         f"{k:>4}" for k in INSTANCE_KINDS) + "   mission"
     lines = [header, "-" * len(header)]
     lines += [trial_line(t) for t in report["trials"]]
     totals = report["totals"]
     lines.append("-" * len(header))
-    lines.append(f"{'sum':>5}  {'':<34} {'':<20}" + "".join(f"{totals[k]:>4}"
+    lines.append(f"{'sum':>5}  {'':<44} {'':<20}" + "".join(f"{totals[k]:>4}"
                                                           for k in INSTANCE_KINDS))
     acc = report["prediction_accuracy"]
     n = sum(totals.values())
