@@ -181,7 +181,8 @@ def read_keypoint_csv(path: str | os.PathLike, *, min_subjects: int = 1) -> Keyp
 
     The file is read as a stream of blocks (:data:`BLOCK_BYTES`) and parsed
     with numpy, so memory stays near the size of the arrays it returns (10⁶
-    rows, 400 MB of text: about 10 s and 0.6 GB; ``benchmarks/bench_datasets.py``).
+    rows, 420 MB of text: 9 s and 0.87 GB peak on a loaded 2-core machine;
+    ``benchmarks/bench_datasets.py``).
     Quoted cells (labels with commas, quotes or line breaks) are read with
     Python's :mod:`csv` module from the first block that has one. A UTF-8
     byte-order mark at the start is accepted.
