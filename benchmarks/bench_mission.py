@@ -1,6 +1,11 @@
 """Whole-mission speed: a three-diver offline mission in lock-step over real MAVLink.
 
-Run: ``python benchmarks/bench_mission.py [--repeat N] [--target LABEL] [--set KEY=VALUE ...]``
+Run: ``python benchmarks/bench_mission.py [--repeat N] [--target LABEL] [--preset NAME ...]
+[--set KEY=VALUE ...]``
+
+Each preset of ``--preset`` (default: ``calm`` and ``pool``, the latter with
+its stranger, occlusion, bubbles, turbidity, latency and frame drops) is
+measured in turn, with the same target.
 
 The shipped ``mission/missions/offline.yaml`` (the simulated ArduSub in this
 process, the MAVLink driver talking to it over UDP on 127.0.0.1, lock-step
@@ -84,10 +89,19 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3, help="runs (default 3)")
     parser.add_argument("--target", default="diver_4",
                         help="target label (default diver_4: not in the water, all divers checked)")
+    parser.add_argument("--preset", dest="presets", action="append", default=None,
+                        metavar="NAME", help="simulator.preset to measure (repeatable; default "
+                                             "calm and pool)")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE", help="override a mission value (repeatable)")
     args = parser.parse_args()
-    overrides = [f"parameters.target={args.target}", *args.overrides]
+    for preset in args.presets or ["calm", "pool"]:
+        measure(args, [f"simulator.preset={preset}", f"parameters.target={args.target}",
+                       *args.overrides])
+    return 0
+
+
+def measure(args, overrides: list[str]) -> None:
     print(f"mission: {default_mission('offline')} {' '.join('--set ' + o for o in overrides)}")
     runs = []
     for i in range(args.repeat):
@@ -108,7 +122,6 @@ def main() -> int:
     print(f"median speed-up over real time: {speedup:.1f}x wall, {cpu_speedup:.1f}x CPU "
           f"({verdict} the {TARGET_SPEEDUP:g}x target); median CPU per mission "
           f"{statistics.median(r['cpu'] for r in runs):.2f} s")
-    return 0
 
 
 if __name__ == "__main__":

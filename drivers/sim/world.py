@@ -395,6 +395,7 @@ class World:
         """Per-diver, per-slot attitude and bubble draws (own stream: the
         other draws are the same with or without behaviour)."""
         b, n = self.behaviour, len(self.divers)
+        self._attitude_memo: tuple | None = None
         if b is None:
             return
         rng = np.random.default_rng([self.seed, 5])
@@ -415,6 +416,9 @@ class World:
     def _attitude(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(turn, pitch, roll)`` ``(D,)`` radians at ``t``: each slot's values,
         moved to the next slot's with a smoothstep over the last 30 % of a slot."""
+        memo = self._attitude_memo
+        if memo is not None and memo[0] == t:
+            return memo[1]
         b = self.behaviour
         phase = t / b.period_s + self._slot_offset
         k0 = np.floor(phase).astype(np.int64)
@@ -422,8 +426,10 @@ class World:
         w = w * w * (3 - 2 * w)
         rows = np.arange(len(self.divers))
         i0, i1 = k0 % BEHAVIOUR_SLOTS, (k0 + 1) % BEHAVIOUR_SLOTS
-        return tuple((1 - w) * a[rows, i0] + w * a[rows, i1]
-                     for a in (self._slot_turn, self._slot_pitch, self._slot_roll))
+        out = tuple((1 - w) * a[rows, i0] + w * a[rows, i1]
+                    for a in (self._slot_turn, self._slot_pitch, self._slot_roll))
+        self._attitude_memo = (t, out)   # a tick asks for the same instant several times
+        return out
 
     def bubbles(self, t: float, index: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
         """``(D,)``: whether each diver's exhaled bubbles hide its head and
