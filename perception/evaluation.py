@@ -247,9 +247,10 @@ def _summary(result: dict) -> dict:
     for g, entries in groups.items():
         if not entries:
             continue
-        decisions = [np.mean([v for v in e["decision_accuracy"].values() if v is not None]) for e in entries]
+        decisions = [[v for v in e["decision_accuracy"].values() if v is not None] for e in entries]
+        decisions = [float(np.mean(d)) for d in decisions if d]  # a model with no window of any F has none
         out[g] = {"mean_frame_accuracy": float(np.mean([e["frame_accuracy"] for e in entries])),
-                  "mean_decision_accuracy": float(np.mean(decisions))}
+                  "mean_decision_accuracy": float(np.mean(decisions)) if decisions else None}
     return out
 
 
@@ -323,7 +324,8 @@ def format_tables(result: dict) -> str:
                     f"unknown rejected {_pct(point['unknown_rejected']).strip()} %" if point else ""))
         lines.append("")
     s = result["summary"]
-    if "raw" in s and "embedded" in s:
+    if "raw" in s and "embedded" in s and None not in (s["raw"]["mean_decision_accuracy"],
+                                                        s["embedded"]["mean_decision_accuracy"]):
         lines.append("Embedded (NN) vs raw-ADR models, mean accuracy (%): per frame "
                      f"{_pct(s['embedded']['mean_frame_accuracy']).strip()} vs "
                      f"{_pct(s['raw']['mean_frame_accuracy']).strip()}; per decision "

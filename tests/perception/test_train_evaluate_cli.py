@@ -177,3 +177,28 @@ def test_synth_train_evaluate_end_to_end(tmp_path, capsys):
     assert result["models"]["All_NN_SVM"]["decision_accuracy"]["50"] is not None
     assert result["calibration"] == "cross-session"  # synth's three training sessions
     assert (tmp_path / "plots" / "tsne_embeddings.png").stat().st_size > 5000
+
+
+def test_a_model_without_window_heads_loads_and_refuses_only_the_window_method(workspace, tmp_path, capsys):
+    import shutil
+
+    from perception.models import ModelSet, WINDOW_PREFIX, write_hashes
+
+    old = tmp_path / "old"
+    shutil.copytree(workspace / "models", old)
+    manifest = json.loads((old / "manifest.json").read_text())
+    manifest["models"]["All_NN_SVM"]["method"] = None  # as a directory written before the window heads
+    (old / "manifest.json").write_text(json.dumps(manifest))
+    with np.load(old / "All_NN_SVM.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files if not k.startswith(WINDOW_PREFIX)}
+    np.savez(old / "All_NN_SVM.npz", **arrays)
+    write_hashes(old)
+    loaded = ModelSet.load(old)
+    assert loaded["All_NN_SVM"].window_head is None
+    assert loaded.identifier("All_NN_SVM").method == "mean_proba"  # auto falls back without a choice
+    code, out, err = run_cli(capsys, "evaluate", "--models", old, "--data", workspace / "test.csv")
+    assert code == 0, err
+    code, _, err = run_cli(capsys, "evaluate", "--models", old, "--data", workspace / "test.csv",
+                           "--method", "window")
+    assert code == 2 and "--method" in err and "All_NN_SVM" in err and "window heads" in err
+    assert "Traceback" not in err
