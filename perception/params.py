@@ -378,7 +378,9 @@ class IdentifyParams:
     """F: filtered poses collected per diver before deciding."""
     reject_threshold: float = 0.5
     """Open-set rejection: below this confidence the answer is "none of the
-    known divers"."""
+    known divers". The confidence is the calibrated probability that the
+    decision is right (:mod:`perception.calibration`), so 0.5 means "more
+    likely wrong than right", whatever the number of people and F."""
     reject_novelty: float | None = 1.0
     """Open-set rejection by distance (:mod:`perception.novelty`): a window
     whose median log-ADRs lie farther than this many calibration radii from
