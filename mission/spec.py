@@ -399,6 +399,11 @@ class SimulatorSpec:
                         "Camera preset of the vehicle's camera (perception.camera presets).")
     camera_pitch_deg: float = param(Float(-90, 90, unit="deg"), 0.0,
                                     "Tilt of the camera on the vehicle, positive up.")
+    boot: bool = param(Bool(), False,
+                       "Start the simulated ArduSub just booted, at the mission's first instant "
+                       "(as 'diverid sim --boot'): arming refused for ~2 s, depth modes refused "
+                       "and status CRITICAL until an altitude estimate, LOCAL_POSITION_NED only "
+                       "once an EKF origin exists; INIT waits up to vehicle.ready_timeout.")
     preset: str = param(Str(choices=tuple(WATER_PRESETS)), DEFAULT_WATER_PRESET,
                         "Difficulty of the simulated water: calm (clear, upright divers facing "
                         "the robot, the training set's estimator, no strangers, still water: the "

@@ -346,7 +346,8 @@ def build_mavlink_vehicle(spec: MissionSpec, clock: Clock, shared: dict):
 
         lockstep = Lockstep.on_loopback(
             SimClock(clock.now()), dt=1.0 / spec.parameters.tick_rate,
-            autopilot_options={"initial_state": VehicleState(z=spec.simulator.depth), "signing_key": key},
+            autopilot_options={"initial_state": VehicleState(z=spec.simulator.depth), "signing_key": key,
+                               "boot": spec.simulator.boot},
             **options)
         vehicle = LockstepVehicle(lockstep, clock, link_lost_at=spec.world.link_lost_at)
         shared["vehicle_pose"] = vehicle.pose

@@ -1,5 +1,6 @@
 """INIT waits for a just-booted vehicle (issue 11): the simulated ArduSub starts in
-its boot state at the same instant as the mission; INIT's mode and arming
+its boot state at the same instant as the mission (``simulator.boot: true``, the
+in-process twin of ``diverid sim --boot``); INIT's mode and arming
 requests are refused as not ready, retried within vehicle.ready_timeout, and the
 mission succeeds — or, with a readiness timeout too short, fails with the reason."""
 
@@ -13,10 +14,10 @@ from mission.wiring import build_parts
 
 
 def fly_just_booted(*overrides: str):
-    spec = load_mission(helpers.OFFLINE, [helpers.PLACED, "parameters.target=diver_1", *overrides])
+    spec = load_mission(helpers.OFFLINE, [helpers.PLACED, "parameters.target=diver_1", "simulator.boot=true",
+                                          *overrides])
     parts = build_parts(spec)
-    autopilot = parts.vehicle.autopilot
-    autopilot.booting, autopilot._boot_time = True, autopilot.clock.now()  # booted just now
+    assert parts.vehicle.autopilot.booting  # booted at the mission's first instant
     engine = Engine(spec, vehicle=parts.vehicle, perception=parts.perception, clock=parts.clock,
                     models=parts.models, trainer=parts.trainer, log=MissionLog())
     try:
@@ -41,3 +42,12 @@ def test_a_readiness_timeout_too_short_fails_naming_what_was_missing():
                              "MAV_RESULT_FAILED (Mode change failed: ALT_HOLD need alt estimate), "
                              "still after 1 s")
     assert engine.log.of("abort")[0]["neutral"] == "confirmed"
+
+
+def test_without_boot_the_simulated_vehicle_is_ready_at_once():
+    spec = load_mission(helpers.OFFLINE, [helpers.PLACED, "parameters.target=diver_1"])
+    parts = build_parts(spec)
+    try:
+        assert not parts.vehicle.autopilot.booting
+    finally:
+        parts.close()
