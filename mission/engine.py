@@ -415,10 +415,12 @@ class Engine:
         return stop
 
     def _record_vehicle_notices(self) -> None:
-        take = getattr(self.ctx.vehicle, "take_notices", None)  # optional (drivers/vehicle.py)
-        if callable(take):
-            for text in take():
-                self.log.record("vehicle", self.ctx.elapsed, state=self.ctx.state, message=text)
+        """The vehicle's and the perception port's one-off notices, as log records of their kind."""
+        for kind, part in (("vehicle", self.ctx.vehicle), ("perception", getattr(self.ctx, "perception", None))):
+            take = getattr(part, "take_notices", None)  # optional (drivers/vehicle.py, mission/ports.py)
+            if callable(take):
+                for text in take():
+                    self.log.record(kind, self.ctx.elapsed, state=self.ctx.state, message=text)
 
     def _close(self) -> None:
         """Write the summary and close the log (also after an abort)."""

@@ -114,3 +114,17 @@ def test_with_a_local_position_nothing_is_said():
         assert ls.vehicle.telemetry.position is not None
         assert heading() == pytest.approx(ls.autopilot.state.yaw, abs=0.01)
         assert heading.take_notices() == [] and not heading.attitude_only
+
+
+def test_the_perception_ports_notice_reaches_the_mission_log(run_mission):
+    """A port's one-off notice (e.g. the attitude-only DRP above) is a 'perception' log record."""
+    said = []
+
+    def hook(engine):
+        said.append(ATTITUDE_ONLY_NOTICE)
+        engine.ctx.perception.take_notices = lambda: [said.pop()] if said else []
+
+    run = run_mission("offline", "parameters.target=diver_A", engine_hook=hook)
+    records = run.log.of("perception")
+    assert [r["message"] for r in records] == [ATTITUDE_ONLY_NOTICE]
+    assert records[0]["state"] is not None
