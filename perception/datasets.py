@@ -541,6 +541,19 @@ def _parse_block_fast(block: bytes, n_cols: int, col: dict[str, int], extra_cols
     if parsed is None:
         return None
     values, empty = (a.reshape(n, len(numeric)) for a in parsed)
+    return _checked_rows(values, empty, col, extra_cols,
+                         lambda j: _texts(buf, block, starts[:, j], seps[:, j]))
+
+
+
+def _checked_rows(values: np.ndarray, empty: np.ndarray, col: dict[str, int], extra_cols: dict[str, int],
+                  text_column):
+    """The fast paths' shared checks and assembly of ``(n, numeric columns)`` values.
+
+    ``text_column(j)`` gives column ``j``'s stripped texts. None: something is
+    off, and the caller falls back to the row-by-row parser that names it.
+    """
+    n = len(values)
     if (~np.isfinite(values) & ~empty).any() or empty[:, :3].any():
         return None
     frame, width, height = values[:, 0], values[:, 1], values[:, 2]
@@ -551,17 +564,15 @@ def _parse_block_fast(block: bytes, n_cols: int, col: dict[str, int], extra_cols
     score = np.nan_to_num(kp[..., 2], nan=0.0)
     if ((score < 0) | (score > 1)).any() or (np.isnan(kp[..., 0]) != np.isnan(kp[..., 1])).any():
         return None
-    labels = {name: _texts(buf, block, starts[:, col[name]], seps[:, col[name]])
-              for name in ("subject", "role", "session")}
+    labels = {name: text_column(col[name]) for name in ("subject", "role", "session")}
     role = np.char.lower(labels["role"])
     if (labels["subject"] == "").any() or not np.isin(role, ROLES).all():
         return None
     missing = np.isnan(kp[..., 0]) | (score == 0.0)
     kps = np.concatenate([kp[..., :2], score[..., None]], axis=-1)
     kps[missing] = (np.nan, np.nan, 0.0)
-    extra = {name: _texts(buf, block, starts[:, j], seps[:, j]) for name, j in extra_cols.items()}
+    extra = {name: text_column(j) for name, j in extra_cols.items()}
     return (kps, labels["subject"], role, labels["session"], frame.astype(np.int64), width, height, extra)
-
 
 class _Accumulator:
     """Parsed rows gathered into arrays sized from the file (no second copy at the end)."""
@@ -629,27 +640,8 @@ def _parse_rows_fast(body: list[list[str]], col: dict[str, int], extra_cols: dic
         values = np.where(empty, "nan", text).astype(float)
     except ValueError:
         return None
-    if (~np.isfinite(values) & ~empty).any() or empty[:, :3].any():
-        return None
-    frame, width, height = values[:, 0], values[:, 1], values[:, 2]
-    if (frame != np.round(frame)).any() or np.abs(frame).max() > 2 ** 62 \
-            or (width <= 0).any() or (height <= 0).any():
-        return None
-    kp = values[:, 3:].reshape(n, NUM_KEYPOINTS, 3)
-    score = np.nan_to_num(kp[..., 2], nan=0.0)
-    if ((score < 0) | (score > 1)).any() or (np.isnan(kp[..., 0]) != np.isnan(kp[..., 1])).any():
-        return None
-    labels = {name: np.char.strip(np.array([r[col[name]] for r in body], dtype=str))
-              for name in ("subject", "role", "session")}
-    role = np.char.lower(labels["role"])
-    if (labels["subject"] == "").any() or not np.isin(role, ROLES).all():
-        return None
-    missing = np.isnan(kp[..., 0]) | (score == 0.0)
-    kps = np.concatenate([kp[..., :2], score[..., None]], axis=-1)
-    kps[missing] = (np.nan, np.nan, 0.0)
-    extra = {name: np.char.strip(np.array([r[j] for r in body], dtype=str))
-             for name, j in extra_cols.items()}
-    return (kps, labels["subject"], role, labels["session"], frame.astype(int), width, height, extra)
+    return _checked_rows(values, empty, col, extra_cols,
+                         lambda j: np.char.strip(np.array([r[j] for r in body], dtype=str)))
 
 
 def _parse_rows_checked(body: list[list[str]], col: dict[str, int], extra_cols: dict[str, int],
