@@ -15,6 +15,7 @@ Colours are BGR. Every function draws in place and returns the image.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -266,20 +267,28 @@ class AnnotatedWriter:
 
     def __init__(self, out: str | os.PathLike, fps: float = 30.0):
         self.path = Path(out)
-        self.fps = float(fps) if fps and fps > 0 else 30.0
-        self.is_video = self.path.suffix.lower() in VIDEO_SUFFIXES
+        self.fps = float(fps) if fps and math.isfinite(fps) and fps > 0 else 30.0
+        suffix = self.path.suffix.lower()
+        self.is_video = suffix in VIDEO_SUFFIXES
         self.written = 0
         self._writer = None
         self._size: tuple[int, int] | None = None
         if self.is_video:
             if self.path.is_dir():
                 raise InputError("is a folder (expected a video file name to write)", str(self.path))
-            self.path.parent.mkdir(parents=True, exist_ok=True)
         else:
             if self.path.exists() and not self.path.is_dir():
                 raise InputError("is an existing file but not a video name (expected a folder for PNG frames "
                                  f"or a name ending in {', '.join(VIDEO_SUFFIXES)})", str(self.path))
-            self.path.mkdir(parents=True, exist_ok=True)
+            if suffix and not self.path.is_dir():  # "out.mpg": a typo'd video, not a folder to create
+                raise InputError(f"has the unknown extension {self.path.suffix!r} (expected a video ending in "
+                                 f"{', '.join(VIDEO_SUFFIXES)}, or a folder name without an extension for PNG "
+                                 "frames)", str(self.path))
+        try:
+            (self.path.parent if self.is_video else self.path).mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"cannot be created ({exc.strerror or exc}; expected a writable place for the "
+                             f"{'video' if self.is_video else 'PNG frames'})", str(self.path)) from None
 
     def write(self, image: np.ndarray, index: int | None = None) -> None:
         """Append one BGR frame (``index`` names the PNG; default: a counter)."""

@@ -15,6 +15,7 @@ command line is the one place where perception and drivers meet).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +25,17 @@ HELP = "Run a pose backend over a video or image folder and append the poses to 
 
 #: Rows are appended to the CSV every this many kept poses.
 WRITE_CHUNK = 200
+
+
+def positive_number(text: str) -> float:
+    """argparse type: a finite number above 0 (a frame rate); '0', 'nan', 'inf' are refused."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"found {text!r}, expected a finite number above 0")
+    return value
 
 
 def add_source_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,7 +52,7 @@ def add_source_arguments(parser: argparse.ArgumentParser) -> None:
                         help="do not white-balance frames (the default corrects the underwater colour cast)")
     parser.add_argument("--clahe", action="store_true",
                         help="also equalise contrast (CLAHE) after the white balance")
-    parser.add_argument("--fps", type=float, default=30.0,
+    parser.add_argument("--fps", type=positive_number, default=30.0,
                         help="frame rate for image-folder timestamps and PNG-to-video output (default 30)")
     parser.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")

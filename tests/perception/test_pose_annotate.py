@@ -143,3 +143,31 @@ def test_frame_annotator_builds_a_drp_estimator_per_frame_size():
     assert annotator.drp_estimator is first
     annotator.annotate(Frame(0.2, 640, 360, blank((640, 360)), index=2), [])
     assert annotator.drp_estimator is not first and annotator.drp_estimator.width == 640
+
+
+def test_writer_refuses_unknown_extensions_and_places_that_cannot_exist(tmp_path):
+    with pytest.raises(InputError, match=r"unknown extension '\.mpg'"):
+        AnnotatedWriter(tmp_path / "out.mpg")  # a typo'd video is not silently a folder of PNGs
+    assert not (tmp_path / "out.mpg").exists()
+    (tmp_path / "frames.v2").mkdir()  # an existing folder with a dot in its name is still a folder
+    assert not AnnotatedWriter(tmp_path / "frames.v2").is_video
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    for out in (blocker / "frames", blocker / "video.mp4"):  # under a file: no folder can be made
+        with pytest.raises(InputError, match="cannot be created") as err:
+            AnnotatedWriter(out)
+        assert str(out) in str(err.value)
+
+
+@pytest.mark.parametrize("command", ["annotate", "extract"])
+@pytest.mark.parametrize("option,value", [("--fps", "0"), ("--fps", "nan"), ("--fps", "-5"), ("--fps", "inf")])
+def test_pose_commands_refuse_impossible_rates_and_counts(tmp_path, capsys, command, option, value):
+    from mission.cli import main
+
+    extra = ["--out", str(tmp_path / "o.mp4")] if command == "annotate" else \
+        ["--subject", "a", "--role", "diver", "--session", "s", "--out", str(tmp_path / "o.csv")]
+    with pytest.raises(SystemExit) as exit_info:
+        main([command, "--input", str(tmp_path), option, value, *extra])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and f"argument {option}: found {value!r}" in err
+    assert "Traceback" not in err
