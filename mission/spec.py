@@ -160,12 +160,14 @@ class VehicleSpec:
     gcs_system_id: int = param(Int(1, 255), 255,
                                "Our MAVLink system id; ArduSub accepts pilot input only from "
                                "its GCS id.")
-    control_rate: float = param(Float(exclusive_minimum=0, maximum=400, unit="Hz"), 20.0,
-                                "Rate at which setpoints are streamed to the vehicle.")
-    link_timeout: float = param(Float(exclusive_minimum=0, unit="s"), 3.0,
-                                "The link is lost after this long without a vehicle heartbeat.")
-    connect_timeout: float = param(Float(exclusive_minimum=0, unit="s"), 10.0,
-                                   "How long to wait for the vehicle's first heartbeat.")
+    control_rate: float = param(Float(1, 400, unit="Hz"), 20.0,
+                                "Rate at which setpoints are streamed to the vehicle (1 to 400 Hz: "
+                                "ArduSub holds a pilot input only 3 s).")
+    link_timeout: float = param(Float(exclusive_minimum=0, maximum=60, unit="s"), 3.0,
+                                "The link is lost after this long without a vehicle heartbeat (at most "
+                                "60 s; ArduSub's own GCS failsafe disarms after 5 s).")
+    connect_timeout: float = param(Float(exclusive_minimum=0, maximum=600, unit="s"), 10.0,
+                                   "How long to wait for the vehicle's first heartbeat (at most 600 s).")
     ready_timeout: float = param(Float(exclusive_minimum=0, maximum=600, unit="s"), 30.0,
                                  "INIT retries a mode or arming request the vehicle refuses as "
                                  "not ready yet (ArduSub just after boot) for this long.")

@@ -208,6 +208,15 @@ def test_rates_and_durations_are_bounded(tmp_path, capsys, key, value, expected)
         "found 1.0e-09, expected a number >= 0.1 and <= 240 (Hz)")
 
 
+@pytest.mark.parametrize("key, value, expected", [
+    ("link_timeout", "1e300", "found 1.0e+300, expected a number > 0 and <= 60 (s)"),  # never detects a loss
+    ("control_rate", "1e-9", "found 1.0e-09, expected a number >= 1 and <= 400 (Hz)"),  # one setpoint an aeon
+    ("connect_timeout", "1e9", "found 1000000000.0, expected a number > 0 and <= 600 (s)"),
+])
+def test_vehicle_timeouts_and_rates_are_bounded(key, value, expected):
+    assert only_error(BASE, f"vehicle.{key}={value}").endswith(f"vehicle.{key}: {expected}")
+
+
 SIM = BASE.replace("vehicle: {driver: scripted}", "vehicle: {driver: mavlink}").replace(
     "perception: {backend: scripted}", "perception: {backend: sim}").replace(
     "  target: diver_A", "  target: diver_1\n  clock: simulated\n  models_dir: models")
