@@ -5,7 +5,12 @@
   simulator's ``world`` record), where the robot thought each checked diver
   was and what it called them;
 - ``timeline.png`` — the DRP distance over time, and the state over time,
-  with the identity decisions marked (green: the target, red: not).
+  with the identity decisions marked (green: the target, red: not), each
+  with whether it was right when the simulator's truth is in the log.
+
+With a simulated water preset (the ``world`` record's ``water`` entry) the
+trajectory also shows who is who — divers, strangers and swimmers — the
+visibility and the current.
 
 The vehicle path and distances come from the log's ``sample`` records
 (``parameters.log_rate``), states from ``transition`` records.
@@ -25,6 +30,46 @@ from .ports import GROUND_TRUTH_RECORD
 STATE_COLOURS = {"INIT": "#7f7f7f", "SEARCH": "#1f77b4", "APPROACH": "#ff7f0e",
                  "DATA_COLLECTION": "#2ca02c", "IDENTIFICATION": "#d62728",
                  "ANGLE_YAW": "#9467bd", "MODEL_TRAINING": "#8c564b", "CONCLUSION": "#17becf"}
+
+
+#: Face and edge colour of each role in the water (the ``world`` record's ``role``).
+ROLE_STYLE = {"diver": ("#dddddd", "#444444"), "stranger": ("#ffd8a8", "#d9480f"),
+              "swimmer": ("#d0ebff", "#1971c2")}
+
+
+def identification_verdict(identity: dict, world: dict | None) -> str | None:
+    """"right" or "WRONG" for an ``identity`` record, from the simulator's truth (None: unknown).
+
+    The identity's ``track`` is the person really looked at. A known diver
+    is rightly identified by their own label; anyone else (a stranger, a
+    swimmer) rightly as nobody known.
+    """
+    truth = identity.get("track")
+    if world is None or truth is None:
+        return None
+    roles = {d.get("label"): d.get("role", "diver") for d in world.get("divers", [])}
+    if truth not in roles:
+        return None
+    expected = truth if roles[truth] == "diver" else None
+    return "right" if identity.get("label") == expected else "WRONG"
+
+
+def _draw_water(ax, water: dict) -> None:
+    """The preset, visibility and current of a simulated water, in the plot's corner."""
+    lines = [f"water: {water.get('preset', '?')}"]
+    if water.get("visibility") is not None:
+        lines.append(f"visibility {water['visibility']:g} m")
+    if water.get("strangers"):
+        lines.append(f"strangers {water['strangers']}")
+    current = water.get("current") or [0.0, 0.0]
+    speed = math.hypot(current[0], current[1])
+    lines.append(f"current {speed:.2f} m/s" + (f", gusts {water['gust_speed']:g} m/s"
+                                                if water.get("gust_speed") else ""))
+    ax.text(0.01, 0.99, "\n".join(lines), transform=ax.transAxes, fontsize=8, va="top",
+            bbox={"boxstyle": "round", "fc": "white", "ec": "#999999", "alpha": 0.85})
+    if speed > 0:  # the current's direction (north, east), drawn from the corner
+        ax.annotate("", (0.12 + 0.08 * current[1] / speed, 0.72 + 0.08 * current[0] / speed), (0.12, 0.72),
+                    xycoords="axes fraction", arrowprops={"arrowstyle": "->", "color": "#1971c2", "lw": 2})
 
 
 def read_mission_log(path: str | Path) -> list[dict]:
@@ -143,16 +188,23 @@ def _trajectory(plt, records, samples, states, colours, title, path, dpi) -> Pat
                         (last[1], last[0]), arrowprops={"arrowstyle": "->", "color": "k"})
     world = next((r for r in records if r["event"] == GROUND_TRUTH_RECORD), None)
     if world:
-        for i, diver in enumerate(world.get("divers", [])):
+        labelled: set[str] = set()
+        for diver in world.get("divers", []):
             north, east = diver["position"][0], diver["position"][1]
-            ax.plot(east, north, "o", color="#444444", ms=11, mfc="#dddddd",
-                    label="divers (true)" if i == 0 else None)
+            role = diver.get("role", "diver")
+            face, edge = ROLE_STYLE.get(role, ROLE_STYLE["diver"])
+            name = f"{role}s (true)"
+            ax.plot(east, north, "o", color=edge, ms=11, mfc=face, label=None if name in labelled else name)
+            labelled.add(name)
             h = diver.get("heading")
             if h is not None:
                 ax.annotate("", (east + 0.7 * math.sin(h), north + 0.7 * math.cos(h)), (east, north),
                             arrowprops={"arrowstyle": "->", "color": "#444444"})
             ax.annotate(diver["label"], (east, north), textcoords="offset points", xytext=(8, 8),
                         fontsize=9)
+        water = world.get("water")
+        if water:
+            _draw_water(ax, water)
     else:
         ax.text(0.01, 0.01, f"no '{GROUND_TRUTH_RECORD}' record: true diver positions unknown",
                 transform=ax.transAxes, fontsize=8, color="#666666")
@@ -163,7 +215,10 @@ def _trajectory(plt, records, samples, states, colours, title, path, dpi) -> Pat
             continue
         ax.plot(position[1], position[0], "x", color="#d62728", ms=10, mew=2,
                 label="checked (estimated)" if i == 0 else None)
-        ax.annotate(f"{checked['name']}: {checked.get('label') or 'unknown'}",
+        identity = next((r for r in records if r["event"] == "identity" and r.get("diver") == checked["name"]),
+                        None)
+        verdict = identification_verdict(identity, world) if identity else None
+        ax.annotate(f"{checked['name']}: {checked.get('label') or 'unknown'}" + (f" ({verdict})" if verdict else ""),
                     (position[1], position[0]), textcoords="offset points", xytext=(8, -14),
                     fontsize=8, color="#d62728")
     ax.set_xlabel("east (m)")
@@ -184,13 +239,15 @@ def _timeline(plt, records, samples, states, colours, title, end, path, dpi) -> 
     t = [s["t"] for s in samples]
     distance = [s["distance"] if s.get("distance") is not None else math.nan for s in samples]
     top.plot(t, distance, color="#1f77b4", lw=1.5)
+    world = next((r for r in records if r["event"] == GROUND_TRUTH_RECORD), None)
     for r in records:
         if r["event"] == "identity":
             colour = "#2ca02c" if r.get("is_target") else "#d62728"
             for ax in (top, bottom):
                 ax.axvline(r["t"], color=colour, lw=1, alpha=0.7)
+            verdict = identification_verdict(r, world)
             top.annotate(f"{r.get('diver')}: {r.get('label') or 'unknown'} "
-                         f"({r.get('confidence', 0) or 0:.2f})", (r["t"], 1.0),
+                         f"({r.get('confidence', 0) or 0:.2f})" + (f" — {verdict}" if verdict else ""), (r["t"], 1.0),
                          xycoords=("data", "axes fraction"), rotation=90, va="top", ha="right",
                          fontsize=7, color=colour)
     top.set_ylabel("DRP distance (m)")
