@@ -187,7 +187,7 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
         idx, owner = window_indices(feats, rows, id_frames)
         known_novelty = None
         if len(idx):
-            best, confidence, accepted, posterior, known_novelty = identifier._decide(feats.adrs[idx])
+            best, confidence, accepted, known_novelty = identifier.decide_with_novelty(feats.adrs[idx])
             correct = best == np.searchsorted(classes, owner)
             entry["subject_accuracy"] = {s: float(correct[owner == s].mean()) for s in np.unique(owner)}
             known_rej = _rejections(confidence, known_novelty, threshold, reject_novelty)
@@ -204,7 +204,7 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
         if len(others):
             idx, owner = window_indices(feats, others, id_frames)
             if len(idx):
-                _, confidence, _, _, novelty = identifier._decide(feats.adrs[idx])
+                _, confidence, _, novelty = identifier.decide_with_novelty(feats.adrs[idx])
                 if novelty is None and novelty_of is not None:
                     novelty = novelty_of.score(feats.adrs[idx])
                 rej = _rejections(confidence, novelty, threshold, reject_novelty)

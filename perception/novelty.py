@@ -76,15 +76,20 @@ class WindowNovelty:
         return window_location(log_adrs[idx]), labels[idx[:, 0]]
 
     @staticmethod
-    def _centroids_and_precision(medians, owners, n_classes):
-        from sklearn.covariance import LedoitWolf
-
+    def _centroids(medians, owners, n_classes) -> tuple[np.ndarray, np.ndarray]:
+        """Each person's mean window median ``(C, d)`` and whether they have any window ``(C,)``."""
         counts = np.bincount(owners, minlength=n_classes)
         sums = np.zeros((n_classes, medians.shape[1]))
         np.add.at(sums, owners, medians)
-        centroids = sums / np.maximum(counts, 1)[:, None]
+        return sums / np.maximum(counts, 1)[:, None], counts > 0
+
+    @classmethod
+    def _centroids_and_precision(cls, medians, owners, n_classes):
+        from sklearn.covariance import LedoitWolf
+
+        centroids, known = cls._centroids(medians, owners, n_classes)
         residuals = medians - centroids[owners]
-        return centroids, counts > 0, LedoitWolf().fit(residuals).precision_
+        return centroids, known, LedoitWolf().fit(residuals).precision_
 
     def fit(self, adrs, labels, n_classes: int, sessions=None) -> "WindowNovelty":
         """Calibrate on training ``adrs`` ``(N, 45)`` with class indices ``labels`` ``(N,)``.
@@ -138,11 +143,7 @@ class WindowNovelty:
         labels = np.asarray(labels, dtype=np.int64)
         medians, owners = self._windows(L, labels, np.zeros(len(L), dtype=int), np.random.default_rng(self.seed))
         other = WindowNovelty(self.frames, self.quantile, self.windows_per_group, self.seed)
-        counts = np.bincount(owners, minlength=n_classes)
-        sums = np.zeros((n_classes, L.shape[1]))
-        np.add.at(sums, owners, medians)
-        other.centroids_ = sums / np.maximum(counts, 1)[:, None]
-        other.known_ = counts > 0
+        other.centroids_, other.known_ = self._centroids(medians, owners, n_classes)
         other.precision_ = self.precision_
         other.radius_, other.in_session_radius_ = self.radius_, self.in_session_radius_
         other.cross_session_, other.sessions_, other.frames_ = self.cross_session_, self.sessions_, self.frames_

@@ -93,12 +93,14 @@ def novelty_calibration(params: PaperParams, seed: int = 0) -> WindowNovelty:
                          windows_per_group=params.identify.window_samples, seed=seed)
 
 
-def make_model(name: str, params: PaperParams, embedding: EmbeddingModel | None, seed: int = 0,
-               novelty: bool = True) -> ADRClassifier:
-    """Model ``name`` untrained: its per-frame head, window head and (optionally) novelty calibration."""
+def make_model(name: str, params: PaperParams, embedding: EmbeddingModel | None, seed: int = 0) -> ADRClassifier:
+    """Model ``name`` untrained: its per-frame head and window head.
+
+    Its open-set calibration is set by the caller: fitted once per training
+    set (:func:`novelty_calibration`), or carried over on-line.
+    """
     spec = MODEL_SPECS[name]
     return ADRClassifier(make_head(spec.head, params.classifier, seed), embedding, name,
-                         novelty_calibration(params, seed) if novelty else None,
                          window_head=make_head(spec.head, params.classifier, seed),
                          window_frames=params.identify.frames, window_samples=params.identify.window_samples,
                          seed=seed)
@@ -114,6 +116,9 @@ def _fit_models(feats: FeatureSet, params: PaperParams, schedule, seed: int, epo
     bar = tqdm(steps, desc=desc, unit="step", disable=not progress)
     embeddings: dict[str, EmbeddingModel] = {}
     models: dict[str, ADRClassifier] = {}
+    # The open-set calibration depends only on a training set's ADRs, people and
+    # sessions: fitted once per set and shared by its five models.
+    novelties: dict[str, WindowNovelty] = {}
     info: dict = {"embeddings": {}, "models": {}}
     for step in bar:
         bar.set_description(f"{desc} {step}")
@@ -134,8 +139,14 @@ def _fit_models(feats: FeatureSet, params: PaperParams, schedule, seed: int, epo
             continue
         spec = MODEL_SPECS[step]
         rows = sets[spec.training_set]
-        model = make_model(step, params, embeddings[spec.training_set] if spec.embedded else None, seed, novelty)
+        model = make_model(step, params, embeddings[spec.training_set] if spec.embedded else None, seed)
         model.fit(feats.adrs[rows], feats.subject[rows], feats.session[rows])
+        if novelty:
+            if spec.training_set not in novelties:
+                _, yi = encode_labels(feats.subject[rows])
+                novelties[spec.training_set] = novelty_calibration(params, seed).fit(
+                    feats.adrs[rows], yi, len(model.classes_), feats.session[rows])
+            model.novelty = novelties[spec.training_set]
         models[step] = model
         acc = model.score(feats.adrs[rows], feats.subject[rows])
         info["models"][step] = {"train_accuracy": acc, "classes": model.classes_.tolist()}
@@ -144,7 +155,7 @@ def _fit_models(feats: FeatureSet, params: PaperParams, schedule, seed: int, epo
     return embeddings, models, info
 
 
-def calibration_folds(feats: FeatureSet, params: PaperParams, seed: int = 0) -> tuple[str, list]:
+def calibration_folds(feats: FeatureSet, params: PaperParams) -> tuple[str, list]:
     """How the decisions are calibrated: ``(basis, [(train_rows, held_rows), ...])``.
 
     Two or more sessions: leave one session out (at most
@@ -190,7 +201,7 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
     model in ``models``; returns the report stored in the models directory.
     """
     ident = params.identify
-    basis, folds = calibration_folds(feats, params, seed)
+    basis, folds = calibration_folds(feats, params)
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
     pooled: dict[str, dict[str, list]] = {name: {} for name in models}
     truths: dict[str, list] = {name: [] for name in models}
@@ -322,7 +333,7 @@ def train_online_models(adrs, labels, pretrained: ModelSet, params: PaperParams 
     for name in ONLINE_MODEL_NAMES:
         spec = MODEL_SPECS[name]
         emb = pretrained.embeddings[spec.training_set] if spec.embedded else None
-        model = make_model(name, params, emb, seed, novelty=False).fit(X, y)
+        model = make_model(name, params, emb, seed).fit(X, y)
         source = pretrained.models.get(name)
         prior = calibration_of(source) if source is not None else None
         if prior is not None:
