@@ -82,7 +82,7 @@ from .vehicle import NEUTRAL, LinkLostError, Setpoint, Telemetry
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
-from .signing import accept_unsigned, read_signing_key  # noqa: E402
+from .signing import sign_connection  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 #: ArduSub flight modes (``custom_mode`` numbers), from ArduSub/mode.h
@@ -394,14 +394,7 @@ class MavlinkVehicle:
 
         self._conn = open_connection(url, source_system=self.gcs_system_id,
                                      source_component=self.gcs_component_id)
-        if signing_key is not None:
-            try:
-                key = read_signing_key(signing_key)
-            except ValueError as exc:
-                self._conn.close()
-                raise ValueError(f"MavlinkVehicle signing_key: found {exc}") from None
-            self._conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=accept_unsigned)
-        self.signing = signing_key is not None
+        self.signing = sign_connection(self._conn, signing_key, "MavlinkVehicle")
         """Whether packets are signed and only signed packets are read."""
         self._link = CheckedLink(self._conn)
         self._conn.mav.file = self._link  # every packet goes through the checked write

@@ -32,6 +32,30 @@ def accept_unsigned(_mav, msg_id: int) -> bool:
     return msg_id in UNSIGNED_ACCEPTED
 
 
+def sign_connection(conn, signing_key, owner: str) -> bool:
+    """Turn MAVLink 2 signing on for a pymavlink connection, as ArduPilot does once it has a key.
+
+    Everything ``conn`` sends is signed and only signed packets (or those
+    :func:`accept_unsigned` lets through) are read. ``signing_key=None``
+    leaves the connection unsigned.
+
+    Returns:
+        Whether signing is on.
+
+    Raises:
+        ValueError: a bad key, named as ``owner``'s (``conn`` is closed first).
+    """
+    if signing_key is None:
+        return False
+    try:
+        key = read_signing_key(signing_key)
+    except ValueError as exc:
+        conn.close()
+        raise ValueError(f"{owner} signing_key: found {exc}") from None
+    conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=accept_unsigned)
+    return True
+
+
 def read_signing_key(value: str | bytes, base_dir: str | os.PathLike | None = None) -> bytes:
     """The 32-byte key that ``value`` gives: 64 hex digits, 32 bytes, or a key file's path.
 

@@ -257,6 +257,17 @@ def _models_dir_usable(spec: MissionSpec) -> bool:
                                   spec.framework) is None
 
 
+def _mission_path_is(spec: MissionSpec, text: str, test) -> bool:
+    """``test(path)`` (``Path.exists``, ``Path.is_file``) for a path written in the mission,
+    relative to its file; False where the path cannot even be asked about (too long, NUL)."""
+    path = Path(text).expanduser()
+    path = path if path.is_absolute() else spec.base_dir / path
+    try:
+        return test(path)
+    except (OSError, ValueError):
+        return False
+
+
 def _check_camera(spec: MissionSpec) -> list[InputError]:
     """mediapipe and onnx (mission.integration.camera): a frame source, a pose
     model, and the library that runs it."""
@@ -272,13 +283,7 @@ def _check_camera(spec: MissionSpec) -> list[InputError]:
             f"(camera:0, /dev/video0) for perception.backend {backend}",
             spec.where("perception.camera")))
     elif parse_device(text) is None:
-        path = Path(text).expanduser()
-        path = path if path.is_absolute() else spec.base_dir / path
-        try:
-            exists = path.exists()
-        except (OSError, ValueError):
-            exists = False
-        if not exists:
+        if not _mission_path_is(spec, text, Path.exists):
             errors.append(InputError(
                 f"found {text!r}, which does not exist, expected a video file or a folder of "
                 "images (relative to the mission file) or a camera device",
@@ -289,17 +294,10 @@ def _check_camera(spec: MissionSpec) -> list[InputError]:
             errors.append(InputError("found no pose model, expected perception.pose_model: the "
                                      ".onnx file of your top-down pose model",
                                      spec.where("perception.pose_model")))
-        else:
-            path = Path(model).expanduser()
-            path = path if path.is_absolute() else spec.base_dir / path
-            try:
-                is_file = path.is_file()
-            except (OSError, ValueError):
-                is_file = False
-            if not is_file:
-                errors.append(InputError(f"found {model!r}, which is not a file, expected the "
-                                         ".onnx file of your pose model",
-                                         spec.where("perception.pose_model")))
+        elif not _mission_path_is(spec, model, Path.is_file):
+            errors.append(InputError(f"found {model!r}, which is not a file, expected the "
+                                     ".onnx file of your pose model",
+                                     spec.where("perception.pose_model")))
     library = {"mediapipe": "mediapipe", "onnx": "onnxruntime"}[backend]
     if importlib.util.find_spec(library) is None:
         errors.append(InputError(f"found perception.backend {backend} without {library} "

@@ -112,7 +112,7 @@ from simple_pid import PID
 from ..clock import Clock, SimClock
 from ..mavlink import (ARDUSUB_MODE_NAMES, ARDUSUB_MODES, mavlink, non_finite_fields, open_connection,
                        read_messages)
-from ..signing import accept_unsigned, read_signing_key
+from ..signing import sign_connection
 from .dynamics import (DynamicsParams, VehicleDynamics, VehicleState, Wrench, ZERO_WRENCH, saturate_horizontal,
                        wrap_angle)
 
@@ -349,15 +349,8 @@ class SimulatedAutopilot:
 
         self._conn = open_connection(url, source_system=self.system_id, source_component=self.component_id)
         self._mav = self._conn.mav
-        self.signing = signing_key is not None
+        self.signing = sign_connection(self._conn, signing_key, "SimulatedAutopilot")
         """Whether only signed packets are accepted (and everything sent is signed)."""
-        if self.signing:
-            try:
-                key = read_signing_key(signing_key)
-            except ValueError as exc:
-                self._conn.close()
-                raise ValueError(f"SimulatedAutopilot signing_key: found {exc}") from None
-            self._conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=accept_unsigned)
         self._signing_reported = 0
         self.dynamics = VehicleDynamics(dynamics, initial_state)
         self.received_from: dict[int, int] = {}
