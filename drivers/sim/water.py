@@ -79,14 +79,14 @@ _RATES = ("fast_arm_rate", "swap_rate", "pair_swap_rate", "miss_rate", "garbage_
 class WaterConditions:
     """Every knob of the simulated water (see the module docstring for what each models)."""
 
-    # the pose estimator underwater (ObservationModel fields)
-    noise_scale: float = 0.1
-    pixel_noise: float = 1.5
-    fast_arm_rate: float = 0.03
-    swap_rate: float = 0.03
-    pair_swap_rate: float = 0.03
-    miss_rate: float = 0.005
-    garbage_rate: float = 0.01
+    # the pose estimator underwater (ObservationModel fields; calm: the training set's own)
+    noise_scale: float = ObservationModel.noise_scale
+    pixel_noise: float = ObservationModel.pixel_noise
+    fast_arm_rate: float = ObservationModel.fast_arm_rate
+    swap_rate: float = ObservationModel.swap_rate
+    pair_swap_rate: float = ObservationModel.pair_swap_rate
+    miss_rate: float = ObservationModel.miss_rate
+    garbage_rate: float = ObservationModel.garbage_rate
     # divers' attitude and bubbles
     tilt_deg: float = 0.0
     horizontal_rate: float = 0.0
