@@ -33,7 +33,7 @@ from .classifiers import MODEL_SPECS
 from .datasets import KeypointDataset
 from .errors import InputError
 from .calibration import expected_calibration_error, reliability, softmax
-from .identify import AUTO, METHODS, Identifier, all_method_logits, resolve_method, temperature_of
+from .identify import AUTO, METHODS, Identifier, method_logits, resolve_method, temperature_of
 from .models import ModelSet
 from .novelty import calibration_of
 from .training import FeatureSet, extract_features
@@ -159,9 +159,10 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
         result["models"][name] = entry
         if not known.any():
             continue
-        proba = model.predict_proba(feats.adrs[rows])
+        # per-frame probabilities and head features once, for every row (windows index into them)
+        proba, features = model.predict_proba_and_features(feats.adrs)
         truth = np.searchsorted(classes, feats.subject[rows])
-        entry["frame_accuracy"] = float(np.mean(np.argmax(proba, axis=1) == truth))
+        entry["frame_accuracy"] = float(np.mean(np.argmax(proba[rows], axis=1) == truth))
         for f in frame_counts:
             idx, owner = window_indices(feats, rows, f)
             entry["windows"][str(f)] = int(len(idx))
@@ -170,7 +171,9 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
                     entry["method_accuracy"][m][str(f)] = None
                 continue
             owner_idx = np.searchsorted(classes, owner)
-            for m, logits in all_method_logits(model, feats.adrs[idx], methods).items():
+            windows, window_proba, window_features = feats.adrs[idx], proba[idx], features[idx]
+            for m in methods:
+                logits = method_logits(model, m, windows, window_proba, window_features)
                 posterior = softmax(logits / temperature_of(model, m, f))
                 correct = np.argmax(posterior, axis=1) == owner_idx
                 entry["method_accuracy"][m][str(f)] = float(correct.mean())
@@ -187,7 +190,8 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
         idx, owner = window_indices(feats, rows, id_frames)
         known_novelty = None
         if len(idx):
-            best, confidence, accepted, known_novelty = identifier.decide_with_novelty(feats.adrs[idx])
+            best, confidence, accepted, known_novelty = identifier.decide_with_novelty(
+                feats.adrs[idx], proba[idx], features[idx])
             correct = best == np.searchsorted(classes, owner)
             entry["subject_accuracy"] = {s: float(correct[owner == s].mean()) for s in np.unique(owner)}
             known_rej = _rejections(confidence, known_novelty, threshold, reject_novelty)
@@ -204,7 +208,8 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
         if len(others):
             idx, owner = window_indices(feats, others, id_frames)
             if len(idx):
-                _, confidence, _, novelty = identifier.decide_with_novelty(feats.adrs[idx])
+                _, confidence, _, novelty = identifier.decide_with_novelty(feats.adrs[idx], proba[idx],
+                                                                           features[idx])
                 if novelty is None and novelty_of is not None:
                     novelty = novelty_of.score(feats.adrs[idx])
                 rej = _rejections(confidence, novelty, threshold, reject_novelty)

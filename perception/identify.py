@@ -217,9 +217,10 @@ class Identifier:
                               probabilities=dict(zip(self._labels, posterior.tolist())),
                               method=self.method, best=label, novelty=novelty)
 
-    def _decide(self, windows):
+    def _decide(self, windows, proba=None, features=None):
         windows = _check_windows(windows)
-        posterior = self._posterior(method_logits(self.model, self.method, windows), windows.shape[1])
+        posterior = self._posterior(method_logits(self.model, self.method, windows, proba, features),
+                                    windows.shape[1])
         novelty = self._novelty.score(windows) if self._novelty is not None else None
         best = np.argmax(posterior, axis=1)
         confidence = posterior[np.arange(len(posterior)), best]
@@ -234,9 +235,14 @@ class Identifier:
         best, confidence, accepted, _, _ = self._decide(windows)
         return best, confidence, accepted
 
-    def decide_with_novelty(self, windows):
-        """:meth:`decide` plus the windows' novelty ``(W,)`` (None for an uncalibrated model)."""
-        best, confidence, accepted, _, novelty = self._decide(windows)
+    def decide_with_novelty(self, windows, proba=None, features=None):
+        """:meth:`decide` plus the windows' novelty ``(W,)`` (None for an uncalibrated model).
+
+        ``proba`` ``(W, F, C)`` and ``features`` ``(W, F, d)``: the frames'
+        per-frame probabilities and head features when already computed (an
+        evaluation scoring many windows of the same frames).
+        """
+        best, confidence, accepted, _, novelty = self._decide(windows, proba, features)
         return best, confidence, accepted, novelty
 
 
