@@ -342,6 +342,60 @@ def format_table(report: dict) -> str:
     return "\n".join(lines)
 
 
+#: Per-seed figures summarised by :func:`over_seeds` (median, min and max over the seeds).
+SEED_FIGURES = ("prediction_accuracy", "stranger_taken_for_target", "stranger_rejection_rate",
+                "successes", "aborted", "given_up", "median_time_to_conclude")
+
+
+def seed_figures(report: dict) -> dict:
+    """The headline figures of one seed's report (see :data:`SEED_FIGURES`)."""
+    o = report["open_set"]
+    return {"seed": report["seed"], "prediction_accuracy": report["prediction_accuracy"],
+            "stranger_taken_for_target": o["taken_for_target"],
+            "stranger_rejection_rate": o["rejected"] / o["strangers_checked"] if o["strangers_checked"] else None,
+            "successes": report["successes"], "aborted": report["aborted"], "given_up": report["given_up"],
+            "median_time_to_conclude": report["time_to_conclude"]["median"]}
+
+
+def over_seeds(reports: Sequence[dict]) -> dict:
+    """Several seeds' reports of the same trials: ``{"per_seed": [...], "median": {...},
+    "min": {...}, "max": {...}}`` over :data:`SEED_FIGURES` (a figure no seed has is None).
+
+    A README figure is the median over seeds, so no claim rests on one lucky seed; the
+    strangers taken for the target are also summed, as any one of them is the worst outcome."""
+    rows = [seed_figures(r) for r in reports]
+    summary: dict = {"per_seed": rows}
+    for name, fn in (("median", np.median), ("min", np.min), ("max", np.max)):
+        summary[name] = {}
+        for key in SEED_FIGURES:
+            values = [r[key] for r in rows if r[key] is not None]
+            summary[name][key] = float(fn(values)) if values else None
+    summary["stranger_taken_for_target_total"] = sum(r["stranger_taken_for_target"] for r in rows)
+    return summary
+
+
+def format_seeds(summary: dict, framework: str, preset: str, n: int) -> str:
+    """The medians table of :func:`over_seeds`, one line per seed then the median."""
+    def pct(x):
+        return f"{100 * x:7.1f} %" if x is not None else "      n/a"
+
+    def sec(x):
+        return f"{x:6.0f} s" if x is not None else "     n/a"
+
+    header = (f"{'seed':>6} {'accuracy':>10} {'strangers taken':>16} {'strangers rejected':>19} "
+              f"{'found target':>13} {'aborts':>7} {'given up':>9} {'median time':>12}")
+    lines = [f"{framework} framework, preset {preset}, {n} trials per seed", header, "-" * len(header)]
+    for label, row in [*((str(r["seed"]), r) for r in summary["per_seed"]), ("median", summary["median"])]:
+        if label == "median":
+            lines.append("-" * len(header))
+        taken = row["stranger_taken_for_target"]
+        lines.append(f"{label:>6} {pct(row['prediction_accuracy']):>10} {taken:>16g} "
+                     f"{pct(row['stranger_rejection_rate']):>19} {row['successes']:>13g} "
+                     f"{row['aborted']:>7g} {row['given_up']:>9g} {sec(row['median_time_to_conclude']):>12}")
+    lines.append(f"strangers taken for the target, all seeds: {summary['stranger_taken_for_target_total']}")
+    return "\n".join(lines)
+
+
 def write_json(report: dict, path: Path | None) -> None:
     """The report as JSON to ``path`` (``-``: stdout)."""
     text = json.dumps(report, indent=2) + "\n"

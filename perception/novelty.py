@@ -37,6 +37,9 @@ ARRAY_KEYS = ("novelty_centroids", "novelty_precision", "novelty_radius", "novel
               "novelty_cross_session")
 """Names of the arrays :meth:`WindowNovelty.to_arrays` writes (stored beside a model's head)."""
 
+MIN_SPLIT_FRAMES = 10
+"""Fewest frames of a person for :meth:`WindowNovelty.in_water_radius` to split them."""
+
 SINGLE_SESSION_MARGIN = 1.5
 """Radius multiplier when the training data has one session: on the synthetic
 presets the leave-one-session-out radius is 1.15–1.3 times the in-session one
@@ -132,12 +135,19 @@ class WindowNovelty:
         return float(np.quantile(distances, self.quantile)) if len(distances) else 0.0
 
     def with_centroids(self, adrs, labels, n_classes: int) -> "WindowNovelty":
-        """A copy knowing other people (their centroids from ``adrs``), keeping this covariance and radius.
+        """A copy knowing other people (their centroids from ``adrs``), keeping this covariance.
 
         For the on-line models: a few dozen frames per diver in one session
-        give their centroids, while the spread of windows around a person —
-        the camera's and the estimator's, not the person's — and the
-        cross-session radius carry over from the pre-trained calibration.
+        give their centroids, and the shape of the spread of windows around a
+        person — the camera's and the estimator's, not the person's — carries
+        over from the pre-trained calibration. Its size may not: the water is
+        another session, often noisier than the training one, and a centroid
+        from F frames is itself uncertain. So the radius is the larger of the
+        pre-trained one and :meth:`in_water_radius`, measured on ``adrs``.
+
+        Args:
+            adrs: ``(M, 45)`` ADRs, each person's rows in the order they were
+                collected (the in-water radius splits them in time).
         """
         L = _log_adrs(adrs)
         labels = np.asarray(labels, dtype=np.int64)
@@ -145,9 +155,40 @@ class WindowNovelty:
         other = WindowNovelty(self.frames, self.quantile, self.windows_per_group, self.seed)
         other.centroids_, other.known_ = self._centroids(medians, owners, n_classes)
         other.precision_ = self.precision_
-        other.radius_, other.in_session_radius_ = self.radius_, self.in_session_radius_
+        other.water_radius_ = self.in_water_radius(L, labels)
+        other.radius_ = max(self.radius_, other.water_radius_)
+        other.in_session_radius_ = self.in_session_radius_
         other.cross_session_, other.sessions_, other.frames_ = self.cross_session_, self.sessions_, self.frames_
         return other
+
+    def in_water_radius(self, log_adrs: np.ndarray, labels: np.ndarray) -> float:
+        """The radius this dive's own noise needs, from each person's collected frames.
+
+        Each person's frames, in collection order, are split into a first and
+        a second half (in time, as consecutive frames are alike): the
+        distance between the halves' medians measures the window noise of
+        this camera, estimator and water. Window noise scales as 1 / frames,
+        so the halves' mean square, rescaled from two windows of n/2 frames
+        to one of :attr:`frames` against a centroid of n, is the expected
+        mean square of a known person's window; the radius is its
+        :attr:`quantile` for a chi-square law in the 45 dimensions. Zero when
+        no person has :data:`MIN_SPLIT_FRAMES` frames.
+        """
+        from scipy.stats import chi2
+
+        scaled = []
+        for label in np.unique(labels):
+            rows = log_adrs[labels == label]
+            half = len(rows) // 2
+            if half < MIN_SPLIT_FRAMES // 2:
+                continue
+            diff = np.median(rows[:half], axis=0) - np.median(rows[half:2 * half], axis=0)
+            mean_square = float(diff @ self.precision_ @ diff) / len(diff)
+            scaled.append(mean_square * (1 / self.frames + 1 / len(rows)) / (2 / half))
+        if not scaled:
+            return 0.0
+        dims = log_adrs.shape[1]
+        return float(np.sqrt(np.mean(scaled) * chi2.ppf(self.quantile, dims) / dims))
 
     # -- scoring ------------------------------------------------------------------------------
     @staticmethod

@@ -18,6 +18,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="number of trials (default 16, as in the paper)")
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="seed of the trials' diver sets, targets and missions (default 0)")
+    parser.add_argument("--seeds", metavar="S,S,...",
+                        help="run the trials once per seed (e.g. 0,1,2) and print each seed's "
+                             "figures and their median (instead of --seed's table)")
     parser.add_argument("--framework", choices=("offline", "online"), default="offline",
                         help="offline (pre-trained models, default) or online (trained in the "
                              "water)")
@@ -45,6 +48,8 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise InputError(f"is {args.seed} (expected a seed >= 0)", "--seed")
     to_stdout = args.json is not None and str(args.json) == "-"
+    if args.seeds is not None:
+        return run_seeds(args, parse_seeds(args.seeds), to_stdout)
 
     def progress(trial) -> None:
         print(trial_line(trial), file=sys.stderr, flush=True)
@@ -55,6 +60,40 @@ def run(args: argparse.Namespace) -> int:
         write_json(report, args.json)
     if not to_stdout:
         print(format_table(report))
+        if args.json is not None:
+            print(f"json: {args.json}")
+    return 0
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``0,1,2`` → ``[0, 1, 2]``; one clear error otherwise."""
+    from perception.errors import InputError
+
+    try:
+        seeds = [int(part) for part in text.split(",")]
+    except ValueError:
+        raise InputError(f"is {text!r} (expected comma-separated seeds, e.g. 0,1,2)", "--seeds") from None
+    if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise InputError(f"is {text!r} (expected distinct seeds >= 0)", "--seeds")
+    return seeds
+
+
+def run_seeds(args: argparse.Namespace, seeds: list[int], to_stdout: bool) -> int:
+    from ..trials import format_seeds, over_seeds, run_trials, trial_line, write_json
+
+    reports = []
+    for seed in seeds:
+        def progress(trial, seed=seed) -> None:
+            print(f"seed {seed} " + trial_line(trial), file=sys.stderr, flush=True)
+
+        logs = args.logs / f"seed-{seed}" if args.logs is not None else None
+        reports.append(run_trials(args.n, seed, args.framework, args.mission, args.overrides,
+                                  logs, on_trial=progress, preset=args.preset))
+    summary = over_seeds(reports)
+    if args.json is not None:
+        write_json({"seeds": seeds, "reports": reports, **summary}, args.json)
+    if not to_stdout:
+        print(format_seeds(summary, args.framework, reports[0]["preset"], args.n))
         if args.json is not None:
             print(f"json: {args.json}")
     return 0

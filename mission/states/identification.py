@@ -13,8 +13,13 @@ class IdentificationState(State):
         target_found: identified as the target with at least
             ``parameters.reject_threshold`` confidence.
         not_target: another diver (or rejected as unknown); more to check.
-        all_checked: not the target, and ``parameters.divers`` divers have
-            now been checked without a match.
+        all_checked: not the target, and every diver has now been checked
+            without a match. Offline ``parameters.divers`` counts everyone in
+            the water (known a priori), so that many checks end the round.
+            Online it counts the divers the models were trained on, and other
+            people may be in the water: a person rejected as nobody known is
+            not one of them, so only checks that named a known diver count;
+            when strangers are all that is left, SEARCH's timeout ends the round.
     """
 
     outcomes = ("target_found", "not_target", "all_checked")
@@ -43,6 +48,13 @@ class IdentificationState(State):
         if is_target:
             ctx.identified = decision
             return "target_found"
-        if len(ctx.divers_checked) >= ctx.params.divers:
+        if self.checks_counted(ctx) >= ctx.params.divers:
             return "all_checked"
         return "not_target"
+
+    @staticmethod
+    def checks_counted(ctx) -> int:
+        """Checks that count toward ``parameters.divers`` (see ``all_checked``)."""
+        if ctx.framework == "online":
+            return len({c.label for c in ctx.divers_checked if c.label is not None})
+        return len(ctx.divers_checked)
