@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 import pytest
 
 from mission.cli import main
@@ -81,3 +83,27 @@ def test_plot_bad_log_exits_2(tmp_path, capsys):
     bad.write_text('{"event": "start", "t": 0}\n{"event": "summary", "t": 1}\n')
     assert main(["plot", str(bad), "--out", str(tmp_path / "p")]) == 2
     assert "found no 'sample' records" in capsys.readouterr().err
+
+
+def test_trials_over_seeds_report_each_seed_and_the_median(tmp_path, capsys):
+    out = tmp_path / "seeds.json"
+    assert main(["trials", "--n", "1", "--seeds", "3,4", "--json", str(out)]) == 0
+    summary = json.loads(out.read_text())
+    assert summary["seeds"] == [3, 4] and [r["seed"] for r in summary["reports"]] == [3, 4]
+    accuracies = [r["prediction_accuracy"] for r in summary["reports"]]
+    assert [r["prediction_accuracy"] for r in summary["per_seed"]] == accuracies
+    assert summary["median"]["prediction_accuracy"] == pytest.approx(float(np.median(accuracies)))
+    assert summary["min"]["prediction_accuracy"] == min(accuracies)
+    assert summary["stranger_taken_for_target_total"] == sum(
+        r["open_set"]["taken_for_target"] for r in summary["reports"])
+    printed = capsys.readouterr().out
+    assert "median" in printed and "strangers taken for the target, all seeds" in printed
+    # each seed's report is the one --seed gives
+    assert main(["trials", "--n", "1", "--seed", "4", "--json", "-"]) == 0
+    assert json.loads(capsys.readouterr().out) == summary["reports"][1]
+
+
+@pytest.mark.parametrize("seeds", ["1,x", "-1", "2,2", ""])
+def test_bad_seeds_exit_2(seeds, capsys):
+    assert main(["trials", "--n", "1", "--seeds", seeds]) == 2
+    assert "--seeds" in capsys.readouterr().err

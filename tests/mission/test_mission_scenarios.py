@@ -341,3 +341,21 @@ def test_scripted_vehicle_raises_link_lost():
     clock.advance(1.0)
     with pytest.raises(LinkLostError):
         vehicle.update()
+
+
+def test_online_round_counts_only_checks_that_named_a_known_diver():
+    """Online, people nobody trained on may be in the water: a check rejected as nobody known
+    must not use up one of the known divers' slots (the target would go unchecked)."""
+    from types import SimpleNamespace
+
+    from mission.context import CheckedDiver
+    from mission.states.identification import IdentificationState
+
+    def ctx(framework, labels):
+        return SimpleNamespace(framework=framework, divers_checked=[
+            CheckedDiver(f"#{i}", 0.0, 0.0, None, label) for i, label in enumerate(labels, 1)])
+
+    counted = IdentificationState.checks_counted
+    assert counted(ctx("online", ["diver_A", None, "diver_C"])) == 2
+    assert counted(ctx("online", ["diver_A", "diver_A"])) == 1  # the same diver met twice
+    assert counted(ctx("offline", ["diver_A", None, "diver_C"])) == 3  # offline: everyone in the water counts

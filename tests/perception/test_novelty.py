@@ -185,3 +185,32 @@ def test_online_models_are_calibrated_on_the_frames_met(trained):
     for name in online.names:
         assert online[name].novelty is not None
         assert online.identifier(name).identify(_frames(test, "D2")).label == "D2"
+
+
+def test_online_radius_grows_to_a_noisier_dive_and_still_rejects_a_stranger():
+    """The water is another session: its noise, measured on the frames collected, sets the radius."""
+    rng = np.random.default_rng(3)
+    centres = rng.normal(0, 0.3, (3, 45))
+    X, y = clusters(300, centres, 0.05, rng)
+    nov = WindowNovelty(frames=50).fit(X, y, 3)
+    others = rng.normal(0, 0.3, (3, 45))
+    Xo, yo = clusters(60, others, 0.15, rng)  # three times the training noise
+    online = nov.with_centroids(Xo, yo, 3)
+    assert online.water_radius_ > 1.5 * nov.radius_ and online.radius_ == online.water_radius_
+    # new windows of the divers met, from later in the same noisy dive
+    later = np.stack([np.exp(others[c] + 0.15 * rng.normal(size=(50, 45))) for c in range(3) for _ in range(20)])
+    assert np.mean(online.score(later) > 1.0) <= 0.05
+    pretrained_units = online.score(later) * online.radius_ / nov.radius_
+    assert np.mean(pretrained_units > 1.0) > 0.5  # the training noise's radius would reject them
+    stranger = np.exp(rng.normal(0, 0.3, 45) + 0.15 * rng.normal(size=(20, 50, 45)))
+    assert np.min(online.score(stranger)) > 1.0
+
+
+def test_in_water_radius_needs_enough_frames_to_split():
+    rng = np.random.default_rng(4)
+    centres = rng.normal(0, 0.3, (2, 45))
+    X, y = clusters(200, centres, 0.05, rng)
+    nov = WindowNovelty(frames=50).fit(X, y, 2)
+    few, fy = clusters(4, centres, 0.05, rng)
+    assert nov.in_water_radius(np.log(few), fy) == 0.0
+    assert nov.with_centroids(few, fy, 2).radius_ == nov.radius_
