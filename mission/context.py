@@ -143,7 +143,10 @@ class MissionContext:
     setpoint: Setpoint = NEUTRAL
     #: ADR batches of the diver being collected, in arrival order.
     collecting: list[np.ndarray] = field(default_factory=list)
-    #: The models' accumulator of those ADRs (first F only), when they offer one.
+    #: Frames of the current collection the decision takes (F; more when a
+    #: sequential decision asks for more, see DATA_COLLECTION); 0: F.
+    decision_frames: int = 0
+    #: The models' accumulator of those ADRs (the frames the decision takes), when they offer one.
     evidence: Any = None
     #: Completed collections (online training), by the robot's name for the diver.
     features_by_diver: dict[str, np.ndarray] = field(default_factory=dict)
@@ -319,8 +322,8 @@ class MissionContext:
         return sum(len(batch) for batch in self.collecting)
 
     def collect(self, batch: np.ndarray) -> None:
-        """Store a batch of ADRs; the models' evidence gets the part within the first F."""
-        room = self.params.F - self.collected_count()
+        """Store a batch of ADRs; the models' evidence gets the part within :meth:`frames_to_decide`."""
+        room = self.frames_to_decide() - self.collected_count()
         self.collecting.append(batch)
         if self.evidence is not None and room > 0:
             self.evidence.add(batch[:room])
@@ -331,8 +334,23 @@ class MissionContext:
             return np.empty((0, ADR_DIM))
         return np.concatenate(self.collecting, axis=0)
 
+    def frames_to_decide(self) -> int:
+        """How many of the collected frames the identity decision takes."""
+        return self.decision_frames or self.params.F
+
+    def extend_decision(self, frames: int) -> None:
+        """Let the decision take the first ``frames`` collected frames (feeding
+        the evidence those already collected beyond the previous limit)."""
+        before = self.frames_to_decide()
+        self.decision_frames = int(frames)
+        if self.evidence is not None:
+            extra = self.collected_features()[before:self.decision_frames]
+            if len(extra):
+                self.evidence.add(extra)
+
     def reset_collection(self) -> None:
         self.collecting.clear()
+        self.decision_frames = 0
         make = getattr(self.models, "evidence", None)
         self.evidence = make() if make is not None else None
 

@@ -75,12 +75,17 @@ class Identification:
         novelty: how far the batch lies from every known diver, in the models'
             calibration radii (None when the models have no calibration);
             above ``parameters.reject_novelty`` the batch is rejected.
+        decisive: False while the models would rather see more frames before
+            deciding (a sequential decision, see
+            :attr:`perception.params.IdentifyParams.max_frames`): DATA_COLLECTION
+            then keeps collecting.
     """
 
     label: str | None
     confidence: float
     probabilities: dict[str, float] = field(default_factory=dict)
     novelty: float | None = None
+    decisive: bool = True
 
 
 class PerceptionPort(Protocol):

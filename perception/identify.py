@@ -68,6 +68,10 @@ class Identification:
         best: the best-scoring known label, even when rejected.
         novelty: distance of the frames to the nearest known person, in
             calibration radii (None for a model without the calibration).
+        frames: how many frames the decision took.
+        decisive: False while more frames could settle a decision too close to
+            call (:attr:`perception.params.IdentifyParams.decisive_margin`),
+            until ``max_frames``; a collector keeps collecting then.
     """
 
     label: str | None
@@ -76,6 +80,8 @@ class Identification:
     method: str = ""
     best: str | None = None
     novelty: float | None = None
+    frames: int = 0
+    decisive: bool = True
 
     @property
     def known(self) -> bool:
@@ -193,7 +199,7 @@ class Identifier:
         if len(adrs) == 0:
             raise ValueError("need at least one frame to identify")
         best, confidence, accepted, posterior, novelty = self._decide(adrs[None])
-        return self._identification(posterior[0], None if novelty is None else float(novelty[0]))
+        return self._identification(posterior[0], None if novelty is None else float(novelty[0]), len(adrs))
 
     def evidence(self) -> "Evidence":
         """An empty :class:`Evidence` to feed frames into as they are collected."""
@@ -208,14 +214,30 @@ class Identifier:
     def _posterior(self, logits: np.ndarray, frames: int) -> np.ndarray:
         return softmax(logits / temperature_of(self.model, self.method, frames))
 
-    def _identification(self, posterior: np.ndarray, novelty: float | None = None) -> Identification:
+    def decisive(self, confidence: float, novelty: float | None, frames: int) -> bool:
+        """Whether a decision on ``frames`` frames should stand, or more frames be gathered:
+        undecided while fewer than ``max_frames`` and either the novelty is within
+        ``decisive_margin`` of ``reject_novelty``, or the confidence is below
+        ``reject_threshold`` for frames not clearly beyond the radius."""
+        p = self.params
+        if frames >= p.max_frames:
+            return True
+        distance_known = novelty is not None and p.reject_novelty is not None
+        if distance_known and novelty >= (1 + p.decisive_margin) * p.reject_novelty:
+            return True  # clearly nobody known, whatever the classifier's confidence
+        if confidence < p.reject_threshold:
+            return False
+        return not distance_known or abs(novelty - p.reject_novelty) >= p.decisive_margin * p.reject_novelty
+
+    def _identification(self, posterior: np.ndarray, novelty: float | None, frames: int) -> Identification:
         best = int(np.argmax(posterior))
         confidence = float(posterior[best])
         label = self._labels[best]
         return Identification(label=label if self._accepted(confidence, novelty) else None,
                               confidence=confidence,
                               probabilities=dict(zip(self._labels, posterior.tolist())),
-                              method=self.method, best=label, novelty=novelty)
+                              method=self.method, best=label, novelty=novelty, frames=int(frames),
+                              decisive=self.decisive(confidence, novelty, frames))
 
     def _decide(self, windows, proba=None, features=None):
         windows = _check_windows(windows)
@@ -303,4 +325,4 @@ class Evidence:
                                self._stacked(self._features))
         novelty = ident._novelty
         score = None if novelty is None else float(novelty.score(adrs)[0])
-        return ident._identification(ident._posterior(logits, self._count)[0], score)
+        return ident._identification(ident._posterior(logits, self._count)[0], score, self._count)

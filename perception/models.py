@@ -102,7 +102,8 @@ HEAD_ARRAYS = {
     "net": {"W1": "f", "b1": "f", "W2": "f", "b2": "f", "classes": "U"},
 }
 MODEL_ARRAYS = {"novelty_centroids": "f", "novelty_precision": "f", "novelty_radius": "f",
-                "novelty_frames": "i", "novelty_cross_session": "b", TEMPERATURES: "f"}
+                "novelty_frames": "i", "novelty_cross_session": "b", "novelty_lengths": "i",
+                "novelty_radii": "f", TEMPERATURES: "f"}
 EMBEDDING_ARRAYS = {"mean": "f", "scale": "f", "centroids": "f", "classes": "U"}
 _NAN_MEANS_UNKNOWN = {"novelty_centroids", TEMPERATURES}
 _KIND_NAMES = {"f": "float32 or float64 numbers", "i": "integers", "b": "booleans", "U": "text"}

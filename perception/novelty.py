@@ -23,8 +23,15 @@ the shift on; the radius is then the in-session quantile times
 :attr:`perception.params.IdentifyParams.reject_novelty` means "none of the
 known people".
 
-The calibration holds for windows of ``frames`` frames: a shorter window's
-median is noisier and scores higher.
+The calibration holds for windows of ``frames`` frames, and for the longer
+windows a sequential decision gathers when F frames leave it undecided
+(:attr:`perception.params.IdentifyParams.max_frames`): the radius is
+calibrated at F, 2F, 4F... up to that many frames (:func:`window_lengths`)
+under the F-frame covariance, and a window of n frames is scored against the
+radius at n (interpolated in log–log). A longer window's median is less
+noisy, so a known person's distance shrinks while a stranger's — a body
+unlike any known one — stays. A window shorter than F is scored against the
+F-frame radius (its median is noisier, so it scores higher).
 """
 
 from __future__ import annotations
@@ -34,7 +41,7 @@ import numpy as np
 from .windows import group_keys, random_windows, window_location
 
 ARRAY_KEYS = ("novelty_centroids", "novelty_precision", "novelty_radius", "novelty_frames",
-              "novelty_cross_session")
+              "novelty_cross_session", "novelty_lengths", "novelty_radii")
 """Names of the arrays :meth:`WindowNovelty.to_arrays` writes (stored beside a model's head)."""
 
 MIN_SPLIT_FRAMES = 10
@@ -45,6 +52,16 @@ SINGLE_SESSION_MARGIN = 1.5
 presets the leave-one-session-out radius is 1.15–1.3 times the in-session one
 (``diverid train`` prints both); 1.5 keeps a known person from a new dive
 inside with room to spare, at the price of letting closer strangers in."""
+
+
+def window_lengths(frames: int, max_frames: int) -> tuple[int, ...]:
+    """Window lengths the radius is calibrated at: F, 2F, 4F... and ``max_frames`` (at least F)."""
+    lengths = [int(frames)]
+    while lengths[-1] * 2 < max_frames:
+        lengths.append(lengths[-1] * 2)
+    if max_frames > lengths[-1]:
+        lengths.append(int(max_frames))
+    return tuple(lengths)
 
 
 def calibration_of(model) -> "WindowNovelty | None":
@@ -65,18 +82,25 @@ class WindowNovelty:
         quantile: the radius is this quantile of the calibration windows' distances.
         windows_per_group: random windows drawn per person and session.
         seed: of the window draw.
+        max_frames: longest window a decision may gather; the radius is also
+            calibrated at the lengths :func:`window_lengths` gives up to it.
     """
 
-    def __init__(self, frames: int = 50, quantile: float = 0.99, windows_per_group: int = 100, seed: int = 0):
+    def __init__(self, frames: int = 50, quantile: float = 0.99, windows_per_group: int = 100, seed: int = 0,
+                 max_frames: int | None = None):
         self.frames = int(frames)
         self.quantile = float(quantile)
         self.windows_per_group = int(windows_per_group)
         self.seed = seed
+        self.max_frames = max_frames
 
     # -- fitting ------------------------------------------------------------------------------
-    def _windows(self, log_adrs, labels, sessions, rng):
-        idx, _ = random_windows(group_keys(labels, sessions), self.frames, self.windows_per_group, rng)
+    def _windows(self, log_adrs, labels, sessions, rng, frames: int | None = None):
+        idx, _ = random_windows(group_keys(labels, sessions), frames or self.frames, self.windows_per_group, rng)
         return window_location(log_adrs[idx]), labels[idx[:, 0]]
+
+    def _lengths(self) -> tuple[int, ...]:
+        return window_lengths(self.frames, self.max_frames or self.frames)
 
     @staticmethod
     def _centroids(medians, owners, n_classes) -> tuple[np.ndarray, np.ndarray]:
@@ -105,29 +129,39 @@ class WindowNovelty:
         labels = np.asarray(labels, dtype=np.int64)
         sessions = np.zeros(len(L), dtype=int) if sessions is None else np.asarray(sessions).astype(str)
         rng = np.random.default_rng(self.seed)
+        lengths = self._lengths()
         medians, owners = self._windows(L, labels, sessions, rng)
         self.centroids_, self.known_, self.precision_ = self._centroids_and_precision(medians, owners, n_classes)
-        self.in_session_radius_ = self._quantile(self._distance(medians, self.centroids_, self.known_,
-                                                                self.precision_))
+        in_session = [self._distance(medians, self.centroids_, self.known_, self.precision_)]
+        in_session += [self._distance(self._windows(L, labels, sessions, rng, n)[0], self.centroids_, self.known_,
+                                      self.precision_) for n in lengths[1:]]
+        in_session_radii = np.array([self._quantile(d) for d in in_session])
+        self.in_session_radius_ = float(in_session_radii[0])
         names = np.unique(sessions)
-        held_distances = []
+        held_distances: list[list[np.ndarray]] = [[] for _ in lengths]
         if len(names) >= 2:
             for name in names:
                 train_rows = sessions != name
                 m_train, o_train = self._windows(L[train_rows], labels[train_rows], sessions[train_rows], rng)
                 centroids, known, precision = self._centroids_and_precision(m_train, o_train, n_classes)
-                m_held, o_held = self._windows(L[~train_rows], labels[~train_rows], sessions[~train_rows], rng)
-                seen = known[o_held]  # a person missing from the other sessions cannot be held out
-                if seen.any():
-                    held_distances.append(self._distance(m_held[seen], centroids, known, precision))
-        self.cross_session_ = bool(held_distances)
+                for k, n in enumerate(lengths):
+                    m_held, o_held = self._windows(L[~train_rows], labels[~train_rows], sessions[~train_rows],
+                                                   rng, n)
+                    seen = known[o_held]  # a person missing from the other sessions cannot be held out
+                    if seen.any():
+                        held_distances[k].append(self._distance(m_held[seen], centroids, known, precision))
+        self.cross_session_ = bool(held_distances[0])
         self.sessions_ = int(len(names))
         if self.cross_session_:
-            self.radius_ = self._quantile(np.concatenate(held_distances))
+            radii = np.array([self._quantile(np.concatenate(d)) for d in held_distances])
         else:
-            self.radius_ = self.in_session_radius_ * SINGLE_SESSION_MARGIN
-        if not self.radius_ > 0:
-            self.radius_ = 1.0  # one frame per person: no spread to calibrate on, distances stay absolute
+            radii = in_session_radii * SINGLE_SESSION_MARGIN
+        if not radii[0] > 0:
+            radii = np.ones(len(lengths))  # one frame per person: no spread to calibrate on, distances stay absolute
+        # a longer window never needs a wider radius: the calibration's sampling noise must not say otherwise
+        self.radii_ = np.minimum.accumulate(np.maximum(radii, 1e-12))
+        self.lengths_ = np.array(lengths)
+        self.radius_ = float(self.radii_[0])
         self.frames_ = self.frames
         return self
 
@@ -152,16 +186,19 @@ class WindowNovelty:
         L = _log_adrs(adrs)
         labels = np.asarray(labels, dtype=np.int64)
         medians, owners = self._windows(L, labels, np.zeros(len(L), dtype=int), np.random.default_rng(self.seed))
-        other = WindowNovelty(self.frames, self.quantile, self.windows_per_group, self.seed)
+        other = WindowNovelty(self.frames, self.quantile, self.windows_per_group, self.seed, self.max_frames)
         other.centroids_, other.known_ = self._centroids(medians, owners, n_classes)
         other.precision_ = self.precision_
-        other.water_radius_ = self.in_water_radius(L, labels)
-        other.radius_ = max(self.radius_, other.water_radius_)
+        other.lengths_ = self.lengths_
+        other.water_radii_ = np.array([self.in_water_radius(L, labels, n) for n in self.lengths_])
+        other.radii_ = np.maximum(self.radii_, other.water_radii_)
+        other.water_radius_ = float(other.water_radii_[0])
+        other.radius_ = float(other.radii_[0])
         other.in_session_radius_ = self.in_session_radius_
         other.cross_session_, other.sessions_, other.frames_ = self.cross_session_, self.sessions_, self.frames_
         return other
 
-    def in_water_radius(self, log_adrs: np.ndarray, labels: np.ndarray) -> float:
+    def in_water_radius(self, log_adrs: np.ndarray, labels: np.ndarray, frames: int | None = None) -> float:
         """The radius this dive's own noise needs, from each person's collected frames.
 
         Each person's frames, in collection order, are split into a first and
@@ -169,13 +206,14 @@ class WindowNovelty:
         distance between the halves' medians measures the window noise of
         this camera, estimator and water. Window noise scales as 1 / frames,
         so the halves' mean square, rescaled from two windows of n/2 frames
-        to one of :attr:`frames` against a centroid of n, is the expected
+        to one of ``frames`` (default :attr:`frames`) against a centroid of n, is the expected
         mean square of a known person's window; the radius is its
         :attr:`quantile` for a chi-square law in the 45 dimensions. Zero when
         no person has :data:`MIN_SPLIT_FRAMES` frames.
         """
         from scipy.stats import chi2
 
+        frames = frames or self.frames
         scaled = []
         for label in np.unique(labels):
             rows = log_adrs[labels == label]
@@ -184,7 +222,7 @@ class WindowNovelty:
                 continue
             diff = np.median(rows[:half], axis=0) - np.median(rows[half:2 * half], axis=0)
             mean_square = float(diff @ self.precision_ @ diff) / len(diff)
-            scaled.append(mean_square * (1 / self.frames + 1 / len(rows)) / (2 / half))
+            scaled.append(mean_square * (1 / frames + 1 / len(rows)) / (2 / half))
         if not scaled:
             return 0.0
         dims = log_adrs.shape[1]
@@ -198,25 +236,41 @@ class WindowNovelty:
         d2 = np.einsum("wcd,de,wce->wc", diff, precision, diff, optimize=True)
         return np.sqrt(np.maximum(d2.min(axis=1), 0.0) / medians.shape[1])
 
-    def score_medians(self, log_adr_medians: np.ndarray) -> np.ndarray:
-        """Novelty ``(W,)`` of windows given the median log-ADRs of their frames ``(W, 45)``."""
+    def radius_at(self, frames: int) -> float:
+        """The calibration radius for windows of ``frames`` frames (log–log
+        interpolation between the calibrated lengths; clamped at both ends)."""
+        lengths, radii = self.lengths_, self.radii_
+        if len(lengths) == 1 or frames <= lengths[0]:
+            return float(radii[0])
+        return float(np.exp(np.interp(np.log(frames), np.log(lengths), np.log(radii))))
+
+    def score_medians(self, log_adr_medians: np.ndarray, frames: int | None = None) -> np.ndarray:
+        """Novelty ``(W,)`` of windows of ``frames`` frames (default F) given the
+        median log-ADRs of their frames ``(W, 45)``."""
         medians = np.atleast_2d(np.asarray(log_adr_medians, dtype=np.float64))
-        return self._distance(medians, self.centroids_, self.known_, self.precision_) / self.radius_
+        radius = self.radius_at(frames) if frames is not None else self.radius_
+        return self._distance(medians, self.centroids_, self.known_, self.precision_) / radius
 
     def score(self, adrs: np.ndarray) -> np.ndarray:
-        """Novelty ``(W,)`` of windows of ADRs ``(W, F, 45)``."""
-        return self.score_medians(window_location(_log_adrs(adrs)))
+        """Novelty ``(W,)`` of windows of ADRs ``(W, n, 45)``, against the radius at n frames."""
+        adrs = np.asarray(adrs)
+        return self.score_medians(window_location(_log_adrs(adrs)), adrs.shape[-2])
 
     # -- persistence --------------------------------------------------------------------------
     def to_arrays(self) -> dict[str, np.ndarray]:
         centroids = np.where(self.known_[:, None], self.centroids_, np.nan)
         return {"novelty_centroids": centroids, "novelty_precision": self.precision_,
                 "novelty_radius": np.array(self.radius_), "novelty_frames": np.array(self.frames_),
-                "novelty_cross_session": np.array(self.cross_session_)}
+                "novelty_cross_session": np.array(self.cross_session_),
+                "novelty_lengths": np.asarray(self.lengths_, dtype=np.int64),
+                "novelty_radii": np.asarray(self.radii_, dtype=np.float64)}
 
     @classmethod
     def from_arrays(cls, arrays: dict, n_features: int, n_classes: int) -> "WindowNovelty":
-        """Rebuild from :meth:`to_arrays`; ValueError names a missing or misshapen array."""
+        """Rebuild from :meth:`to_arrays`; ValueError names a missing or misshapen array.
+
+        ``novelty_lengths`` and ``novelty_radii`` are optional (models written
+        before sequential decisions): one radius, at F, then."""
         shapes = {"novelty_centroids": (n_classes, n_features), "novelty_precision": (n_features, n_features),
                   "novelty_radius": (), "novelty_frames": (), "novelty_cross_session": ()}
         for key, shape in shapes.items():
@@ -233,7 +287,9 @@ class WindowNovelty:
             raise ValueError("array 'novelty_centroids' has no finite centroid")
         if float(arrays["novelty_radius"]) <= 0 or int(arrays["novelty_frames"]) < 1:
             raise ValueError("arrays 'novelty_radius' and 'novelty_frames' must be positive")
-        model = cls(frames=int(arrays["novelty_frames"]))
+        lengths, radii = cls._lengths_from_arrays(arrays)
+        model = cls(frames=int(arrays["novelty_frames"]), max_frames=int(lengths[-1]))
+        model.lengths_, model.radii_ = lengths, radii
         model.centroids_ = np.where(known[:, None], centroids, 0.0)
         model.known_ = known
         model.precision_ = np.asarray(arrays["novelty_precision"], dtype=np.float64)
@@ -243,3 +299,25 @@ class WindowNovelty:
         model.sessions_ = 0
         model.frames_ = int(arrays["novelty_frames"])
         return model
+
+    @staticmethod
+    def _lengths_from_arrays(arrays: dict) -> tuple[np.ndarray, np.ndarray]:
+        frames, radius = int(arrays["novelty_frames"]), float(arrays["novelty_radius"])
+        if "novelty_lengths" not in arrays and "novelty_radii" not in arrays:
+            return np.array([frames]), np.array([radius])
+        for key in ("novelty_lengths", "novelty_radii"):
+            if key not in arrays:
+                raise ValueError(f"missing array {key!r} (it comes with the other of the pair)")
+        lengths = np.asarray(arrays["novelty_lengths"])
+        radii = np.asarray(arrays["novelty_radii"], dtype=np.float64)
+        if lengths.ndim != 1 or radii.shape != lengths.shape or not len(lengths):
+            raise ValueError(f"arrays 'novelty_lengths' {lengths.shape} and 'novelty_radii' {radii.shape} "
+                             "must be the same one-dimensional length")
+        if not np.isfinite(radii).all() or (radii <= 0).any():
+            raise ValueError("array 'novelty_radii' must be finite and positive")
+        if not np.issubdtype(lengths.dtype, np.integer) or lengths[0] != frames or (np.diff(lengths) <= 0).any():
+            raise ValueError(f"array 'novelty_lengths' must be increasing whole frame counts from "
+                             f"novelty_frames ({frames})")
+        if radii[0] != radius:
+            raise ValueError("array 'novelty_radii' must start with novelty_radius")
+        return lengths.astype(np.int64), radii

@@ -391,6 +391,20 @@ class IdentifyParams:
     novelty_quantile: float = 0.99
     """Calibration radius of the distance rejection: this quantile of the
     nearest-centroid distances of held-out F-frame windows."""
+    max_frames: int = 200
+    """Sequential decision (not in the paper, whose decision always takes F
+    frames): when the first F frames leave the decision undecided (see
+    ``decisive_margin``), the robot keeps collecting, F frames at a time, up
+    to this many, and decides on them all. More frames shrink a known
+    person's distance to their centroid while a stranger's stays, so the
+    open set separates better (the radius is calibrated at each length);
+    ``max_frames = frames`` gives the paper's fixed-F decision."""
+    decisive_margin: float = 0.2
+    """A decision on fewer than ``max_frames`` frames is undecided while its
+    novelty lies within this fraction of ``reject_novelty`` on either side
+    of it (0.8–1.2 radii by default), or its confidence is below
+    ``reject_threshold``: too close to call, and the call that would go wrong
+    — a stranger taken for the target — is the worst outcome of a dive."""
     method: str = "auto"
     """How the F frames become one decision (:data:`perception.identify.METHODS`):
     ``"vote"`` (the paper's majority of per-frame predictions),
@@ -418,11 +432,15 @@ class IdentifyParams:
             "frames": _Number(1, MAX_FRAMES, integer=True), "reject_threshold": _Number(0, 1),
             "reject_novelty": _Optional(_Number(0, None, low_open=True)),
             "novelty_quantile": _Number(0, 1, low_open=True), "method": _Choice(_identify_methods),
+            "max_frames": _Number(1, MAX_FRAMES, integer=True), "decisive_margin": _Number(0, 1),
             "window_samples": _Number(1, MAX_FRAMES, integer=True),
             "calibration_folds": _Number(1, 1000, integer=True),
             "calibration_frames_per_subject": _Number(1, _COUNT, integer=True),
             "calibration_windows_per_subject": _Number(1, MAX_FRAMES, integer=True),
         }, "identify")
+        if self.max_frames < self.frames:
+            raise InvalidParameter("identify", "max_frames", self.max_frames,
+                                   f"at least identify.frames ({self.frames}); equal to it for the paper's fixed-F decision")
 
 @dataclass(frozen=True)
 class PaperParams:

@@ -88,9 +88,11 @@ def _check_subjects(features: FeatureSet, data: KeypointDataset, minimum: int) -
 
 
 def novelty_calibration(params: PaperParams, seed: int = 0) -> WindowNovelty:
-    """The open-set distance calibration a model is fitted with (F-frame windows)."""
+    """The open-set distance calibration a model is fitted with (F-frame windows, and the
+    longer ones a sequential decision may gather, up to ``identify.max_frames``)."""
     return WindowNovelty(frames=params.identify.frames, quantile=params.identify.novelty_quantile,
-                         windows_per_group=params.identify.window_samples, seed=seed)
+                         windows_per_group=params.identify.window_samples, seed=seed,
+                         max_frames=params.identify.max_frames)
 
 
 def make_model(name: str, params: PaperParams, embedding: EmbeddingModel | None, seed: int = 0) -> ADRClassifier:

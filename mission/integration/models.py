@@ -65,6 +65,7 @@ class ModelSetIdentity:
 
     Attributes:
         labels: the people the model knows.
+        max_frames: most frames a sequential decision gathers.
     """
 
     def __init__(self, models, name: str, reject_threshold: float, method: str | None = None,
@@ -77,6 +78,8 @@ class ModelSetIdentity:
         self.name = name
         self.identifier = models.identifier(name, identify, method)
         self.labels = list(self.identifier.labels)
+        #: Most frames a sequential decision may gather (DATA_COLLECTION extends up to it).
+        self.max_frames = identify.max_frames
 
     def identify(self, adrs: np.ndarray) -> Identification:
         """Identify the diver of an ``(F, 45)`` batch of filtered ADRs."""
@@ -112,7 +115,7 @@ class StreamingEvidence:
 def _as_mission_identification(result) -> Identification:
     return Identification(result.label, float(result.confidence),
                           {str(k): float(v) for k, v in result.probabilities.items()},
-                          None if result.novelty is None else float(result.novelty))
+                          None if result.novelty is None else float(result.novelty), bool(result.decisive))
 
 
 class OnlineTrainer:

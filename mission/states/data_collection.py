@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from drivers.vehicle import Setpoint
 
 from ..control import DiverFollower
+from ..fields import Float, param
 from ..spec import online_diver_names
 from .base import State
 
@@ -27,6 +30,14 @@ class DataCollectionState(State):
     another diver instead of straight back to this one. ``lost`` counts as a
     failed attempt at the diver (``parameters.max_attempts``, see APPROACH).
 
+    A sequential decision: after training (or offline), when the models find
+    the first F frames too close to call (``Identification.decisive`` is
+    False: the open-set distance near its radius, or a low confidence), the
+    state keeps collecting, F more frames at a time, up to the models'
+    ``max_frames`` (:attr:`perception.params.IdentifyParams.max_frames`) or
+    for at most ``extend_for`` seconds past the first F, and IDENTIFICATION
+    decides on them all. Each extension is noted in the log.
+
     Frames come only from the tracked diver (the perception port queues one
     track's poses). When the tracker's track changes mid-collection
     (``DRP.track_id``: the diver was lost and someone — maybe someone else —
@@ -36,6 +47,12 @@ class DataCollectionState(State):
     """
 
     outcomes = ("collected", "next_diver", "all_collected", "lost")
+
+    @dataclass(frozen=True)
+    class Params:
+        extend_for: float = param(Float(minimum=0, maximum=3600, unit="s"), 15.0,
+                                  "Longest time past the first F poses the state keeps collecting "
+                                  "for an undecided identification (0: always decide on F).")
 
     @classmethod
     def outcomes_for(cls, framework: str) -> tuple[str, ...]:
@@ -47,10 +64,12 @@ class DataCollectionState(State):
         super().__init__(name, params)
         self._follower: DiverFollower | None = None
         self._track: int | None = None
+        self._first_window_at: float | None = None
 
     def enter(self, ctx) -> None:
         self._follower = DiverFollower(ctx.spec.control, ctx.clock.now)
         self._track = ctx.drp.track_id if ctx.drp is not None else None
+        self._first_window_at = None
         ctx.perception.clear_features()
         ctx.reset_collection()
 
@@ -73,6 +92,7 @@ class DataCollectionState(State):
                      f"{dropped} poses dropped, collection restarted on the new track",
                      dropped=dropped, track=drp.track)
             self._track = drp.track_id
+            self._first_window_at = None
             ctx.perception.clear_features()
             ctx.reset_collection()
         ctx.follow_diver(drp)
@@ -80,13 +100,38 @@ class DataCollectionState(State):
         if len(batch):
             ctx.collect(batch)
         frames = ctx.params.F
-        if ctx.collected_count() < frames:
+        if ctx.collected_count() < ctx.frames_to_decide():
             return None
         if not ctx.training_phase:
-            return "collected"
+            return None if self._needs_more_frames(ctx) else "collected"
         name = online_diver_names(len(ctx.features_by_diver) + 1)[-1]
         ctx.features_by_diver[name] = ctx.collected_features()[:frames]
         ctx.record_checked(name, label=name)
         ctx.note(f"collected {frames} poses of {name}", diver=name,
                  track=drp.track)
         return "all_collected" if len(ctx.features_by_diver) >= ctx.params.divers else "next_diver"
+
+    def _needs_more_frames(self, ctx) -> bool:
+        """At a decision point: extend the collection if the models are undecided
+        and the frame and time budgets allow (see the class docstring)."""
+        if self._first_window_at is None:
+            self._first_window_at = ctx.time_in_state
+        limit = ctx.frames_to_decide()
+        most = getattr(ctx.models, "max_frames", limit)
+        if ctx.evidence is None or limit >= most:
+            return False
+        if ctx.time_in_state - self._first_window_at >= self.params.extend_for:
+            return False
+        result = ctx.evidence.identify()
+        if result.decisive:
+            return False
+        more = min(limit + ctx.params.F, most)
+        ctx.note(f"undecided after {limit} poses (novelty {_fmt(result.novelty)}, confidence "
+                 f"{result.confidence:.2f}): collecting up to {more}", frames=limit, extend_to=more,
+                 novelty=result.novelty, confidence=result.confidence)
+        ctx.extend_decision(more)
+        return True  # the next step decides again at the new limit
+
+
+def _fmt(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2f}"

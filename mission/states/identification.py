@@ -28,7 +28,7 @@ class IdentificationState(State):
         if ctx.models is None:
             raise RuntimeError(f"{self.name} has no trained models: in an online mission, "
                                "route DataCollection's all_collected to ModelTraining first")
-        adrs = ctx.collected_features()[:ctx.params.F]
+        adrs = ctx.collected_features()[:ctx.frames_to_decide()]
         if ctx.evidence is not None and len(ctx.evidence) == len(adrs):
             result = ctx.evidence.identify()  # per-frame work already done during collection
         else:

@@ -176,3 +176,32 @@ def test_each_frame_method_against_a_scikit_learn_reference(method):
     got = window_posterior(model, windows, method)
     want = np.maximum(expected[method], 1e-4) if method != "likelihood" else expected[method]
     np.testing.assert_allclose(got, want / want.sum(axis=1, keepdims=True), rtol=1e-6, atol=1e-12)
+
+
+@pytest.mark.parametrize("confidence, novelty, frames, decisive", [
+    (0.9, 0.5, 50, True),    # clearly known
+    (0.9, 1.5, 50, True),    # clearly nobody known
+    (0.3, 1.5, 50, True),    # clearly nobody known, whatever the confidence
+    (0.9, 0.9, 50, False),   # too close to the radius to call
+    (0.9, 1.1, 50, False),
+    (0.3, 0.5, 50, False),   # low confidence: more frames may settle it
+    (0.9, 0.9, 200, True),   # max_frames reached: decide
+    (0.3, 0.5, 250, True),
+    (0.9, None, 50, True),   # no distance calibration: confidence only
+    (0.3, None, 50, False),
+])
+def test_a_decision_is_undecided_near_the_radius_or_below_the_threshold(confidence, novelty, frames, decisive):
+    ident = Identifier(TableModel(), IdentifyParams(reject_threshold=0.5, reject_novelty=1.0, max_frames=200,
+                                                    decisive_margin=0.2), method="mean_proba")
+    assert ident.decisive(confidence, novelty, frames) is decisive
+
+
+def test_max_frames_equal_to_f_is_always_decisive_and_below_f_is_refused():
+    ident = Identifier(TableModel(), IdentifyParams(frames=50, max_frames=50), method="mean_proba")
+    assert ident.decisive(0.1, 1.0, 50)
+    out = ident.identify(frames(*[[0.4, 0.35, 0.25]] * 50))
+    assert out.frames == 50 and out.decisive and out.label is None
+    undecided = Identifier(TableModel(), IdentifyParams(frames=50, max_frames=100), method="mean_proba")
+    assert not undecided.identify(frames(*[[0.4, 0.35, 0.25]] * 50)).decisive
+    with pytest.raises(ValueError, match="max_frames"):
+        IdentifyParams(frames=50, max_frames=49)

@@ -214,3 +214,38 @@ def test_in_water_radius_needs_enough_frames_to_split():
     few, fy = clusters(4, centres, 0.05, rng)
     assert nov.in_water_radius(np.log(few), fy) == 0.0
     assert nov.with_centroids(few, fy, 2).radius_ == nov.radius_
+
+
+def test_the_radius_is_calibrated_at_longer_windows_and_a_known_person_shrinks_while_a_stranger_stays():
+    rng = np.random.default_rng(6)
+    centres = rng.normal(0, 0.3, (3, 45))
+    shifts = [rng.normal(0, 0.01, 45) for _ in range(3)]
+    X, y, sessions = sessions_of(rng, centres, 400, 0.15, shifts)
+    nov = WindowNovelty(frames=20, max_frames=80).fit(X, y, 3, sessions)
+    assert list(nov.lengths_) == [20, 40, 80]
+    assert nov.radii_[0] == nov.radius_ and np.all(np.diff(nov.radii_) <= 0) and nov.radii_[-1] < 0.8 * nov.radius_
+    assert nov.radius_at(10) == nov.radius_ and nov.radius_at(1000) == nov.radii_[-1]
+    assert nov.radii_[-1] < nov.radius_at(60) < nov.radii_[1]
+    person = np.exp(centres[0] + 0.15 * rng.normal(size=(80, 45)))
+    near = 0.6 * centres[0] + 0.4 * rng.normal(0, 0.3, 45)  # a stranger between the known and nobody
+    stranger = np.exp(near + 0.15 * rng.normal(size=(80, 45)))
+    raw = lambda windows: nov.score(windows) * np.array([nov.radius_at(w.shape[0]) for w in windows])
+    assert raw(person[None])[0] < 0.7 * raw(person[None, :20])[0]  # the known person's distance shrinks
+    assert nov.score(stranger[None])[0] > nov.score(stranger[None, :20])[0]  # the stranger's novelty grows
+
+
+def test_models_without_lengths_load_with_one_radius_and_bad_lengths_are_named():
+    rng = np.random.default_rng(7)
+    X, y = clusters(200, rng.normal(0, 0.3, (2, 45)), 0.1, rng)
+    arrays = WindowNovelty(frames=10, max_frames=40).fit(X, y, 2).to_arrays()
+    old = {k: v for k, v in arrays.items() if k not in ("novelty_lengths", "novelty_radii")}
+    back = WindowNovelty.from_arrays(old, 45, 2)
+    assert list(back.lengths_) == [10] and back.radius_at(40) == back.radius_
+    with pytest.raises(ValueError, match="comes with the other"):
+        WindowNovelty.from_arrays({**old, "novelty_lengths": arrays["novelty_lengths"]}, 45, 2)
+    with pytest.raises(ValueError, match="increasing"):
+        WindowNovelty.from_arrays({**arrays, "novelty_lengths": arrays["novelty_lengths"][::-1].copy()}, 45, 2)
+    with pytest.raises(ValueError, match="finite and positive"):
+        WindowNovelty.from_arrays({**arrays, "novelty_radii": -arrays["novelty_radii"]}, 45, 2)
+    with pytest.raises(ValueError, match="same one-dimensional"):
+        WindowNovelty.from_arrays({**arrays, "novelty_radii": arrays["novelty_radii"][:1]}, 45, 2)
