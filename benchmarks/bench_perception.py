@@ -306,6 +306,13 @@ def bench_presets(args) -> int:
                    "auc_min": min(m["open_set"]["roc"]["auc"] for m in diver_models if "roc" in m["open_set"]),
                    "mean_decision_all_models": float(np.mean([m["decision_accuracy"][f]
                                                               for m in result["models"].values()])),
+                   # the mission's sequential decision (F, F more while undecided, up to max_frames)
+                   "seq_decision": e["sequential"]["decision_accuracy"],
+                   "seq_known_rejected": e["sequential"]["known_rejection_rate"],
+                   "seq_wrong_accepted": e["sequential"]["accepted_wrong_rate"],
+                   "seq_frames": e["sequential"]["mean_frames"],
+                   "seq_unknown_rejected_min": min(m["sequential"].get("unknown_rejection_rate", 1.0)
+                                                   for m in diver_models if "sequential" in m),
                    **sklearn_references(extract_features(train), extract_features(test),
                                         result["identify_frames"], seed)}
             runs.append(run)
@@ -315,14 +322,21 @@ def bench_presets(args) -> int:
                   f"{100 * run['unknown_rejected_min']:.0f}-{100 * max(1e-9, run['unknown_rejected_median']):.0f} % "
                   f"(min-median) of swimmers; sklearn LDA summed {100 * run['lda_summed']:.1f} %, window SVC "
                   f"{100 * run['svc_window_median']:.1f} %; trained in {t_train:.0f} s", flush=True)
+            print(f"   {'':<10}         sequential (F={f}, up to {e['sequential']['max_frames']}): "
+                  f"{100 * run['seq_decision']:.1f} %, known rejected {100 * run['seq_known_rejected']:.1f} %, "
+                  f"wrong accepted {100 * run['seq_wrong_accepted']:.1f} %, {run['seq_frames']:.0f} frames; "
+                  f"Diver models reject >= {100 * run['seq_unknown_rejected_min']:.0f} % of swimmers", flush=True)
     keys = ("frame", "decision", "known_rejected", "wrong_accepted", "ece", "unknown_rejected_min", "diver_known_rejected_max",
-            "auc_min", "mean_decision_all_models", "lda_frame", "lda_summed", "svc_window_median", "train_s")
+            "auc_min", "mean_decision_all_models", "lda_frame", "lda_summed", "svc_window_median",
+            "seq_decision", "seq_known_rejected", "seq_wrong_accepted", "seq_unknown_rejected_min", "train_s")
     print(f"\n   medians over seeds {seeds}")
-    print(f"   {'preset':<10}" + "".join(f"{k:>14}" for k in keys[:-1]) + f"{'train s':>10}")
+    width = {k: max(14, len(k) + 2) for k in keys}
+    print(f"   {'preset':<10}" + "".join(f"{k:>{width[k]}}" for k in keys[:-1]) + f"{'train s':>10}")
     for preset in presets:
         mine = [r for r in runs if r["preset"] == preset]
         med = {k: float(np.median([r[k] for r in mine])) for k in keys}
-        print(f"   {preset:<10}" + "".join(f"{100 * med[k]:14.2f}" for k in keys[:-1]) + f"{med['train_s']:10.0f}")
+        print(f"   {preset:<10}" + "".join(f"{100 * med[k]:{width[k]}.2f}" for k in keys[:-1])
+              + f"{med['train_s']:10.0f}")
     if args.json:
         Path(args.json).write_text(json.dumps(runs, indent=2) + "\n")
     return 0

@@ -100,6 +100,42 @@ def rejection_roc(known_novelty: np.ndarray, unknown_novelty: np.ndarray, reject
     return out
 
 
+def decision_lengths(frames: int, max_frames: int) -> list[int]:
+    """The frame counts a sequential decision decides at: F, 2F, 3F... and ``max_frames``
+    (as DATA_COLLECTION extends its collection F frames at a time)."""
+    lengths = list(range(frames, max_frames + 1, frames))
+    if lengths[-1] != max_frames:
+        lengths.append(max_frames)
+    return lengths
+
+
+def sequential_decisions(identifier: Identifier, adrs, proba, features, blocks: np.ndarray) -> dict:
+    """The mission's sequential decision on consecutive frames ``blocks`` ``(W, max_frames)``:
+    decide on the first F, extend by F while undecided (:meth:`Identifier.decisive`).
+
+    Returns ``best``, ``confidence``, ``accepted`` (W,) of the decision taken and
+    ``frames`` (W,), the frames it took. Vectorised: one batched decision per length.
+    """
+    p = identifier.params
+    W = len(blocks)
+    out = {"best": np.zeros(W, dtype=int), "confidence": np.zeros(W), "accepted": np.zeros(W, dtype=bool),
+           "frames": np.zeros(W, dtype=int)}
+    open_ = np.ones(W, dtype=bool)
+    for n in decision_lengths(p.frames, blocks.shape[1]):
+        rows = np.flatnonzero(open_)
+        if not len(rows):
+            break
+        sub = blocks[rows, :n]
+        best, confidence, accepted, novelty = identifier.decide_with_novelty(adrs[sub], proba[sub], features[sub])
+        take = np.asarray(identifier.decisive(confidence, novelty, np.full(len(rows), n)))
+        take |= n >= blocks.shape[1]
+        chosen = rows[take]
+        out["best"][chosen], out["confidence"][chosen] = best[take], confidence[take]
+        out["accepted"][chosen], out["frames"][chosen] = accepted[take], n
+        open_[chosen] = False
+    return out
+
+
 def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
              method: str | None = None) -> dict:
     """Score every model of ``models`` on ``test``.
@@ -201,6 +237,16 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
             entry["accepted_wrong_rate"] = float(np.mean(accepted & ~correct))
             if known_novelty is None and novelty_of is not None:
                 known_novelty = novelty_of.score(feats.adrs[idx])
+        max_frames = params.identify.max_frames
+        seq_blocks, seq_owner = window_indices(feats, rows, max_frames)
+        if max_frames > id_frames and len(seq_blocks):
+            seq = sequential_decisions(identifier, feats.adrs, proba, features, seq_blocks)
+            correct = seq["best"] == np.searchsorted(classes, seq_owner)
+            entry["sequential"] = {"max_frames": max_frames, "blocks": int(len(seq_blocks)),
+                                   "decision_accuracy": float(correct.mean()),
+                                   "known_rejection_rate": float(np.mean(~seq["accepted"])),
+                                   "accepted_wrong_rate": float(np.mean(seq["accepted"] & ~correct)),
+                                   "mean_frames": float(seq["frames"].mean())}
         subj = entry["subject_accuracy"]
         entry["all_subjects_identified"] = bool(subj) and all(v == 1.0 for v in subj.values())
         # open set: people this model was not trained on
@@ -220,6 +266,11 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
                                      "novelty_median": rej["novelty_median"]}
                 if novelty is not None and known_novelty is not None and len(known_novelty):
                     entry["open_set"]["roc"] = rejection_roc(known_novelty, novelty, reject_novelty)
+            seq_blocks, _ = window_indices(feats, others, max_frames)
+            if "sequential" in entry and len(seq_blocks):
+                seq = sequential_decisions(identifier, feats.adrs, proba, features, seq_blocks)
+                entry["sequential"]["unknown_rejection_rate"] = float(np.mean(~seq["accepted"]))
+                entry["sequential"]["unknown_mean_frames"] = float(seq["frames"].mean())
     result["method_comparison"] = _method_comparison(result, frame_counts)
     result["summary"] = _summary(result)
     return result
@@ -327,6 +378,19 @@ def format_tables(result: dict) -> str:
                 lines.append(f"  {name:<13} AUC {roc['auc']:.3f}" + (
                     f"   at {point['threshold']:g}: known kept {_pct(point['known_kept']).strip()} %, "
                     f"unknown rejected {_pct(point['unknown_rejected']).strip()} %" if point else ""))
+        lines.append("")
+    seq_rows = [(n, e["sequential"]) for n, e in result["models"].items() if "sequential" in e]
+    if seq_rows:
+        lines.append(f"Sequential decision (the mission's): F={result['identify_frames']} frames, F more while "
+                     f"undecided, at most {seq_rows[0][1]['max_frames']}; blocks of consecutive frames (%)")
+        lines.append(f"  {'model':<13}{'decision':>10}{'known rejected':>16}{'wrong accepted':>16}"
+                     f"{'frames':>8}{'unknown rejected':>18}{'frames':>8}")
+        for name, q in seq_rows:
+            frames_unknown = q.get("unknown_mean_frames")
+            lines.append(f"  {name:<13}{_pct(q['decision_accuracy']):>10}{_pct(q['known_rejection_rate']):>16}"
+                         f"{_pct(q['accepted_wrong_rate']):>16}{q['mean_frames']:>8.0f}"
+                         f"{_pct(q.get('unknown_rejection_rate')):>18}"
+                         f"{'' if frames_unknown is None else f'{frames_unknown:.0f}':>8}")
         lines.append("")
     s = result["summary"]
     if "raw" in s and "embedded" in s and None not in (s["raw"]["mean_decision_accuracy"],

@@ -214,20 +214,24 @@ class Identifier:
     def _posterior(self, logits: np.ndarray, frames: int) -> np.ndarray:
         return softmax(logits / temperature_of(self.model, self.method, frames))
 
-    def decisive(self, confidence: float, novelty: float | None, frames: int) -> bool:
+    def decisive(self, confidence, novelty, frames):
         """Whether a decision on ``frames`` frames should stand, or more frames be gathered:
         undecided while fewer than ``max_frames`` and either the novelty is within
         ``decisive_margin`` of ``reject_novelty``, or the confidence is below
-        ``reject_threshold`` for frames not clearly beyond the radius."""
+        ``reject_threshold`` for frames not clearly beyond the radius.
+
+        Scalars give a bool; arrays (one entry per window) a boolean array."""
         p = self.params
-        if frames >= p.max_frames:
-            return True
-        distance_known = novelty is not None and p.reject_novelty is not None
-        if distance_known and novelty >= (1 + p.decisive_margin) * p.reject_novelty:
-            return True  # clearly nobody known, whatever the classifier's confidence
-        if confidence < p.reject_threshold:
-            return False
-        return not distance_known or abs(novelty - p.reject_novelty) >= p.decisive_margin * p.reject_novelty
+        confidence = np.asarray(confidence, dtype=np.float64)
+        done = np.broadcast_to(np.asarray(frames) >= p.max_frames, confidence.shape).copy()
+        if novelty is None or p.reject_novelty is None:
+            done |= confidence >= p.reject_threshold
+        else:
+            novelty = np.asarray(novelty, dtype=np.float64)
+            beyond = novelty >= (1 + p.decisive_margin) * p.reject_novelty  # nobody known, whatever the confidence
+            clear = np.abs(novelty - p.reject_novelty) >= p.decisive_margin * p.reject_novelty
+            done |= beyond | ((confidence >= p.reject_threshold) & clear)
+        return bool(done) if done.ndim == 0 else done
 
     def _identification(self, posterior: np.ndarray, novelty: float | None, frames: int) -> Identification:
         best = int(np.argmax(posterior))
@@ -237,7 +241,7 @@ class Identifier:
                               confidence=confidence,
                               probabilities=dict(zip(self._labels, posterior.tolist())),
                               method=self.method, best=label, novelty=novelty, frames=int(frames),
-                              decisive=self.decisive(confidence, novelty, frames))
+                              decisive=bool(self.decisive(confidence, novelty, frames)))
 
     def _decide(self, windows, proba=None, features=None):
         windows = _check_windows(windows)
