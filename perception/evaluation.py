@@ -113,7 +113,8 @@ def sequential_decisions(identifier: Identifier, adrs, proba, features, blocks: 
     """The mission's sequential decision on consecutive frames ``blocks`` ``(W, max_frames)``:
     decide on the first F, extend by F while undecided (:meth:`Identifier.decisive`).
 
-    Returns ``best``, ``confidence``, ``accepted`` (W,) of the decision taken and
+    Returns ``best``, ``confidence``, ``accepted`` (W,) of the decision taken (as
+    :meth:`Identifier.identify` would: named only when clearly known) and
     ``frames`` (W,), the frames it took. Vectorised: one batched decision per length.
     """
     p = identifier.params
@@ -126,7 +127,8 @@ def sequential_decisions(identifier: Identifier, adrs, proba, features, blocks: 
         if not len(rows):
             break
         sub = blocks[rows, :n]
-        best, confidence, accepted, novelty = identifier.decide_with_novelty(adrs[sub], proba[sub], features[sub])
+        best, confidence, _, novelty = identifier.decide_with_novelty(adrs[sub], proba[sub], features[sub])
+        accepted = np.asarray(identifier.accepts(confidence, novelty))
         take = np.asarray(identifier.decisive(confidence, novelty, np.full(len(rows), n)))
         take |= n >= blocks.shape[1]
         chosen = rows[take]

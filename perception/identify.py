@@ -214,30 +214,48 @@ class Identifier:
     def _posterior(self, logits: np.ndarray, frames: int) -> np.ndarray:
         return softmax(logits / temperature_of(self.model, self.method, frames))
 
-    def decisive(self, confidence, novelty, frames):
-        """Whether a decision on ``frames`` frames should stand, or more frames be gathered:
-        undecided while fewer than ``max_frames`` and either the novelty is within
-        ``decisive_margin`` of ``reject_novelty``, or the confidence is below
-        ``reject_threshold`` for frames not clearly beyond the radius.
+    @property
+    def sequential(self) -> bool:
+        """True when a decision may gather more than F frames (``max_frames`` > ``frames``)."""
+        return self.params.max_frames > self.params.frames
 
-        Scalars give a bool; arrays (one entry per window) a boolean array."""
+    def _clear(self, confidence, novelty):
+        """``(clearly known, clearly nobody known)`` for arrays of confidences and novelties."""
         p = self.params
         confidence = np.asarray(confidence, dtype=np.float64)
-        done = np.broadcast_to(np.asarray(frames) >= p.max_frames, confidence.shape).copy()
+        confident = confidence >= p.reject_threshold
         if novelty is None or p.reject_novelty is None:
-            done |= confidence >= p.reject_threshold
-        else:
-            novelty = np.asarray(novelty, dtype=np.float64)
-            beyond = novelty >= (1 + p.decisive_margin) * p.reject_novelty  # nobody known, whatever the confidence
-            clear = np.abs(novelty - p.reject_novelty) >= p.decisive_margin * p.reject_novelty
-            done |= beyond | ((confidence >= p.reject_threshold) & clear)
-        return bool(done) if done.ndim == 0 else done
+            return confident, np.zeros(confidence.shape, dtype=bool)
+        novelty = np.asarray(novelty, dtype=np.float64)
+        inside = novelty <= (1 - p.decisive_margin) * p.reject_novelty
+        beyond = novelty >= (1 + p.decisive_margin) * p.reject_novelty  # whatever the confidence
+        return confident & inside & ~beyond, beyond
+
+    def decisive(self, confidence, novelty, frames):
+        """Whether a decision on ``frames`` frames should stand, or more frames be gathered.
+
+        Decisive at ``max_frames``, or when clear: clearly known (confidence at
+        least ``reject_threshold`` and novelty at most ``1 - decisive_margin``
+        times ``reject_novelty``) or clearly nobody known (novelty at least
+        ``1 + decisive_margin`` times it). Scalars give a bool; arrays a boolean array."""
+        known, nobody = self._clear(confidence, novelty)
+        done = known | nobody | (np.asarray(frames) >= self.params.max_frames)
+        return bool(done) if np.ndim(done) == 0 else done
+
+    def accepts(self, confidence, novelty):
+        """Whether :meth:`identify` names the best label (arrays allowed). A
+        sequential decision names someone only when clearly known: one that
+        stays too close to call up to ``max_frames`` is "nobody known" (it must
+        never make the robot follow a stranger)."""
+        if not self.sequential:
+            return self._accepted(confidence, novelty)
+        return self._clear(confidence, novelty)[0]
 
     def _identification(self, posterior: np.ndarray, novelty: float | None, frames: int) -> Identification:
         best = int(np.argmax(posterior))
         confidence = float(posterior[best])
         label = self._labels[best]
-        return Identification(label=label if self._accepted(confidence, novelty) else None,
+        return Identification(label=label if self.accepts(confidence, novelty) else None,
                               confidence=confidence,
                               probabilities=dict(zip(self._labels, posterior.tolist())),
                               method=self.method, best=label, novelty=novelty, frames=int(frames),

@@ -90,7 +90,7 @@ states:
 
   DATA_COLLECTION:
     class: DataCollection
-    timeout: {after: 30, outcome: timeout}
+    timeout: {after: 60, outcome: timeout}   # F poses, up to max_frames while undecided (extend_until 50 s)
     transitions: {collected: IDENTIFICATION, lost: SEARCH, timeout: ANGLE_YAW}   # no usable pose: next diver
 
   IDENTIFICATION:

@@ -80,7 +80,7 @@ states:
 
   DATA_COLLECTION:
     class: DataCollection
-    timeout: {after: 30, outcome: timeout}
+    timeout: {after: 60, outcome: timeout}   # F poses, up to max_frames while undecided (extend_until 50 s)
     transitions:
       next_diver: ANGLE_YAW          # F poses of this diver kept; more divers to meet
       all_collected: MODEL_TRAINING  # F poses of all X divers: train

@@ -34,9 +34,12 @@ class DataCollectionState(State):
     the first F frames too close to call (``Identification.decisive`` is
     False: the open-set distance near its radius, or a low confidence), the
     state keeps collecting, F more frames at a time, up to the models'
-    ``max_frames`` (:attr:`perception.params.IdentifyParams.max_frames`) or
-    for at most ``extend_for`` seconds past the first F, and IDENTIFICATION
-    decides on them all. Each extension is noted in the log.
+    ``max_frames`` (:attr:`perception.params.IdentifyParams.max_frames`),
+    while the next F frames, at the rate they have come so far, arrive
+    before ``extend_until`` seconds in the state (keep it below the state's
+    ``timeout``: a timeout drops the collection), and IDENTIFICATION decides
+    on them all. A decision still too close to call then is "nobody known".
+    Each extension is noted in the log.
 
     Frames come only from the tracked diver (the perception port queues one
     track's poses). When the tracker's track changes mid-collection
@@ -50,9 +53,10 @@ class DataCollectionState(State):
 
     @dataclass(frozen=True)
     class Params:
-        extend_for: float = param(Float(minimum=0, maximum=3600, unit="s"), 15.0,
-                                  "Longest time past the first F poses the state keeps collecting "
-                                  "for an undecided identification (0: always decide on F).")
+        extend_until: float = param(Float(minimum=0, maximum=86_400, unit="s"), 50.0,
+                                    "Time in the state by which an extended collection (an undecided "
+                                    "identification) must end; below the state's timeout (0: always "
+                                    "decide on F).")
 
     @classmethod
     def outcomes_for(cls, framework: str) -> tuple[str, ...]:
@@ -64,12 +68,10 @@ class DataCollectionState(State):
         super().__init__(name, params)
         self._follower: DiverFollower | None = None
         self._track: int | None = None
-        self._first_window_at: float | None = None
 
     def enter(self, ctx) -> None:
         self._follower = DiverFollower(ctx.spec.control, ctx.clock.now)
         self._track = ctx.drp.track_id if ctx.drp is not None else None
-        self._first_window_at = None
         ctx.perception.clear_features()
         ctx.reset_collection()
 
@@ -92,7 +94,6 @@ class DataCollectionState(State):
                      f"{dropped} poses dropped, collection restarted on the new track",
                      dropped=dropped, track=drp.track)
             self._track = drp.track_id
-            self._first_window_at = None
             ctx.perception.clear_features()
             ctx.reset_collection()
         ctx.follow_diver(drp)
@@ -114,18 +115,18 @@ class DataCollectionState(State):
     def _needs_more_frames(self, ctx) -> bool:
         """At a decision point: extend the collection if the models are undecided
         and the frame and time budgets allow (see the class docstring)."""
-        if self._first_window_at is None:
-            self._first_window_at = ctx.time_in_state
         limit = ctx.frames_to_decide()
         most = getattr(ctx.models, "max_frames", limit)
         if ctx.evidence is None or limit >= most:
             return False
-        if ctx.time_in_state - self._first_window_at >= self.params.extend_for:
+        elapsed = ctx.time_in_state
+        more = min(limit + ctx.params.F, most)
+        rate = ctx.collected_count() / elapsed if elapsed > 0 else float("inf")
+        if elapsed + (more - ctx.collected_count()) / rate > self.params.extend_until:
             return False
         result = ctx.evidence.identify()
         if result.decisive:
             return False
-        more = min(limit + ctx.params.F, most)
         ctx.note(f"undecided after {limit} poses (novelty {_fmt(result.novelty)}, confidence "
                  f"{result.confidence:.2f}): collecting up to {more}", frames=limit, extend_to=more,
                  novelty=result.novelty, confidence=result.confidence)
