@@ -6,7 +6,8 @@ exactly the mission file. Each tick (at ``parameters.tick_rate`` on the
 injected clock)::
 
     scheduled events and API requests → vehicle.update() → perception.update(now)
-    → ctx.drp → state.step(ctx, dt) (or its timeout: state.timed_out(ctx))
+    → ctx.drp → (paused: neutral, nothing stepped, see :meth:`Engine.pause`)
+    → state.step(ctx, dt) (or its timeout: state.timed_out(ctx))
     → vehicle.send_setpoint(ctx.setpoint)
     → the outcome, if any, fires the machine (exit → log → enter)
 
@@ -138,6 +139,9 @@ class Engine:
         self._started = False
         self._connected = False
         self._finished = False
+        self._paused_since: float | None = None
+        self._pause_reason: str | None = None
+        self._time_paused = 0.0
         self.safe_stop: dict | None = None
         """How the last abort stopped the vehicle: ``neutral`` (``confirmed``: written
         whole to the link, ``not confirmed``, ``unknown`` for a vehicle that does not
@@ -175,6 +179,48 @@ class Engine:
         """Ask the mission to stop at the next tick with a safe outcome (thread-safe)."""
         with self._lock:
             self._requests.append(("abort", reason))
+
+    def pause(self, reason: str) -> None:
+        """Hold the mission at the next tick (thread-safe): the active state
+        is no longer stepped, the vehicle is sent the neutral setpoint (hold
+        station: ArduSub's depth/position hold keeps it there), the state's
+        timers stop and the poses seen meanwhile are not collected.
+        :meth:`resume` carries on in the same state, where it was. The
+        failsafes keep running while paused: abort requests, link loss and
+        ``parameters.max_duration`` (mission time does not stop). A ``pause``
+        record is logged; pausing a paused mission only logs a note."""
+        with self._lock:
+            self._requests.append(("pause", reason))
+
+    def resume(self) -> None:
+        """Carry on after :meth:`pause`, at the next tick (thread-safe); the
+        ``resume`` record gives the seconds held. Resuming a mission that is
+        not paused only logs a note."""
+        with self._lock:
+            self._requests.append(("resume", None))
+
+    @property
+    def paused(self) -> bool:
+        """The mission is held (a pause request has been applied and not resumed)."""
+        return self._paused_since is not None
+
+    @property
+    def time_paused(self) -> float:
+        """Mission seconds spent paused so far (the current pause included)."""
+        held = self.ctx.now - self._paused_since if self._paused_since is not None else 0.0
+        return self._time_paused + held
+
+    def add_listener(self, listener: Callable[[dict], None]) -> None:
+        """Call ``listener(record)`` with every log record as it is written —
+        transitions, decisions, pause/resume, abort, the summary — on the
+        engine's thread, between its steps (keep it short; hand work to your
+        own thread). A listener that raises is removed and a ``listener``
+        record says why; it never stops the mission."""
+        self.log.add_listener(listener)
+
+    def remove_listener(self, listener: Callable[[dict], None]) -> None:
+        """Stop calling ``listener``."""
+        self.log.remove_listener(listener)
 
     def run(self) -> MissionResult:
         """Run the mission to its end; always returns a result (never raises
@@ -240,6 +286,9 @@ class Engine:
             self._record_vehicle_notices()
         ctx.perception.update(now)
         ctx.drp = ctx.perception.drp(now)
+        if self._paused_since is not None:
+            self._hold()
+            return not self._finished
         name = self.state
         state = self.states[name]
         outcome = state.step(ctx, dt)
@@ -257,6 +306,38 @@ class Engine:
         return not self._finished
 
     # ------------------------------------------------------------------ internals
+    def _hold(self) -> None:
+        """One paused tick: station held, nothing stepped, nothing collected."""
+        ctx = self.ctx
+        ctx.perception.clear_features()  # the robot is not keeping its distance: not evidence
+        ctx.setpoint = NEUTRAL
+        ctx.vehicle.send_setpoint(ctx.setpoint)
+        self._record_vehicle_notices()
+        self._sample()
+        if self.on_tick is not None:
+            self.on_tick(ctx)
+
+    def _apply_pause(self, reason: str) -> None:
+        ctx = self.ctx
+        if self._paused_since is not None:
+            ctx.note(f"pause requested ({reason}) while already paused ({self._pause_reason})")
+            return
+        self._paused_since, self._pause_reason = ctx.now, reason
+        self.log.record("pause", ctx.elapsed, state=self.state, reason=reason)
+
+    def _apply_resume(self) -> None:
+        ctx = self.ctx
+        if self._paused_since is None:
+            ctx.note("resume requested while not paused")
+            return
+        held = ctx.now - self._paused_since
+        ctx.state_entered += held  # the state's timers (its timeout) did not run while held
+        self._time_paused += held
+        self._paused_since = None
+        self.log.record("resume", ctx.elapsed, state=self.state, reason=self._pause_reason,
+                        paused=held)
+        self._pause_reason = None
+
     def _enter_callback(self, name: str) -> Callable:
         return lambda *_: self._enter(name)
 
@@ -298,7 +379,9 @@ class Engine:
 
     def _account(self, name: str) -> None:
         ctx = self.ctx
-        self._time_in_state[name] = self._time_in_state.get(name, 0.0) + ctx.time_in_state
+        held = ctx.now - self._paused_since if self._paused_since is not None else 0.0
+        self._time_in_state[name] = (self._time_in_state.get(name, 0.0)
+                                     + ctx.time_in_state - held)
         ctx.state_entered = ctx.now  # counted once, even if leaving the state then fails
 
     def _conclude(self, name: str, outcome: str) -> None:
@@ -337,6 +420,10 @@ class Engine:
                 kind, value = self._requests.popleft()
             if kind == "target":
                 ctx.set_target(value, source="api")
+            elif kind == "pause":
+                self._apply_pause(value)
+            elif kind == "resume":
+                self._apply_resume()
             else:
                 self._abort(f"aborted on request: {value}")
                 return True
@@ -441,6 +528,7 @@ class Engine:
             "duration": ctx.elapsed,
             "safe_stop": dict(self.safe_stop) if self.safe_stop is not None else None,
             "time_in_state": dict(self._time_in_state),
+            "time_paused": self.time_paused,
             "states": [self.spec.initial] + [h.dest for h in ctx.history if h.dest],
             "divers_checked": len(ctx.divers_checked),
             "checked": [{"name": c.name, "time": c.time, "heading_deg": math.degrees(c.heading),

@@ -5,7 +5,9 @@ outcome, distance, identity, confidence), ``target`` (a target assigned or
 changed), ``event`` (a scheduled change), ``note``, ``sample`` (vehicle and
 DRP at ``parameters.log_rate``), ``vehicle`` (what the driver reports: a
 non-finite setpoint replaced by neutral, a quiet or lost link), ``abort``
-(reason, outcome, ``neutral``, ``disarm``) and, last, ``summary`` (outcome,
+(reason, outcome, ``neutral``, ``disarm``), ``pause`` / ``resume`` (an
+operator held the mission: reason, state; ``paused``: seconds held),
+``listener`` (an observer removed after it failed) and, last, ``summary`` (outcome,
 ``safe_stop``, time in each state, divers checked, identity decisions).
 
 Times are mission seconds (since the mission started on its clock); there
@@ -18,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from collections.abc import Callable
 from typing import IO, Any
 
 import numpy as np
@@ -50,19 +53,38 @@ class MissionLog:
     def __init__(self, path: str | Path | None = None):
         self.path = Path(path) if path is not None else None
         self.records: list[dict] = []
+        self._listeners: list[Callable[[dict], None]] = []
         self._file: IO[str] | None = None
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file = self.path.open("w", encoding="utf-8")
 
     def record(self, event: str, t: float, **fields: Any) -> dict:
-        """Append one record and flush it to disk."""
+        """Append one record, flush it to disk, then hand it to each listener."""
         record = _clean({"event": event, "t": t, **fields})
         self.records.append(record)
         if self._file is not None:
             self._file.write(json.dumps(record, separators=(",", ":")) + "\n")
             self._file.flush()
+        for listener in list(self._listeners):
+            try:
+                listener(record)
+            except Exception as error:  # an observer must never stop the mission
+                self._listeners.remove(listener)
+                self.record("listener", t, message=f"listener {listener!r} removed after "
+                            f"{type(error).__name__}: {error}")
         return record
+
+    def add_listener(self, listener: Callable[[dict], None]) -> None:
+        """Call ``listener(record)`` with every record from now on, as it is
+        written (on the thread that writes it: the engine's). A listener that
+        raises is removed and a ``listener`` record says why."""
+        self._listeners.append(listener)
+
+    def remove_listener(self, listener: Callable[[dict], None]) -> None:
+        """Stop calling ``listener`` (no error if it was not listening)."""
+        if listener in self._listeners:
+            self._listeners.remove(listener)
 
     def of(self, event: str) -> list[dict]:
         """The records of one kind, in order."""
