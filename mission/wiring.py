@@ -16,9 +16,7 @@ camera, or a simulator's vehicle and camera).
 from __future__ import annotations
 
 import importlib.util
-import json
 import os
-import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -165,53 +163,19 @@ def _check_available(spec: MissionSpec) -> list[InputError]:
     return errors
 
 
-_MAX_MANIFEST_BYTES = 10_000_000
-_MAX_LABELS_BYTES = 1_000_000
+def load_checked_models(spec: MissionSpec):
+    """``(model set, [])``: the mission's models directory loaded exactly as
+    building the parts loads it (:func:`perception.models.ModelSet.load`:
+    every file's SHA-256, array types, sizes and values checked; memoised per
+    process), or ``(None, [InputError])`` saying why it does not load."""
+    from .integration.models import load_model_set
 
-
-def model_labels(models_dir: Path, model: str) -> tuple[list[str] | None, str | None]:
-    """``(labels, None)``: the people ``model`` of a models directory knows,
-    read from its manifest and the model file's ``classes`` array alone (no
-    heavy array is read); ``(None, problem)`` when they cannot be read."""
-    import numpy as np
-
-    from perception.models import FORMAT, FORMAT_VERSION, MANIFEST
-
-    manifest_path = Path(os.path.normpath(models_dir)) / MANIFEST
     try:
-        if manifest_path.stat().st_size > _MAX_MANIFEST_BYTES:
-            return None, f"{manifest_path} of more than {_MAX_MANIFEST_BYTES:,} bytes"
-        manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        return None, f"{manifest_path} that cannot be read ({exc})"
-    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
-        return None, f"{manifest_path} that is not a {FORMAT} manifest"
-    if manifest.get("version") != FORMAT_VERSION:
-        return None, (f"{manifest_path} of format version {manifest.get('version')!r} (this "
-                      f"installation reads version {FORMAT_VERSION}; retrain)")
-    models = manifest.get("models")
-    if not isinstance(models, dict):
-        return None, f"{manifest_path} without a 'models' object"
-    entry = models.get(model)
-    if entry is None:
-        return None, f"no model {model} in {manifest_path} (it has {', '.join(map(str, models))})"
-    file = entry.get("file") if isinstance(entry, dict) else None
-    if not isinstance(file, str) or Path(file).name != file:
-        return None, f"{manifest_path} whose models.{model}.file is {file!r}"
-    try:
-        with zipfile.ZipFile(manifest_path.parent / file) as archive:
-            info = archive.getinfo("classes.npy")
-            if info.file_size > _MAX_LABELS_BYTES:
-                return None, f"{file} whose classes array has {info.file_size:,} bytes"
-            with archive.open(info) as member:
-                classes = np.lib.format.read_array(member, allow_pickle=False)
-    except KeyError:
-        return None, f"{file} without a classes array"
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        return None, f"{file} that cannot be read ({exc})"
-    if classes.ndim != 1 or classes.dtype.kind not in "US" or not len(classes):
-        return None, f"{file} whose classes are not a list of labels"
-    return [str(c) for c in classes.tolist()], None
+        return load_model_set(spec.models_path), []
+    except InputError as exc:
+        return None, [InputError(f"found a models directory that does not load ({exc}), "
+                                 "expected the trained models `diverid train` writes",
+                                 spec.where("parameters.models_dir"))]
 
 
 def _known_labels(spec: MissionSpec) -> tuple[list[str] | None, list[InputError]]:
@@ -224,19 +188,32 @@ def _known_labels(spec: MissionSpec) -> tuple[list[str] | None, list[InputError]
         return list(world.known or [d.label for d in divers]), []
     if MODEL_CHECKS.get(spec.perception.backend, manifest_model_check) is None:
         return None, []
-    labels, problem = model_labels(spec.models_path, spec.parameters.model)
-    if problem is not None:
-        return None, [InputError(f"found {problem}, expected the trained model "
-                                 f"{spec.parameters.model} (train it with `diverid train`)",
+    models, errors = load_checked_models(spec)
+    if models is None:
+        return None, errors
+    model = spec.parameters.model
+    if model not in models.models:
+        from perception.models import MANIFEST
+        return None, [InputError(f"found no model {model} in "
+                                 f"{os.path.normpath(spec.models_path / MANIFEST)} (it has "
+                                 f"{', '.join(models.models)}), expected the trained model "
+                                 f"{model} (train it with `diverid train`)",
                                  spec.where("parameters.model"))]
-    return labels, []
+    return [str(c) for c in models[model].classes_], []
 
 
-def _check_targets(spec: MissionSpec) -> list[InputError]:
-    """Offline: the target (and every scheduled one) is someone the models know
-    (what :func:`mission.engine.check_parts` asks of the built models)."""
-    if spec.framework != "offline" or not _models_dir_usable(spec):
+def _check_models(spec: MissionSpec) -> list[InputError]:
+    """The models directory loads as building the parts would load it (hashes
+    included), in both frameworks (online missions train on its embeddings
+    and filter with its parameters); offline, the model is in it and the
+    target (and every scheduled one) is someone it knows (what
+    :func:`mission.engine.check_parts` asks of the built models)."""
+    if not _models_dir_usable(spec):
         return []
+    if spec.framework != "offline":
+        if MODEL_CHECKS.get(spec.perception.backend, manifest_model_check) is None:
+            return []
+        return load_checked_models(spec)[1]
     labels, errors = _known_labels(spec)
     if labels is None:
         return errors
@@ -366,7 +343,7 @@ def _check_subjects(spec: MissionSpec) -> list[InputError]:
             for i, subject in given if subject not in ids]
 
 
-for _check in (_check_available, _check_targets, _check_camera, _check_simulator_divers,
+for _check in (_check_available, _check_models, _check_camera, _check_simulator_divers,
                _check_subjects):
     register_preflight(_check)
 

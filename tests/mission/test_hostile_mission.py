@@ -222,24 +222,35 @@ SIM = BASE.replace("vehicle: {driver: scripted}", "vehicle: {driver: mavlink}").
     "  target: diver_A", "  target: diver_1\n  clock: simulated\n  models_dir: models")
 
 
-def fake_models(directory: Path, labels=("diver_1", "diver_2", "diver_3")) -> Path:
-    """A models directory as the loader reads it: manifest, one model's classes
-    (the heavy arrays are never read before running), subjects."""
+@pytest.fixture(scope="module")
+def small_models(tmp_path_factory) -> Path:
+    """A real models directory of three divers (diver_1..3), hashes and all —
+    validate loads it exactly as run does — of one model (All_NN_SVM) trained
+    once for the module on a tiny fake split, with its subjects file."""
+    import learning_fakes
     from mission.integration.models import SUBJECTS_FORMAT, SUBJECTS_VERSION
-    from perception.models import FORMAT, FORMAT_VERSION
+    from perception.models import ModelSet
+    from perception.training import train_all
 
-    directory.mkdir()
-    manifest = {"format": FORMAT, "version": FORMAT_VERSION, "params": {}, "embeddings": {},
-                "models": {"All_NN_SVM": {"file": "All_NN_SVM.npz", "head": "svm",
-                                          "embedding": "All"}}}
-    (directory / "manifest.json").write_text(json.dumps(manifest))
-    np.savez_compressed(directory / "All_NN_SVM.npz", classes=np.array(labels),
-                        support_vectors=np.zeros((4, 16)))
+    labels = ("diver_1", "diver_2", "diver_3")
+    data = learning_fakes.dataset(n_divers=3, n_swimmers=0, n_per=30, seed=0)
+    data.subject = np.array([labels[int(s[1:])] for s in data.subject])
+    data.session = np.where(data.frame % 2 == 0, "s1", "s2")
+    trained = train_all(data, learning_fakes.TINY_PARAMS, epochs=1, progress=False)
+    only = ModelSet({"All": trained.embeddings["All"]}, {"All_NN_SVM": trained["All_NN_SVM"]},
+                    trained.params)  # one model, as a mission may ship
+    directory = only.save(tmp_path_factory.mktemp("small") / "models")
     subjects = {label: {"role": "diver", "ansur_subject_id": 10027 + i}
                 for i, label in enumerate(labels)}
     (directory / "subjects.json").write_text(json.dumps(
         {"format": SUBJECTS_FORMAT, "version": SUBJECTS_VERSION, "subjects": subjects}))
     return directory
+
+
+def fake_models(directory: Path, small_models: Path) -> Path:
+    """A copy of :func:`small_models` at ``directory``."""
+    import shutil
+    return Path(shutil.copytree(small_models, directory))
 
 
 def test_a_models_dir_that_does_not_exist_is_a_validation_error(tmp_path, capsys):
@@ -257,8 +268,8 @@ def test_a_models_dir_that_does_not_exist_is_a_validation_error(tmp_path, capsys
     assert "parameters.models_dir: found" in line and "which does not exist" in line
 
 
-def test_validate_rejects_a_target_the_models_do_not_know(tmp_path, capsys):
-    fake_models(tmp_path / "models")
+def test_validate_rejects_a_target_the_models_do_not_know(tmp_path, capsys, small_models):
+    fake_models(tmp_path / "models", small_models)
     spec = load_mission_text(SIM, source="m.yaml", base_dir=tmp_path)
     assert spec.parameters.target == "diver_1"
     lines = exits_2_with(tmp_path, SIM, capsys, "parameters.target=diver_9")
@@ -273,8 +284,8 @@ def test_validate_rejects_a_target_the_models_do_not_know(tmp_path, capsys):
                         "divers the models know: diver_A, diver_B, diver_C")
 
 
-def test_validate_rejects_what_building_the_parts_would(tmp_path):
-    fake_models(tmp_path / "models")
+def test_validate_rejects_what_building_the_parts_would(tmp_path, small_models):
+    fake_models(tmp_path / "models", small_models)
     missing_model = only_error(SIM, "parameters.model=Diver_SVM", base_dir=tmp_path)
     assert missing_model.startswith("--set parameters.model=Diver_SVM: parameters.model: found "
                                     "no model Diver_SVM in ")
