@@ -307,9 +307,9 @@ def test_missing_model_directory_for_an_offline_mission(tmp_path):
     (tmp_path / "trained" / "manifest.json").write_text("{}")
     assert load_mission(mission, model_check=manifest_model_check).models_path == \
         tmp_path / "trained"
-    with pytest.raises(InputErrors, match="parameters.model: found .*manifest.json that is not "
-                                          "a diverid-models manifest"):
-        load_mission(mission)  # what running it would find: no models in that manifest
+    with pytest.raises(InputErrors, match=r"parameters.models_dir: found a models directory that "
+                                          r"does not load \(.*manifest.json: 'format' is None"):
+        load_mission(mission)  # what running it would find: the loader refuses that manifest
 
 
 def test_model_check_is_swappable():
