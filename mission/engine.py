@@ -49,7 +49,8 @@ from drivers.clock import Clock
 from drivers.vehicle import NEUTRAL, LinkLostError, Vehicle
 from perception.errors import InputError
 
-from .context import MissionContext, MissionResult, TransitionRecord
+from .context import (SAME_DIVER_WITHIN_DEG, SAME_DIVER_WITHIN_M, MissionContext, MissionResult,
+                      TransitionRecord)
 from .log import MissionLog
 from .ports import GROUND_TRUTH_RECORD, IdentityModels, ModelTrainer, PerceptionPort
 from .spec import MissionSpec
@@ -209,6 +210,23 @@ class Engine:
         """Mission seconds spent paused so far (the current pause included)."""
         held = self.ctx.now - self._paused_since if self._paused_since is not None else 0.0
         return self._time_paused + held
+
+    def skip_diver(self, reason: str) -> str | None:
+        """Give up the diver being dealt with, at the next tick (thread-safe): it is
+        marked checked without an identity and the active state leaves by its
+        ``lost`` outcome (APPROACH, DATA_COLLECTION); elsewhere a diver in view
+        not yet checked is marked checked, so SEARCH does not pick it. Returns
+        None when queued, else why there is nothing to skip now."""
+        ctx = self.ctx
+        if self._finished or self.paused:
+            return "the mission has ended" if self._finished else "paused: resume first"
+        if "lost" not in self.spec.states[self.state].transitions and (
+                ctx.drp is None or ctx.is_checked(ctx.drp, math.radians(SAME_DIVER_WITHIN_DEG),
+                                                  SAME_DIVER_WITHIN_M)):
+            return f"no diver to skip in {self.state}"
+        with self._lock:
+            self._requests.append(("skip", reason))
+        return None
 
     def add_listener(self, listener: Callable[[dict], None]) -> None:
         """Call ``listener(record)`` with every log record as it is written —
@@ -424,6 +442,10 @@ class Engine:
                 self._apply_pause(value)
             elif kind == "resume":
                 self._apply_resume()
+            elif kind == "skip":
+                ctx.record_unusable(value)
+                if "lost" in self.spec.states[self.state].transitions:
+                    self._outcome(self.state, "lost")
             else:
                 self._abort(f"aborted on request: {value}")
                 return True

@@ -28,14 +28,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write the camera frames with skeletons, filter verdicts, DRP, "
                              "mission state and identity to a video (.mp4/.avi/...) or a folder "
                              "of PNGs (image backends only: mediapipe, onnx)")
+    from ..live import add_arguments as add_live_arguments
+    add_live_arguments(parser)  # --mcap, --foxglove, --operator, --web
 
 
 def _sigterm_as_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+class FrameSinks:
+    """Annotated camera frames to the live outputs (recording, web page) and to
+    ``--annotate``'s writer; closing it closes only that writer (the live
+    outputs close after the mission's last record)."""
+
+    def __init__(self, live):
+        self.live = live
+        self.writer = None
+
+    def write(self, image, index=None) -> None:
+        self.live.write(image, index)
+        if self.writer is not None:
+            self.writer.write(image, index)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+
 def run(args: argparse.Namespace) -> int:
     from ..engine import Engine, check_parts
+    from ..live import LiveOutputs
     from ..log import MissionLog, format_summary
     from ..spec import load_mission
     from ..status import StatusLine
@@ -47,21 +69,29 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--annotate needs camera frames, but perception.backend is "
                          f"{spec.perception.backend!r} (expected mediapipe or onnx)",
                          spec.where("perception.backend"))
-    parts = build_parts(spec)
-    overlay_state: dict = {"state": None, "identity": None, "confidence": None}
-    if args.annotate:
-        from perception.annotate import AnnotatedWriter
-        try:
-            writer = AnnotatedWriter(args.annotate, fps=spec.perception.camera_rate)
-        except BaseException:
-            parts.close()
-            raise
-        parts.perception.annotate_to(writer, lambda: (overlay_state["state"],
-                                                      overlay_state["identity"],
-                                                      overlay_state["confidence"]))
     stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", spec.name)
     log_path = Path(args.log) if args.log else \
         Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}.jsonl"
+    parts = build_parts(spec)
+    overlay_state: dict = {"state": None, "identity": None, "confidence": None}
+    try:
+        live = LiveOutputs(args, spec, log_path)
+    except BaseException:
+        parts.close()
+        raise
+    if hasattr(parts.perception, "annotate_to"):  # camera frames: to the recording (and --annotate)
+        frames = FrameSinks(live)
+        if args.annotate:
+            from perception.annotate import AnnotatedWriter
+            try:
+                frames.writer = AnnotatedWriter(args.annotate, fps=spec.perception.camera_rate)
+            except BaseException:
+                live.close()
+                parts.close()
+                raise
+        parts.perception.annotate_to(frames, lambda: (overlay_state["state"],
+                                                      overlay_state["identity"],
+                                                      overlay_state["confidence"]))
     status = StatusLine(enabled=False if args.quiet else None)
 
     def on_tick(ctx) -> None:
@@ -71,12 +101,14 @@ def run(args: argparse.Namespace) -> int:
                              identity=(decision.label or "unknown") if decision else None,
                              confidence=decision.confidence if decision else None)
         status.update(ctx)
+        live.on_tick(ctx)
 
     try:
         check_parts(spec, parts.models, parts.trainer)
         engine = Engine(spec, vehicle=parts.vehicle, perception=parts.perception,
                         clock=parts.clock, models=parts.models, trainer=parts.trainer,
                         log=MissionLog(log_path), on_tick=on_tick)
+        live.attach(engine, parts.clock)
         previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
         try:
             result = engine.run()
@@ -84,10 +116,14 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGTERM, previous)
             status.close()
     finally:
-        parts.close()
+        try:
+            parts.close()
+        finally:
+            live.close()
     if not args.quiet:
         print(format_summary(engine.summary()))
         print(f"log: {log_path}")
+        print(f"recording: {live.mcap_path}")
     if result.success:  # the target was identified, even if Ctrl-C cut the end short
         return 0
     return 130 if result.interrupted else 1
