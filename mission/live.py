@@ -51,6 +51,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--operator-system", metavar="ID", type=int, default=1,
                         help="system id of the onboard-computer component: the vehicle's "
                              "(default: 1)")
+    parser.add_argument("--web", metavar="[HOST:]PORT",
+                        help="serve the live mission page, e.g. :8080 (every interface) or "
+                             "127.0.0.1:8080")
 
 
 class LiveOutputs:
@@ -120,6 +123,13 @@ class LiveOutputs:
             except ValueError as exc:
                 raise InputError(str(exc), "--operator") from None
             engine.add_listener(self._on_record_link)
+        if self._web_address is not None:
+            from .web import MissionPage
+
+            self.web = MissionPage(self.spec, self.desk, *self._web_address)
+            engine.add_listener(self.web.on_record)
+            self.web.start()
+            print(f"diverid: the live mission page is at {self.web.url}", flush=True)
 
     def _on_record_link(self, record: dict) -> None:
         if self.link is not None:
