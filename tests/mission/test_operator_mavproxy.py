@@ -5,7 +5,7 @@ ArduSub BlueROV2, real time), ``diverid run`` flying it (the shipped offline
 mission on the real clock, ``--operator`` to the ground station) and
 MAVProxy listening for the onboard computer. From MAVProxy's own console the
 operator pauses, resumes, retargets and aborts the mission; its console shows
-the mission's STATUSTEXT and the COMMAND_ACKs, and the mission's log names
+the mission's STATUSTEXT, its NAMED_VALUE_FLOAT and the COMMAND_ACKs, and the mission's log names
 MAVProxy (system 255, component 230) as the sender of each command.
 """
 
@@ -53,6 +53,10 @@ def test_mavproxy_pauses_resumes_retargets_and_aborts_a_running_mission(tmp_path
         console.expect(r"Got COMMAND_ACK: DO_PAUSE_CONTINUE: ACCEPTED")
         state = console.expect(r"AP: diverid: paused in (\w+)").group(1)
         held_from = len(console.transcript)
+        console.send("watch NAMED_VALUE_FLOAT")  # MAVProxy prints each one it receives
+        value = console.expect(r"NAMED_VALUE_FLOAT \{.*name : drp_dist, value : ([-0-9.e]+)")
+        assert 0.0 < float(value.group(1)) < 20.0
+        console.send("watch")
         time.sleep(4.0)
         console.send("long DO_PAUSE_CONTINUE 1")
         console.expect(r"Got COMMAND_ACK: DO_PAUSE_CONTINUE: ACCEPTED")

@@ -148,3 +148,44 @@ def test_a_busy_address_is_one_clear_line(tmp_path):
             cwd=REPO, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "--web" in proc.stderr and str(port) in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_camera_frames_and_the_diagram_without_graphviz(tmp_path, monkeypatch):
+    """The page's camera view serves the latest annotated frame; without Graphviz the
+    diagram is the mission's Mermaid text."""
+    import cv2
+    import numpy as np
+
+    import mission.web as web
+    from mission.engine import Engine
+    from mission.graph import to_mermaid
+    from mission.operator import OperatorDesk
+    from mission.spec import load_mission
+    from mission.wiring import build_parts
+
+    spec = load_mission(ONLINE)
+    parts = build_parts(spec)
+    engine = Engine(spec, vehicle=parts.vehicle, perception=parts.perception, clock=parts.clock,
+                    models=parts.models, trainer=parts.trainer)
+    monkeypatch.setattr(web.shutil, "which", lambda name: None)
+    page = web.MissionPage(spec, OperatorDesk(engine), "127.0.0.1", 0)
+    page.start()
+    try:
+        with pytest.raises(urllib.error.HTTPError) as none_yet:
+            urllib.request.urlopen(page.url + "camera.jpg", timeout=10)
+        assert none_yet.value.code == 404
+        frame = np.zeros((120, 160, 3), np.uint8)
+        cv2.circle(frame, (80, 60), 30, (0, 255, 0), 3)
+        page.write(frame, 0)
+        with urllib.request.urlopen(page.url + "camera.jpg", timeout=10) as reply:
+            assert reply.headers["Content-Type"] == "image/jpeg"
+            served = cv2.imdecode(np.frombuffer(reply.read(), np.uint8), cv2.IMREAD_COLOR)
+        assert served.shape == frame.shape and np.abs(served.astype(int) - frame).mean() < 5
+        with urllib.request.urlopen(page.url + "api/status", timeout=10) as reply:
+            assert json.loads(reply.read())["frames"] == 1
+        with urllib.request.urlopen(page.url + "diagram", timeout=10) as reply:
+            assert reply.headers["Content-Type"].startswith("text/plain")
+            assert reply.read().decode() == to_mermaid(spec)
+    finally:
+        page.close()
+        parts.close()
