@@ -4,18 +4,23 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from drivers.clock import Clock
 from drivers.vehicle import NEUTRAL, Setpoint, Telemetry, Vehicle
+from perception.errors import InputError
 
+from .collected import (CHECKED_RECORD, COLLECTED_RECORD, IDENTIFICATION, MODELS_RECORD,
+                        TRAINING, Partial, SampleStore, file_sha256)
 from .control import angle_difference, wrap_angle
 from .log import MissionLog
 from .ports import ADR_DIM, DRP, IdentityModels, ModelTrainer, PerceptionPort
-from .spec import MissionSpec, Parameters
+from .spec import MissionSpec, Parameters, online_diver_names
 
 
 @dataclass
@@ -160,6 +165,17 @@ class MissionContext:
     identified: IdentityDecision | None = None
     history: list[TransitionRecord] = field(default_factory=list)
     result: MissionResult | None = None
+    #: Where collected poses are kept as they arrive (:mod:`mission.collected`;
+    #: None: nowhere, e.g. a test's engine).
+    store: SampleStore | None = None
+    #: Number of the collection under way (each DATA_COLLECTION start or restart).
+    collection_number: int = 0
+    #: Rounds of identification (each forgetting of the divers checked starts one).
+    check_round: int = 0
+    #: A resumed mission's carried-over checks (applied by the first INIT) and
+    #: partial collection (offered to the first DATA_COLLECTION).
+    carried_checks: list[CheckedDiver] | None = None
+    carried_partial: Partial | None = None
 
     # ------------------------------------------------------------- time and pose
     @property
@@ -241,16 +257,26 @@ class MissionContext:
             return current.heading, current.position, tracks
         return math.nan, None, tracks
 
-    def record_checked(self, name: str, label: str | None = None) -> CheckedDiver:
+    def record_checked(self, name: str, label: str | None = None,
+                       unusable: bool = False) -> CheckedDiver:
         """Mark the diver currently tracked (or being tried) as checked."""
         heading, position, tracks = self._where()
-        checked = CheckedDiver(name, self.elapsed, heading, position, label, tracks=tracks)
+        checked = CheckedDiver(name, self.elapsed, heading, position, label, unusable, tracks)
         self.divers_checked.append(checked)
         if self.current_diver is not None:
             if self.current_diver in self.attempts:
                 self.attempts.remove(self.current_diver)
             self.current_diver = None
+        self._log_checked(checked)
         return checked
+
+    def _log_checked(self, checked: CheckedDiver, carried: bool = False) -> None:
+        """The ``checked`` record a resumed mission reads back (:mod:`mission.collected`)."""
+        self.log.record(CHECKED_RECORD, self.elapsed, name=checked.name, label=checked.label,
+                        heading=checked.heading, position=checked.position,
+                        unusable=checked.unusable, tracks=list(checked.tracks),
+                        round=self.check_round, state=self.state,
+                        **({"carried": True} if carried else {}))
 
     def record_unusable(self, why: str) -> CheckedDiver:
         """Mark the diver currently tracked as checked without an identity,
@@ -258,8 +284,7 @@ class MissionContext:
         diver checked (IDENTIFICATION's ``all_checked``)."""
         truth = (self.drp.track if self.drp is not None else
                  self.current_diver.truth if self.current_diver is not None else None)
-        checked = self.record_checked(f"#{len(self.divers_checked) + 1}")
-        checked.unusable = True
+        checked = self.record_checked(f"#{len(self.divers_checked) + 1}", unusable=True)
         self.note(f"diver {checked.name} marked checked without an identity: {why}",
                   checked=checked.name, track=truth)
         return checked
@@ -313,17 +338,117 @@ class MissionContext:
         self.divers_checked.clear()
         self.attempts.clear()
         self.current_diver = None
+        self.check_round += 1
+
+    def begin_round(self) -> None:
+        """INIT: a round begins. Identification forgets the divers checked
+        (after MODEL_TRAINING every diver is checked against the new models);
+        on-line data collection keeps them (the divers collected must not be
+        collected again); a resumed mission takes up the checks of the round
+        it was interrupted in, once."""
+        carried, self.carried_checks = self.carried_checks, None
+        if carried is not None:
+            self.reset_checks()
+            for checked in carried:
+                self.divers_checked.append(checked)
+                self._log_checked(checked, carried=True)
+        elif not self.training_phase:
+            self.reset_checks()
+        self.reset_collection()
 
     # ------------------------------------------------------------- features
     def collected_count(self) -> int:
         return sum(len(batch) for batch in self.collecting)
 
-    def collect(self, batch: np.ndarray) -> None:
-        """Store a batch of ADRs; the models' evidence gets the part within the first F."""
+    @property
+    def collection_phase(self) -> str:
+        return TRAINING if self.training_phase else IDENTIFICATION
+
+    def collection_subject(self) -> str:
+        """The name the diver being collected goes by: the robot's name for it
+        while collecting for on-line training (``diver_A``...), else the
+        number IDENTIFICATION will give it (``#1``...)."""
+        if self.training_phase:
+            return online_diver_names(len(self.features_by_diver) + 1)[-1]
+        return f"#{len(self.divers_checked) + 1}"
+
+    def take_samples(self) -> tuple[np.ndarray, np.ndarray | None, tuple[float, float] | None]:
+        """The perception's ADRs since the last call, with their poses and image
+        size when the port offers them (``take_samples``, optional)."""
+        take = getattr(self.perception, "take_samples", None)
+        if callable(take):
+            return take()
+        return self.perception.take_features(), None, None
+
+    def collect(self, batch: np.ndarray, poses: np.ndarray | None = None,
+                image_size: tuple[float, float] | None = None) -> None:
+        """Store a batch of ADRs — on disk first, when the mission keeps its
+        samples (:attr:`store`) — and give the models' evidence the part
+        within the first F."""
+        if self.store is not None and len(batch):
+            drp = self.drp
+            estimate = self.diver_estimate(drp) if drp is not None else (math.nan, None)
+            self.store.write(self.elapsed, self.collection_phase, self.collection_number,
+                             self.collection_subject(), drp.track_id if drp is not None else None,
+                             estimate, batch, poses, image_size)
+        self._gather(batch)
+
+    def _gather(self, batch: np.ndarray) -> None:
         room = self.params.F - self.collected_count()
         self.collecting.append(batch)
         if self.evidence is not None and room > 0:
             self.evidence.add(batch[:room])
+
+    def collection_complete(self, diver: str) -> None:
+        """Log the collection under way as complete (its first F poses are the diver's)."""
+        self.log.record(COLLECTED_RECORD, self.elapsed, collection=self.collection_number,
+                        diver=diver, phase=self.collection_phase, frames=self.params.F,
+                        state=self.state)
+
+    def continue_partial(self) -> None:
+        """The first collection of a resumed mission takes up the interrupted
+        one's partial collection when it is of the same diver (same estimated
+        position, or world heading without positions) in the same phase; else
+        that partial collection stays in the samples file, unused (noted)."""
+        partial, self.carried_partial = self.carried_partial, None
+        if partial is None:
+            return
+        same = False
+        if partial.phase == self.collection_phase and self.drp is not None:
+            heading, position = self.diver_estimate(self.drp)
+            same = self._same(heading, position, None, partial.heading, partial.position, (),
+                              math.radians(SAME_DIVER_WITHIN_DEG), SAME_DIVER_WITHIN_M)
+        if not same:
+            self.note(f"the interrupted mission's partial collection {partial.collection} "
+                      f"({len(partial.adrs)} poses, {partial.phase}) is not continued: this "
+                      "is not the diver it was of", collection=partial.collection)
+            return
+        self.collection_number = partial.collection
+        self._gather(partial.adrs)
+        self.note(f"continuing the interrupted mission's collection {partial.collection}: "
+                  f"{len(partial.adrs)} poses carried over", collection=partial.collection,
+                  carried=len(partial.adrs))
+
+    def save_models(self) -> None:
+        """MODEL_TRAINING: save the on-line models beside the log (when the
+        mission keeps its samples and the trainer can save: ``save(models,
+        directory) -> directory``, optional) and log the ``models`` record a
+        resumed mission reads back. A failed save is noted, never fatal."""
+        directory = digest = None
+        save = getattr(self.trainer, "save", None)
+        if self.store is not None and callable(save):
+            try:
+                directory = Path(save(self.models, self.store.models_dir))
+                digest = file_sha256(directory / "manifest.json")
+            except (InputError, OSError) as exc:
+                self.note(f"the on-line models could not be saved ({exc}); a resumed mission "
+                          "trains them again from the samples")
+                directory = None
+        relative = os.path.relpath(directory, self.store.log_path.parent) \
+            if directory is not None else None
+        self.log.record(MODELS_RECORD, self.elapsed, directory=relative, manifest_sha256=digest,
+                        model=self.params.model, labels=list(self.models.labels),
+                        state=self.state)
 
     def collected_features(self) -> np.ndarray:
         """``(n, 45)`` ADRs of the diver being collected."""
@@ -332,6 +457,8 @@ class MissionContext:
         return np.concatenate(self.collecting, axis=0)
 
     def reset_collection(self) -> None:
+        """Drop the collection under way; the next poses start collection number + 1."""
+        self.collection_number += 1
         self.collecting.clear()
         make = getattr(self.models, "evidence", None)
         self.evidence = make() if make is not None else None

@@ -99,6 +99,12 @@ class Engine:
         log: where the mission log goes (default: in memory only).
         on_tick: called after every tick with the context (status line,
             test probes, a simulator in lock-step).
+        initial_state: the state to begin in instead of the mission's
+            initial one (``diverid run --resume``: MODEL_TRAINING when every
+            collection was saved but not the models trained on them).
+        on_start: called once with the context after the ``start`` record
+            and the target set up, before the first state is entered (a
+            resumed mission restores what it carried over there).
 
     Raises:
         InputError: the mission cannot run with these parts (offline without
@@ -108,10 +114,16 @@ class Engine:
     def __init__(self, spec: MissionSpec, *, vehicle: Vehicle, perception: PerceptionPort,
                  clock: Clock, models: IdentityModels | None = None,
                  trainer: ModelTrainer | None = None, log: MissionLog | None = None,
-                 on_tick: Callable[[MissionContext], None] | None = None):
+                 on_tick: Callable[[MissionContext], None] | None = None,
+                 initial_state: str | None = None,
+                 on_start: Callable[[MissionContext], None] | None = None):
         self.spec = spec
         self.clock = clock
         self.on_tick = on_tick
+        self.on_start = on_start
+        if initial_state is not None and initial_state not in spec.states:
+            raise ValueError(f"no state {initial_state!r} in mission {spec.name}")
+        self.initial = initial_state or spec.initial
         self.log = log or MissionLog()
         params = spec.parameters
         self.ctx = MissionContext(spec=spec, clock=clock, vehicle=vehicle, perception=perception,
@@ -129,7 +141,7 @@ class Engine:
             transitions=[{"trigger": outcome, "source": name, "dest": dest}
                          for name, s in spec.states.items()
                          for outcome, dest in s.transitions.items()],
-            initial=spec.initial, auto_transitions=False, ignore_invalid_triggers=False)
+            initial=self.initial, auto_transitions=False, ignore_invalid_triggers=False)
         self.period = 1.0 / params.tick_rate
         self._events = sorted(spec.events, key=lambda e: e.at)
         self._requests: deque[tuple[str, Any]] = deque()
@@ -267,11 +279,11 @@ class Engine:
         one), connect the vehicle and enter the initial state."""
         ctx = self.ctx
         ctx.start_time = ctx.now = self.clock.now()
-        ctx.state = self.spec.initial
+        ctx.state = self.initial
         p = ctx.params
         self.log.record("start", 0.0, mission=self.spec.name, framework=self.spec.framework,
                         source=self.spec.source, seed=p.seed, target=p.target, F=p.F,
-                        divers=p.divers, model=p.model, initial=self.spec.initial)
+                        divers=p.divers, model=p.model, initial=self.initial)
         self._started = True
         ground_truth = getattr(ctx.perception, "ground_truth", None)  # optional (simulators)
         if callable(ground_truth):
@@ -282,7 +294,9 @@ class Engine:
             ctx.set_target(p.target, source="mission file")
         elif p.target not in (None, "random"):
             ctx.target_request = p.target
-        self._enter(self.spec.initial)
+        if self.on_start is not None:
+            self.on_start(ctx)
+        self._enter(self.initial)
 
     def tick(self) -> bool:
         """One engine tick; False once the mission has ended."""
@@ -551,7 +565,7 @@ class Engine:
             "safe_stop": dict(self.safe_stop) if self.safe_stop is not None else None,
             "time_in_state": dict(self._time_in_state),
             "time_paused": self.time_paused,
-            "states": [self.spec.initial] + [h.dest for h in ctx.history if h.dest],
+            "states": [self.initial] + [h.dest for h in ctx.history if h.dest],
             "divers_checked": len(ctx.divers_checked),
             "checked": [{"name": c.name, "time": c.time, "heading_deg": math.degrees(c.heading),
                          "position": c.position, "label": c.label, "unusable": c.unusable}
@@ -564,4 +578,4 @@ class Engine:
 
     def state_sequence(self) -> list[str]:
         """The states visited, in order (the initial state first)."""
-        return [self.spec.initial] + [h.dest for h in self.ctx.history if h.dest]
+        return [self.initial] + [h.dest for h in self.ctx.history if h.dest]

@@ -109,6 +109,10 @@ class PerceptionPort(Protocol):
     def clear_features(self) -> None:
         """Drop the ADRs gathered so far."""
 
+    # Optional: ``take_samples() -> (adrs (k, 45), poses (k, 17, 3), (width,
+    # height) or None)``, :meth:`take_features` with the poses behind the ADRs,
+    # for the mission's samples file (mission.collected).
+
 
 class IdentityModels(Protocol):
     """Trained models that name a diver from a batch of ADRs."""
@@ -131,3 +135,9 @@ class ModelTrainer(Protocol):
     def train_online(self, features_by_diver: dict[str, np.ndarray]) -> IdentityModels:
         """Train on ``{robot's name for a diver: (F, 45) ADRs}``; the models'
         labels are those names."""
+
+    # Optional: ``save(models, directory) -> directory`` and ``load(directory)
+    # -> IdentityModels`` (raising InputError for a damaged or changed
+    # directory). MODEL_TRAINING saves the models it trained beside the
+    # mission log and ``diverid run --resume`` loads them back; a trainer
+    # without them has its models trained again from the saved samples.

@@ -23,6 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "parameters.target=diver_C (repeatable)")
     parser.add_argument("--log", metavar="FILE",
                         help="mission log (JSON Lines); default runs/<mission>-<time>.jsonl")
+    parser.add_argument("--resume", metavar="LOG",
+                        help="continue the interrupted mission of this log (same mission file): "
+                             "its saved samples and on-line models are reused, nothing already "
+                             "collected is collected again; it restarts in INIT (arm, mode) and "
+                             "searches for the divers again")
     parser.add_argument("--quiet", action="store_true", help="no status line and no summary")
     parser.add_argument("--annotate", metavar="OUT.mp4|DIR",
                         help="write the camera frames with skeletons, filter verdicts, DRP, "
@@ -56,6 +61,7 @@ class FrameSinks:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..collected import SampleStore, load_resume, restore, resumed_models
     from ..engine import Engine, check_parts
     from ..live import LiveOutputs
     from ..log import MissionLog, format_summary
@@ -72,9 +78,13 @@ def run(args: argparse.Namespace) -> int:
     stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", spec.name)
     log_path = Path(args.log) if args.log else \
         Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}.jsonl"
+    # --resume: the interrupted mission's log, samples and models are checked before
+    # anything is built or written (a bad one is one line and exit 2).
+    carried = load_resume(args.resume, spec, log_path) if args.resume else None
     parts = build_parts(spec)
     overlay_state: dict = {"state": None, "identity": None, "confidence": None}
     try:
+        models = resumed_models(carried, parts.trainer) if carried is not None else None
         live = LiveOutputs(args, spec, log_path)
     except BaseException:
         parts.close()
@@ -105,9 +115,19 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         check_parts(spec, parts.models, parts.trainer)
+        store = SampleStore(log_path)  # the poses collected and the on-line models, beside the log
+        if carried is not None:
+            initial = carried.initial_state
+            on_start = lambda ctx: restore(ctx, carried, models)  # noqa: E731
+        else:
+            initial = on_start = None
         engine = Engine(spec, vehicle=parts.vehicle, perception=parts.perception,
                         clock=parts.clock, models=parts.models, trainer=parts.trainer,
-                        log=MissionLog(log_path), on_tick=on_tick)
+                        log=MissionLog(log_path), on_tick=on_tick, initial_state=initial,
+                        on_start=on_start)
+        engine.ctx.store = store
+        if carried is not None and carried.rows:
+            store.start_from(carried.lines, carried.rows)
         live.attach(engine, parts.clock)
         previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
         try:
@@ -123,6 +143,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(format_summary(engine.summary()))
         print(f"log: {log_path}")
+        if store.path.exists():
+            print(f"samples: {store.path} ({store.rows} poses)")
+        if store.models_dir.exists():
+            print(f"on-line models: {store.models_dir}")
         print(f"recording: {live.mcap_path}")
     if result.success:  # the target was identified, even if Ctrl-C cut the end short
         return 0

@@ -233,6 +233,7 @@ class CameraPerception(TrackedPosesFeatures):
             if previous is not None:  # a new frame size (mixed image folder): keep exclusions
                 self.estimator.exclusions_ = list(previous.exclusions_)
             self._size = (width, height)
+            self.image_size = (float(width), float(height))
         return self.estimator
 
     def _process(self, frame, t: float) -> None:

@@ -143,8 +143,31 @@ class OnlineTrainer:
         adrs = np.concatenate([np.asarray(features_by_diver[n], dtype=float) for n in names])
         labels = np.concatenate([np.full(len(features_by_diver[n]), n) for n in names])
         trained = train_online_models(adrs, labels, self.pretrained, seed=self.seed)
-        return ModelSetIdentity(trained, self.model, self.reject_threshold,
+        return self._identity(trained)
+
+    def _identity(self, model_set) -> ModelSetIdentity:
+        return ModelSetIdentity(model_set, self.model, self.reject_threshold,
                                 reject_novelty=self.reject_novelty)
+
+    def save(self, models: ModelSetIdentity, directory: Path) -> Path:
+        """Write models :meth:`train_online` made as a models directory
+        (:meth:`perception.models.ModelSet.save`: format 2, hashes in the manifest)."""
+        return models.model_set.save(directory)
+
+    def load(self, directory: Path) -> ModelSetIdentity:
+        """The models :meth:`save` wrote, every file checked against its hash.
+
+        Raises:
+            InputError: naming the file that is missing, damaged or changed,
+                or a set without this trainer's model.
+        """
+        from perception.models import ModelSet
+
+        model_set = ModelSet.load(directory)
+        if self.model not in model_set.models:
+            raise InputError(f"holds no model {self.model} (it has {', '.join(model_set.models)})",
+                             str(directory))
+        return self._identity(model_set)
 
 
 # --------------------------------------------------------------------------- loading

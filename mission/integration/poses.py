@@ -48,6 +48,8 @@ class TrackedPoses:
         self.kept = 0
         self.track: int | None = None
         self._poses: list[np.ndarray] = []
+        #: The ``(k, 17, 3)`` poses behind the ADRs :meth:`take_features` last returned.
+        self.taken = np.empty((0, 17, 3))
 
     def add(self, keypoints, track: int | None = None) -> None:
         """Queue one ``(17, 3)`` pose or a ``(k, 17, 3)`` batch of track ``track``."""
@@ -60,12 +62,13 @@ class TrackedPoses:
     def take_features(self) -> np.ndarray:
         """``(k, 45)`` ADRs of the queued poses that pass the filter; empties the queue."""
         if not self._poses:
+            self.taken = np.empty((0, 17, 3))
             return np.empty((0, ADR_DIM))
         from perception.features import adr
 
         keypoints = np.concatenate(self._poses, axis=0)
         self._poses.clear()
-        kept = keypoints[self.pose_filter.mask(keypoints)]
+        kept = self.taken = keypoints[self.pose_filter.mask(keypoints)]
         self.kept += len(kept)
         return adr(kept) if len(kept) else np.empty((0, ADR_DIM))
 
@@ -78,6 +81,8 @@ class TrackedPosesFeatures:
     keep the tracked diver's poses in ``self.tracked`` (a :class:`TrackedPoses`)."""
 
     tracked: TrackedPoses
+    #: ``(width, height)`` in pixels of the frames the poses come from (None: unknown yet).
+    image_size: tuple[float, float] | None = None
 
     @property
     def poses_kept(self) -> int:
@@ -86,6 +91,12 @@ class TrackedPosesFeatures:
     def take_features(self) -> np.ndarray:
         """ADRs of the tracked diver's poses that pass the filter, since the last call."""
         return self.tracked.take_features()
+
+    def take_samples(self) -> tuple[np.ndarray, np.ndarray, tuple[float, float] | None]:
+        """:meth:`take_features` with the poses they come from and the image size
+        (what the mission's samples file keeps: :mod:`mission.collected`)."""
+        adrs = self.tracked.take_features()
+        return adrs, self.tracked.taken, self.image_size
 
     def clear_features(self) -> None:
         self.tracked.clear()

@@ -224,6 +224,7 @@ class SimPerception(TrackedPosesFeatures):
         self.start_time = float(start_time)
         self.bodies = bodies
         self.tracked = TrackedPoses(pose_filter)
+        self.image_size = (float(camera.intrinsics.width), float(camera.intrinsics.height))
         self.frames = 0
         self.latency = float(latency)
         self.frame_drop_rate = float(frame_drop_rate)

@@ -5,7 +5,6 @@ from __future__ import annotations
 from drivers.vehicle import Setpoint
 
 from ..control import DiverFollower
-from ..spec import online_diver_names
 from .base import State
 
 
@@ -26,6 +25,13 @@ class DataCollectionState(State):
     identity (:meth:`MissionContext.record_unusable`), so SEARCH goes on to
     another diver instead of straight back to this one. ``lost`` counts as a
     failed attempt at the diver (``parameters.max_attempts``, see APPROACH).
+
+    Every batch is written to the mission's samples file as it arrives
+    (:mod:`mission.collected`: nothing taken is lost to an interrupt or a
+    crash), and each completed collection is logged (``collected``); a
+    resumed mission's first collection takes up the interrupted one's
+    partial collection when it is of the same diver
+    (:meth:`MissionContext.continue_partial`).
 
     Frames come only from the tracked diver (the perception port queues one
     track's poses). When the tracker's track changes mid-collection
@@ -53,6 +59,7 @@ class DataCollectionState(State):
         self._track = ctx.drp.track_id if ctx.drp is not None else None
         ctx.perception.clear_features()
         ctx.reset_collection()
+        ctx.continue_partial()
 
     def timed_out(self, ctx) -> None:
         ctx.record_unusable(f"fewer than {ctx.params.F} usable poses in {self.name} "
@@ -76,15 +83,16 @@ class DataCollectionState(State):
             ctx.perception.clear_features()
             ctx.reset_collection()
         ctx.follow_diver(drp)
-        batch = ctx.perception.take_features()
+        batch, poses, image_size = ctx.take_samples()
         if len(batch):
-            ctx.collect(batch)
+            ctx.collect(batch, poses, image_size)
         frames = ctx.params.F
         if ctx.collected_count() < frames:
             return None
+        name = ctx.collection_subject()
+        ctx.collection_complete(name)
         if not ctx.training_phase:
             return "collected"
-        name = online_diver_names(len(ctx.features_by_diver) + 1)[-1]
         ctx.features_by_diver[name] = ctx.collected_features()[:frames]
         ctx.record_checked(name, label=name)
         ctx.note(f"collected {frames} poses of {name}", diver=name,

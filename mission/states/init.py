@@ -12,10 +12,13 @@ from .base import State
 class InitState(State):
     """Arms the vehicle and sets its flight mode, then raises ``ready``.
 
-    Entering INIT also forgets the divers checked and any partial
-    collection: at the start of a mission there are none, and in the online
-    framework MODEL_TRAINING routes back here so that identification with
-    the new models checks every diver again.
+    Entering INIT also begins a round (:meth:`MissionContext.begin_round`):
+    identification forgets the divers checked and any partial collection —
+    in the online framework MODEL_TRAINING routes back here so that
+    identification with the new models checks every diver again — while
+    on-line data collection keeps the divers already collected (a resumed
+    mission passes through INIT to arm again); a resumed mission takes up
+    the checks of the round it was interrupted in.
     """
 
     outcomes = ("ready",)
@@ -27,8 +30,7 @@ class InitState(State):
                                  "Flight mode to set (ALT_HOLD keeps depth); null leaves it.")
 
     def enter(self, ctx) -> None:
-        ctx.reset_checks()
-        ctx.reset_collection()
+        ctx.begin_round()
         telemetry = ctx.vehicle.telemetry
         ready = ctx.spec.vehicle.ready_timeout  # refusals of a vehicle not ready yet are retried
         if self.params.mode is not None and telemetry.mode != self.params.mode:

@@ -10,6 +10,8 @@ class ModelTrainingState(State):
     divers (``ctx.features_by_diver``) with ``ctx.trainer``, then assigns the
     target — ``random`` (drawn with the mission seed) or the configured
     robot name — and raises ``trained``. The vehicle holds neutral meanwhile.
+    The models are saved beside the mission log (a models directory,
+    :meth:`MissionContext.save_models`) so a resumed mission reuses them.
     """
 
     outcomes = ("trained",)
@@ -24,6 +26,7 @@ class ModelTrainingState(State):
         ctx.models = ctx.trainer.train_online(dict(ctx.features_by_diver))
         ctx.note("trained online models", model=ctx.params.model, samples=sizes,
                  labels=list(ctx.models.labels))
+        ctx.save_models()
         request = ctx.target_request or ctx.params.target or "random"
         ctx.target_request = None
         ctx.set_target(request, source="assigned after training")
