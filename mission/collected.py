@@ -211,11 +211,59 @@ def _read_records(path: Path) -> list[dict]:
         if not isinstance(record, dict) or not isinstance(record.get("event"), str):
             raise InputError(f"line {number} is not a mission log record (expected a JSON "
                              "object with an 'event')", where)
+        _check_record(record, number, where)
         records.append(record)
     if not records or records[0]["event"] != "start":
         raise InputError("does not begin with a 'start' record (expected a mission log "
                          "written by `diverid run`)", where)
     return records
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _is_text(value, limit: int = 4096) -> bool:
+    return isinstance(value, str) and 0 < len(value) <= limit and "\x00" not in value
+
+
+#: What resuming reads of each record: field -> (check, what is expected).
+_RECORD_FIELDS = {
+    COLLECTED_RECORD: {
+        "collection": (lambda v: isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**31,
+                       "a collection number"),
+        "diver": (_is_text, "the diver's name"),
+        "phase": (lambda v: v in (TRAINING, IDENTIFICATION), f"{TRAINING} or {IDENTIFICATION}"),
+        "frames": (lambda v: isinstance(v, int) and not isinstance(v, bool) and 0 < v <= 10**6,
+                   "a number of poses")},
+    CHECKED_RECORD: {
+        "name": (_is_text, "the diver's name"),
+        "label": (lambda v: v is None or _is_text(v), "a label or null"),
+        "heading": (lambda v: v is None or _is_number(v), "a bearing in radians or null"),
+        "position": (lambda v: v is None or (isinstance(v, list) and len(v) == 2
+                                              and all(map(_is_number, v))),
+                     "[north, east] or null"),
+        "unusable": (lambda v: isinstance(v, bool), "true or false"),
+        "round": (lambda v: isinstance(v, int) and not isinstance(v, bool), "a round number")},
+    MODELS_RECORD: {
+        "directory": (lambda v: v is None or _is_text(v), "a directory or null"),
+        "manifest_sha256": (lambda v: v is None or (isinstance(v, str) and len(v) == 64),
+                            "a SHA-256 or null"),
+        "model": (lambda v: v is None or _is_text(v, 100), "a model name")},
+    "target": {"target": (lambda v: v is None or _is_text(v, 200), "a diver label")},
+    "start": {"mission": (_is_text, "the mission's name"),
+              "framework": (lambda v: v in ("offline", "online"), "offline or online")},
+}
+
+
+def _check_record(record: dict, number: int, where: str) -> None:
+    for key, (check, expected) in _RECORD_FIELDS.get(record["event"], {}).items():
+        value = record.get(key)
+        if not check(value):
+            shown = repr(value)
+            shown = shown if len(shown) <= 60 else shown[:55] + " ..."
+            raise InputError(f"line {number}: the {record['event']} record's {key} is {shown} "
+                             f"(expected {expected})", where)
 
 
 def load_resume(log_path: str | os.PathLike, spec, new_log: Path) -> Carried:
@@ -288,13 +336,13 @@ def load_resume(log_path: str | os.PathLike, spec, new_log: Path) -> Carried:
         if completed:
             raise InputError(f"records {len(completed)} completed collection(s) but their "
                              f"samples file is missing (expected {samples})", where)
-        return _initial(carried, spec)
+        return _initial(carried, spec, trained)
     data = _read_samples(samples, carried)
     if data is None:
         if completed:
             raise InputError(f"records {len(completed)} completed collection(s) but its samples "
                              f"file {samples} has no rows", where)
-        return _initial(carried, spec)
+        return _initial(carried, spec, trained)
     missing = [c for c in ("collection", "phase", *ADR_COLUMNS) if c not in data.extra]
     if missing:
         raise InputError(f"has no column {missing[0]} (expected the samples file of a mission "
@@ -302,11 +350,12 @@ def load_resume(log_path: str | os.PathLike, spec, new_log: Path) -> Carried:
     try:
         numbers = data.extra["collection"].astype(int)
         adrs = np.stack([data.extra[c].astype(np.float64) for c in ADR_COLUMNS], axis=1)
-    except ValueError as exc:
+    except (ValueError, OverflowError) as exc:
         raise InputError(f"holds a collection number or ADR that is not a number ({exc})",
                          str(samples)) from None
-    if not np.isfinite(adrs).all():
-        raise InputError("holds ADRs that are not finite numbers", str(samples))
+    if not np.isfinite(adrs).all() or (numbers < 0).any() or (numbers >= 2**31).any():
+        raise InputError("holds ADRs that are not finite numbers or collection numbers out of "
+                         "range (expected the samples file of a mission log)", str(samples))
     carried.next_collection = int(numbers.max()) + 1
     training_names = online_diver_names(spec.parameters.divers)
     for number, record in sorted(completed.items()):
@@ -316,6 +365,11 @@ def load_resume(log_path: str | os.PathLike, spec, new_log: Path) -> Carried:
             raise InputError(f"records collection {number} of {record.get('diver')} with {frames} "
                              f"poses, but {samples} holds {int(rows.sum())} of it", where)
         if record.get("phase") == TRAINING:
+            if frames < spec.parameters.F:
+                raise InputError(f"records collection {number} of {record.get('diver')} with "
+                                 f"{frames} poses, expected parameters.F ({spec.parameters.F}) "
+                                 "poses per diver (resume with the F it was collected with)",
+                                 where)
             diver = str(record.get("diver"))
             if diver not in training_names:
                 raise InputError(f"records a training collection of {diver!r}, expected one of "
@@ -332,7 +386,7 @@ def load_resume(log_path: str | os.PathLike, spec, new_log: Path) -> Carried:
         position = (north, east) if math.isfinite(north) and math.isfinite(east) else None
         carried.partial = Partial(last, str(data.extra["phase"][index]), adrs[rows],
                                   heading, position)
-    return _initial(carried, spec)
+    return _initial(carried, spec, trained)
 
 
 def _float(column, index: int) -> float:
@@ -369,12 +423,15 @@ def _read_samples(samples: Path, carried: Carried):
     return dataset
 
 
-def _initial(carried: Carried, spec) -> Carried:
+def _initial(carried: Carried, spec, trained: bool) -> Carried:
+    """Where the resumed mission begins (see :func:`load_resume`)."""
     if spec.framework == "online" and carried.models_dir is None and \
             len(carried.features_by_diver) >= spec.parameters.divers:
         carried.initial_state = next(
             (dest for s in spec.states.values() for outcome, dest in s.transitions.items()
              if outcome == "all_collected"), None)
+        if not trained:  # the training round is over: identification checks everyone again
+            carried.checked = []
     return carried
 
 
@@ -417,8 +474,6 @@ def restore(ctx, carried: Carried, models) -> None:
     (the engine's ``on_start``) and log it: the ``resumed_from`` record, then
     the completed collections (``collected``, carried) and saved models
     (``models``) again, so resuming this new log later finds them too."""
-    from .context import CheckedDiver
-
     t = ctx.elapsed
     ctx.log.record(RESUMED_RECORD, t, log=str(carried.log), samples=carried.rows,
                    collections={d: n for d, n in carried.collections.items()},
@@ -445,10 +500,5 @@ def restore(ctx, carried: Carried, models) -> None:
                        source=f"resumed from {carried.log}")
     elif carried.target is not None:
         ctx.target_request = carried.target  # trained again: the same target as before
-    ctx.carried_checks = [
-        CheckedDiver(str(c.get("name")), ctx.elapsed,
-                     float(c["heading"]) if c.get("heading") is not None else math.nan,
-                     tuple(c["position"]) if c.get("position") is not None else None,
-                     c.get("label"), bool(c.get("unusable")))  # (tracks: the old tracker's numbers)
-        for c in carried.checked]
+    ctx.carried_checks = [ctx.checked_from_record(c) for c in carried.checked]
     ctx.carried_partial = carried.partial

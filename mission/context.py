@@ -270,6 +270,16 @@ class MissionContext:
         self._log_checked(checked)
         return checked
 
+    def checked_from_record(self, record: dict) -> CheckedDiver:
+        """A diver checked, as a ``checked`` record of an interrupted mission's
+        log gives it (without its tracks: the old tracker's numbers)."""
+        heading = record.get("heading")
+        position = record.get("position")
+        return CheckedDiver(str(record.get("name")), self.elapsed,
+                            float(heading) if heading is not None else math.nan,
+                            (float(position[0]), float(position[1])) if position else None,
+                            record.get("label"), bool(record.get("unusable")))
+
     def _log_checked(self, checked: CheckedDiver, carried: bool = False) -> None:
         """The ``checked`` record a resumed mission reads back (:mod:`mission.collected`)."""
         self.log.record(CHECKED_RECORD, self.elapsed, name=checked.name, label=checked.label,

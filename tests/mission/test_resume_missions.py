@@ -178,3 +178,74 @@ def test_changed_online_models_are_refused_on_resume(trained_then_cut, tmp_path,
     manifest.write_text(manifest.read_text() + " ")
     err = refused(capsys, tmp_path, copy, mission=MISSIONS / "online.yaml")
     assert err.startswith(f"{copy}: records on-line models whose manifest has SHA-256 ")
+
+
+def test_damaged_records_and_a_changed_F_are_one_line(cut_log, tmp_path, capsys):
+    def variant(name: str, change) -> Path:
+        log = tmp_path / f"{name}.jsonl"
+        records = [json.loads(line) for line in cut_log.read_text().splitlines()]
+        change(records)
+        log.write_text("".join(json.dumps(r) + "\n" for r in records))
+        shutil.copy(samples_path(cut_log), samples_path(log))
+        return log
+
+    def collection_text(records):
+        next(r for r in records if r["event"] == "collected")["collection"] = "two"
+
+    def position_text(records):
+        next(r for r in records if r["event"] == "checked")["position"] = "north"
+
+    err = refused(capsys, tmp_path, variant("text", collection_text))
+    assert "the collected record's collection is 'two' (expected a collection number)" in err
+    assert err.startswith(f"{tmp_path / 'text.jsonl'}: line ")
+    err = refused(capsys, tmp_path, variant("position", position_text))
+    assert "the checked record's position is 'north' (expected [north, east] or null)" in err
+    log = variant("same", lambda records: None)
+    main_args = ["run", str(ONLINE), "--quiet", "--log", str(tmp_path / "f.jsonl"),
+                 "--resume", str(log), "--set", "parameters.F=80"]
+    assert main(main_args) == 2
+    err = capsys.readouterr().err
+    assert "with 50 poses, expected parameters.F (80) poses per diver" in err
+    samples = samples_path(log)
+    samples.write_text(samples.read_text().replace(",training,2,", ",training,1e99,", 1))
+    assert "holds a collection number or ADR that is not a number" in refused(capsys, tmp_path, log)
+
+
+def test_all_collected_but_not_trained_resumes_in_model_training(tmp_path):
+    whole = tmp_path / "whole.jsonl"
+    assert main(["run", str(ONLINE), "--quiet", "--log", str(whole)]) == 0
+    records = [json.loads(line) for line in whole.read_text().splitlines()]
+    cut = next(i for i, r in enumerate(records) if r["event"] == "transition"
+               and r["to"] == "MODEL_TRAINING")
+    crashed = tmp_path / "crashed.jsonl"  # killed as MODEL_TRAINING began
+    crashed.write_text("".join(json.dumps(r) + "\n" for r in records[:cut + 1]))
+    shutil.copy(samples_path(whole), samples_path(crashed))
+    resumed = tmp_path / "resumed.jsonl"
+    assert main(["run", str(ONLINE), "--quiet", "--log", str(resumed), "--resume", str(crashed)]) == 0
+    after = read_log(resumed)
+    assert states_of(after)[:3] == ["MODEL_TRAINING", "INIT", "SEARCH"]
+    assert after[1]["checked"] == []  # identification checks everyone again with the new models
+    (trained,) = [r for r in after if r["event"] == "note" and r["message"] == "trained online models"]
+    assert trained["samples"] == {"diver_A": 50, "diver_B": 50, "diver_C": 50}
+    assert not [r for r in after if r["event"] == "collected" and r["phase"] == "training"
+                and not r.get("carried")]
+
+
+def test_an_offline_mission_resumes_with_the_divers_it_had_checked(tmp_path):
+    offline = MISSIONS / "offline_scripted.yaml"
+    whole = tmp_path / "whole.jsonl"
+    assert main(["run", str(offline), "--quiet", "--log", str(whole),
+                 "--set", "parameters.target=diver_C"]) == 0
+    checked = [r for r in read_log(whole) if r["event"] == "checked"]
+    assert len(checked) >= 2
+    cut_at = checked[1]["t"] + 0.5  # just after the second diver was checked
+    cut = tmp_path / "cut.jsonl"
+    assert main(["run", str(offline), "--quiet", "--log", str(cut), "--set", "parameters.target=diver_C",
+                 "--set", f"parameters.max_duration={cut_at}"]) == 1
+    resumed = tmp_path / "resumed.jsonl"
+    assert main(["run", str(offline), "--quiet", "--log", str(resumed), "--resume", str(cut),
+                 "--set", "parameters.target=diver_C"]) == 0
+    after = read_log(resumed)
+    assert [r["name"] for r in after if r["event"] == "checked" and r.get("carried")] == ["#1", "#2"]
+    decisions = [r for r in after if r["event"] == "identity"]
+    assert [d["diver"] for d in decisions] == ["#3"] and decisions[0]["label"] == "diver_C"
