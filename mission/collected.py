@@ -92,14 +92,24 @@ class SampleStore:
         self.models_dir = models_path(self.log_path)
         self.session = _stem(self.log_path).name
         self.rows = 0
+        #: The models directory MODEL_TRAINING saved, if it did.
+        self.models_saved: Path | None = None
+        if (self.path.exists() or self.path.is_symlink()) and not self.path.is_file():
+            raise InputError("is not a regular file (expected the place of the mission's "
+                             "samples, beside its log)", str(self.path))  # a FIFO would block
 
-    def start_from(self, lines: bytes, rows: int) -> None:
-        """Begin the file with a resumed mission's carried-over samples (whole lines)."""
-        with self.path.open("wb") as fh:
-            fh.write(lines)
-            fh.flush()
-            os.fsync(fh.fileno())
-        self.rows = rows
+    def begin(self, carried: "Carried | None" = None) -> None:
+        """Start the samples of the run whose log was just created: the samples
+        of an earlier run of the same log go as that log did; a resumed
+        mission's file begins with the carried-over samples (whole lines)."""
+        if carried is not None and carried.rows:
+            with self.path.open("wb") as fh:
+                fh.write(carried.lines)
+                fh.flush()
+                os.fsync(fh.fileno())
+            self.rows = carried.rows
+        elif self.path.is_file():
+            self.path.unlink()
 
     def write(self, t: float, phase: str, collection: int, diver: str, track: int | None,
               estimate: tuple[float, tuple[float, float] | None], adrs: np.ndarray,
@@ -190,8 +200,9 @@ def _read_records(path: Path) -> list[dict]:
     where = str(path)
     try:
         if not path.is_file():
-            raise InputError("no such mission log (expected the .jsonl log of the interrupted "
-                             "mission, as `diverid run` printed it)", where)
+            what = "is not a regular file" if path.exists() else "no such mission log"
+            raise InputError(f"{what} (expected the .jsonl log of the interrupted mission, "
+                             "as `diverid run` printed it)", where)
         data = path.read_bytes()
     except (OSError, ValueError) as exc:
         raise InputError(f"cannot be read ({getattr(exc, 'strerror', None) or exc}; expected a "
@@ -404,6 +415,9 @@ def _read_samples(samples: Path, carried: Carried):
     from perception.datasets import read_keypoint_csv
 
     try:
+        if not samples.is_file():  # a FIFO would block
+            raise InputError("is not a regular file (expected the samples file of a mission "
+                             "log)", str(samples))
         data = samples.read_bytes()
     except OSError as exc:
         raise InputError(f"cannot be read ({exc.strerror or exc})", str(samples)) from None
@@ -451,6 +465,8 @@ def resumed_models(carried: Carried, trainer):
     manifest = directory / "manifest.json"
     where = str(carried.log)
     try:
+        if not manifest.is_file():
+            raise FileNotFoundError(f"no regular file {manifest.name}")
         digest = file_sha256(manifest)
     except (OSError, ValueError) as exc:
         raise InputError(f"records on-line models in {directory}, which cannot be read "

@@ -450,6 +450,7 @@ class MissionContext:
             try:
                 directory = Path(save(self.models, self.store.models_dir))
                 digest = file_sha256(directory / "manifest.json")
+                self.store.models_saved = directory
             except (InputError, OSError) as exc:
                 self.note(f"the on-line models could not be saved ({exc}); a resumed mission "
                           "trains them again from the samples")

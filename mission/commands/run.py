@@ -81,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
     # --resume: the interrupted mission's log, samples and models are checked before
     # anything is built or written (a bad one is one line and exit 2).
     carried = load_resume(args.resume, spec, log_path) if args.resume else None
+    store = SampleStore(log_path)  # where the poses collected and the on-line models go
     parts = build_parts(spec)
     overlay_state: dict = {"state": None, "identity": None, "confidence": None}
     try:
@@ -115,7 +116,6 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         check_parts(spec, parts.models, parts.trainer)
-        store = SampleStore(log_path)  # the poses collected and the on-line models, beside the log
         if carried is not None:
             initial = carried.initial_state
             on_start = lambda ctx: restore(ctx, carried, models)  # noqa: E731
@@ -126,8 +126,7 @@ def run(args: argparse.Namespace) -> int:
                         log=MissionLog(log_path), on_tick=on_tick, initial_state=initial,
                         on_start=on_start)
         engine.ctx.store = store
-        if carried is not None and carried.rows:
-            store.start_from(carried.lines, carried.rows)
+        store.begin(carried)
         live.attach(engine, parts.clock)
         previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
         try:
@@ -145,8 +144,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"log: {log_path}")
         if store.path.exists():
             print(f"samples: {store.path} ({store.rows} poses)")
-        if store.models_dir.exists():
-            print(f"on-line models: {store.models_dir}")
+        if store.models_saved is not None:
+            print(f"on-line models: {store.models_saved}")
         print(f"recording: {live.mcap_path}")
     if result.success:  # the target was identified, even if Ctrl-C cut the end short
         return 0

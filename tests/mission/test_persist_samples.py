@@ -188,3 +188,17 @@ def test_an_offline_mission_keeps_its_identification_samples(tmp_path):
     data = read_keypoint_csv(samples_path(log))
     assert set(data.extra["phase"]) == {"identification"}
     assert data.subjects[0].startswith("#")
+
+
+def test_a_log_run_again_starts_its_samples_afresh_and_a_fifo_is_refused(tmp_path, capsys):
+    log = tmp_path / "again.jsonl"
+    for _ in range(2):
+        assert main(["run", str(OFFLINE), "--quiet", "--log", str(log)]) == 0
+    collected = [r for r in read_log(log) if r["event"] == "collected"]
+    numbers = read_keypoint_csv(samples_path(log)).extra["collection"].astype(int)
+    assert set(numbers) == {r["collection"] for r in collected}  # the second run's only
+    fifo_log = tmp_path / "fifo.jsonl"
+    os.mkfifo(samples_path(fifo_log))
+    assert main(["run", str(OFFLINE), "--quiet", "--log", str(fifo_log)]) == 2
+    err = capsys.readouterr().err
+    assert f"{samples_path(fifo_log)}: is not a regular file" in err and not fifo_log.exists()

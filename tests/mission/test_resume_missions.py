@@ -6,6 +6,7 @@ and exit 2, before anything moves or any log is written."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -28,7 +29,7 @@ def states_of(records: list[dict]) -> list[str]:
 
 def refused(capsys, tmp_path: Path, resume: Path, mission: Path = ONLINE, log: Path | None = None) -> str:
     log = log or tmp_path / "new.jsonl"
-    before = resume.read_bytes() if resume.exists() else None
+    before = resume.read_bytes() if resume.is_file() else None
     assert main(["run", str(mission), "--quiet", "--log", str(log), "--resume", str(resume)]) == 2
     err = capsys.readouterr().err.strip()
     assert "Traceback" not in err and len(err.splitlines()) == 1, err
@@ -81,6 +82,9 @@ def test_bad_missing_and_foreign_resume_logs_are_one_line_and_exit_2(cut_log, tm
     assert refused(capsys, tmp_path, missing) == (
         f"{missing}: no such mission log (expected the .jsonl log of the interrupted mission, "
         "as `diverid run` printed it)")
+    fifo = tmp_path / "fifo.jsonl"
+    os.mkfifo(fifo)  # never opened: it would block
+    assert refused(capsys, tmp_path, fifo).startswith(f"{fifo}: is not a regular file (expected")
     garbage = tmp_path / "garbage.jsonl"
     garbage.write_text("not json\n{}\n")
     assert refused(capsys, tmp_path, garbage) == (
