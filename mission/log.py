@@ -7,7 +7,9 @@ DRP at ``parameters.log_rate``), ``vehicle`` (what the driver reports: a
 non-finite setpoint replaced by neutral, a quiet or lost link), ``abort``
 (reason, outcome, ``neutral``, ``disarm``), ``pause`` / ``resume`` (an
 operator held the mission: reason, state; ``paused``: seconds held),
-``listener`` (an observer removed after it failed) and, last, ``summary`` (outcome,
+``listener`` (an observer removed after it failed), ``collected``,
+``checked``, ``models`` and ``resumed_from`` (what ``diverid run --resume``
+reads back: :mod:`mission.collected`) and, last, ``summary`` (outcome,
 ``safe_stop``, time in each state, divers checked, identity decisions).
 
 Times are mission seconds (since the mission started on its clock); there
