@@ -17,23 +17,17 @@ from perception.errors import InputError
 
 
 def parse_address(text: str, flag: str, default_host: str = "0.0.0.0") -> tuple[str, int]:
-    """``[HOST]:PORT`` or ``PORT`` → ``(host, port)``; ``:8080`` listens on every interface.
+    """``[HOST]:PORT`` or ``PORT`` → ``(host, port)`` (:func:`drivers.webpage.parse_address`).
 
     Raises:
-        InputError: not an address with a port in 0..65535.
+        InputError: naming ``flag``.
     """
-    host, sep, port_text = str(text).strip().rpartition(":")
-    if not sep:
-        host = ""
-    host = host.strip("[]") or default_host
+    from drivers.webpage import parse_address as parse
+
     try:
-        port = int(port_text)
-    except ValueError:
-        port = -1
-    if not 0 <= port <= 65535:
-        raise InputError(f"found {text!r}, expected [HOST]:PORT with a port in 0..65535 "
-                         "(e.g. :8080 or 127.0.0.1:8080)", flag)
-    return host, port
+        return parse(text, default_host)
+    except ValueError as exc:
+        raise InputError(str(exc), flag) from None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

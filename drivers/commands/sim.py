@@ -35,6 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="start just booted, as ArduSub is: arming refused for 2 s, ALT_HOLD "
                              "refused and status CRITICAL until an altitude estimate (3 s), no "
                              "LOCAL_POSITION_NED until an EKF origin (15 s)")
+    parser.add_argument("--web", metavar="[HOST:]PORT", default=None,
+                        help="serve a live page of the simulated vehicle (mode, armed, GCS link, "
+                             "position, heading, track, events), e.g. :8081 or 127.0.0.1:8081")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -60,8 +63,19 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise InputError(f"found {exc}", "--signing-key") from None
 
+    address = None
+    if args.web is not None:
+        from ..webpage import parse_address
+        try:
+            address = parse_address(args.web)
+        except ValueError as exc:
+            raise InputError(str(exc), "--web") from None
+    page = None
+
     def event(text: str) -> None:
         print(f"diverid sim: {text}", flush=True)
+        if page is not None:
+            page.event(text)
 
     try:
         autopilot = SimulatedAutopilot(args.mavlink, clock=RealClock(), system_id=args.system_id,
@@ -73,8 +87,20 @@ def run(args: argparse.Namespace) -> int:
           f"accepting pilot input from GCS {args.gcs_system_id}; mode {autopilot.mode}, disarmed"
           + ("; just booted (not ready yet)" if args.boot else "")
           + ("; MAVLink 2 signing: only signed packets accepted" if key is not None else ""), flush=True)
+    if address is not None:
+        from ..sim.page import SimulatorPage
+        page = SimulatorPage(autopilot, *address)
+        try:
+            page.start()
+        except OSError as exc:
+            autopilot.close()
+            raise InputError(f"found {args.web!r}, which cannot be listened on ({exc})",
+                             "--web") from None
+        print(f"diverid sim: the live vehicle page is at {page.url}", flush=True)
     try:
         autopilot.run_realtime(args.duration)
     finally:
+        if page is not None:
+            page.close()
         autopilot.close()
     return 0

@@ -28,6 +28,7 @@ import threading
 from collections import deque
 from pathlib import Path
 
+from drivers.webpage import PageServer
 from perception.errors import InputError
 
 from ..graph import to_dot, to_mermaid
@@ -84,10 +85,7 @@ class MissionPage:
         self._jpeg: bytes | None = None
         self._frames = 0
         self._diagram = diagram(spec)
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._thread: threading.Thread | None = None
-        self._ready = threading.Event()
-        self._error: BaseException | None = None
+        self._server = PageServer(self._routes, host, port)
         self._polled = False
         self._end_shown = threading.Event()
 
@@ -154,58 +152,31 @@ class MissionPage:
         Raises:
             InputError: the address cannot be listened on.
         """
-        self._thread = threading.Thread(target=self._serve, name="diverid-web", daemon=True)
-        self._thread.start()
-        self._ready.wait(30)
-        if self._error is not None:
+        try:
+            self._server.start()
+        except OSError as exc:
             raise InputError(f"found {self.host}:{self.port}, which cannot be listened on "
-                             f"({self._error})", "--web")
+                             f"({exc})", "--web") from None
+        self.port = self._server.port
 
     @property
     def url(self) -> str:
-        host = "127.0.0.1" if self.host in ("0.0.0.0", "::") else self.host
-        return f"http://{host}:{self.port}/"
+        return self._server.url
 
     def close(self) -> None:
         """Stop serving, once a page that was following the mission has seen its end
         (at most :data:`LINGER_S` later)."""
         if self._polled and self._status["finished"]:
             self._end_shown.wait(LINGER_S)
-        loop = self._loop
-        if loop is not None and loop.is_running():
-            loop.call_soon_threadsafe(loop.stop)
-        if self._thread is not None:
-            self._thread.join(timeout=10)
+        self._server.close()
 
-    def _serve(self) -> None:
+    def _routes(self, app) -> None:
         from aiohttp import web
 
-        loop = asyncio.new_event_loop()
-        asyncio.set_event_loop(loop)
-        app = web.Application()
         app.add_routes([web.get("/", self._index), web.get("/api/status", self._api_status),
                         web.get("/diagram", self._api_diagram), web.get("/camera.jpg", self._camera),
                         web.post("/api/command", self._command),
                         web.static("/static", STATIC)])
-        runner = web.AppRunner(app, access_log=None)
-        try:
-            loop.run_until_complete(runner.setup())
-            site = web.TCPSite(runner, self.host, self.port)
-            loop.run_until_complete(site.start())
-            self.port = runner.addresses[0][1]
-        except OSError as exc:
-            loop.run_until_complete(runner.cleanup())
-            loop.close()
-            self._error = exc
-            self._ready.set()
-            return
-        self._loop = loop
-        self._ready.set()
-        try:
-            loop.run_forever()
-        finally:
-            loop.run_until_complete(runner.cleanup())
-            loop.close()
 
     async def _index(self, request):
         from aiohttp import web

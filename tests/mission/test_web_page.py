@@ -189,3 +189,54 @@ def test_camera_frames_and_the_diagram_without_graphviz(tmp_path, monkeypatch):
     finally:
         page.close()
         parts.close()
+
+
+def test_the_simulator_page_shows_the_vehicle_a_ground_station_flies(browser, tmp_path):
+    """``diverid sim --web``: armed and ALT_HOLD by the MAVLink driver, driven forward;
+    the page follows."""
+    import socket
+
+    from selenium.webdriver.common.by import By
+
+    from drivers.clock import RealClock
+    from drivers.mavlink import MavlinkVehicle
+    from drivers.vehicle import Setpoint
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    sim = subprocess.Popen([sys.executable, "-m", "mission.cli", "sim", "--mavlink",
+                            f"udpout:127.0.0.1:{port}", "--duration", "120", "--web", "127.0.0.1:0"],
+                           cwd=REPO, env=dict(os.environ, PYTHONUNBUFFERED="1"),
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    vehicle = None
+    try:
+        sim.stdout.readline()  # what it simulates
+        line = sim.stdout.readline()
+        assert "live vehicle page is at http://" in line, line
+        browser.get(line.split(" at ")[1].strip())
+        wait_until(lambda: browser.find_element(By.TAG_NAME, "body").get_attribute("data-ready"),
+                   what="the first update")
+        text = lambda element_id: browser.find_element(By.ID, element_id).text  # noqa: E731
+        assert text("armed") == "disarmed" and text("gcs") == "not heard"
+        vehicle = MavlinkVehicle(f"udpin:127.0.0.1:{port}", clock=RealClock())
+        vehicle.connect(timeout=20)
+        vehicle.arm(timeout=10)
+        vehicle.set_mode("ALT_HOLD", timeout=10)
+        wait_until(lambda: text("armed") == "ARMED" and text("mode") == "ALT_HOLD",
+                   what="ARMED ALT_HOLD on the page")
+        assert text("gcs").startswith("heard")
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and browser.execute_script(
+                "return window.sim.status.north") < 1.0:
+            vehicle.send_setpoint(Setpoint(surge=0.6))
+            vehicle.update()
+            time.sleep(0.05)
+        assert browser.execute_script("return window.sim.status.north") >= 1.0
+        assert browser.execute_script("return window.sim.track.length") >= 5
+        assert "armed" in text("events") and "ALT_HOLD" in text("events")
+    finally:
+        if vehicle is not None:
+            vehicle.close()
+        sim.terminate()
+        sim.wait(timeout=20)
