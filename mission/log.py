@@ -7,6 +7,8 @@ DRP at ``parameters.log_rate``), ``vehicle`` (what the driver reports: a
 non-finite setpoint replaced by neutral, a quiet or lost link), ``abort``
 (reason, outcome, ``neutral``, ``disarm``), ``pause`` / ``resume`` (an
 operator held the mission: reason, state; ``paused``: seconds held),
+``operator`` (a command from the ground station or the web page: command,
+value, ``sender``, result, message; :mod:`mission.operator`),
 ``listener`` (an observer removed after it failed), ``collected``,
 ``checked``, ``models`` and ``resumed_from`` (what ``diverid run --resume``
 reads back: :mod:`mission.collected`) and, last, ``summary`` (outcome,

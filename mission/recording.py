@@ -162,8 +162,12 @@ class MissionRecorder:
         self.server = None
         if foxglove is not None:
             host, port = foxglove
-            self.server = fox.start_server(name="diverid", host=host, port=port,
-                                           context=self.context)
+            try:
+                self.server = fox.start_server(name="diverid", host=host, port=port,
+                                               context=self.context)
+            except BaseException:
+                self._writer.close()  # an empty, finished file rather than a broken one
+                raise
         ctx = self.context
         self._tf = channels.FrameTransformChannel("/tf", context=ctx)
         self._scene = channels.SceneUpdateChannel("/scene", context=ctx)

@@ -191,3 +191,18 @@ def test_foxglove_server_serves_the_same_channels(tmp_path):
     served = {c["topic"]: c["schemaName"] for c in advertised["channels"]}
     assert {**FOXGLOVE_CHANNELS, **JSON_CHANNELS, "/camera/annotated": "foxglove.CompressedImage"} \
         .items() <= served.items()
+
+
+def test_a_foxglove_port_that_cannot_be_served_is_one_clear_line(tmp_path, capsys):
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        code = main(["run", str(REPO / "mission" / "missions" / "online_scripted.yaml"), "--quiet",
+                     "--log", str(tmp_path / "x.jsonl"), "--foxglove", f"127.0.0.1:{port}"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--foxglove" in err and str(port) in err and "Traceback" not in err
+    from mission.recording import read_channels
+    assert read_channels(tmp_path / "x.mcap") == {}  # closed whole: no half-written file
