@@ -6,7 +6,8 @@ exactly the mission file. Each tick (at ``parameters.tick_rate`` on the
 injected clock)::
 
     scheduled events and API requests → vehicle.update() → perception.update(now)
-    → ctx.drp → state.step(ctx, dt) (or its timeout: state.timed_out(ctx))
+    → ctx.drp → (paused: neutral, nothing stepped, see :meth:`Engine.pause`)
+    → state.step(ctx, dt) (or its timeout: state.timed_out(ctx))
     → vehicle.send_setpoint(ctx.setpoint)
     → the outcome, if any, fires the machine (exit → log → enter)
 
@@ -48,7 +49,8 @@ from drivers.clock import Clock
 from drivers.vehicle import NEUTRAL, LinkLostError, Vehicle
 from perception.errors import InputError
 
-from .context import MissionContext, MissionResult, TransitionRecord
+from .context import (SAME_DIVER_WITHIN_DEG, SAME_DIVER_WITHIN_M, MissionContext, MissionResult,
+                      TransitionRecord)
 from .log import MissionLog
 from .ports import GROUND_TRUTH_RECORD, IdentityModels, ModelTrainer, PerceptionPort
 from .spec import MissionSpec
@@ -97,6 +99,12 @@ class Engine:
         log: where the mission log goes (default: in memory only).
         on_tick: called after every tick with the context (status line,
             test probes, a simulator in lock-step).
+        initial_state: the state to begin in instead of the mission's
+            initial one (``diverid run --resume``: MODEL_TRAINING when every
+            collection was saved but not the models trained on them).
+        on_start: called once with the context after the ``start`` record
+            and the target set up, before the first state is entered (a
+            resumed mission restores what it carried over there).
 
     Raises:
         InputError: the mission cannot run with these parts (offline without
@@ -106,10 +114,16 @@ class Engine:
     def __init__(self, spec: MissionSpec, *, vehicle: Vehicle, perception: PerceptionPort,
                  clock: Clock, models: IdentityModels | None = None,
                  trainer: ModelTrainer | None = None, log: MissionLog | None = None,
-                 on_tick: Callable[[MissionContext], None] | None = None):
+                 on_tick: Callable[[MissionContext], None] | None = None,
+                 initial_state: str | None = None,
+                 on_start: Callable[[MissionContext], None] | None = None):
         self.spec = spec
         self.clock = clock
         self.on_tick = on_tick
+        self.on_start = on_start
+        if initial_state is not None and initial_state not in spec.states:
+            raise ValueError(f"no state {initial_state!r} in mission {spec.name}")
+        self.initial = initial_state or spec.initial
         self.log = log or MissionLog()
         params = spec.parameters
         self.ctx = MissionContext(spec=spec, clock=clock, vehicle=vehicle, perception=perception,
@@ -127,7 +141,7 @@ class Engine:
             transitions=[{"trigger": outcome, "source": name, "dest": dest}
                          for name, s in spec.states.items()
                          for outcome, dest in s.transitions.items()],
-            initial=spec.initial, auto_transitions=False, ignore_invalid_triggers=False)
+            initial=self.initial, auto_transitions=False, ignore_invalid_triggers=False)
         self.period = 1.0 / params.tick_rate
         self._events = sorted(spec.events, key=lambda e: e.at)
         self._requests: deque[tuple[str, Any]] = deque()
@@ -138,6 +152,9 @@ class Engine:
         self._started = False
         self._connected = False
         self._finished = False
+        self._paused_since: float | None = None
+        self._pause_reason: str | None = None
+        self._time_paused = 0.0
         self.safe_stop: dict | None = None
         """How the last abort stopped the vehicle: ``neutral`` (``confirmed``: written
         whole to the link, ``not confirmed``, ``unknown`` for a vehicle that does not
@@ -176,6 +193,65 @@ class Engine:
         with self._lock:
             self._requests.append(("abort", reason))
 
+    def pause(self, reason: str) -> None:
+        """Hold the mission at the next tick (thread-safe): the active state
+        is no longer stepped, the vehicle is sent the neutral setpoint (hold
+        station: ArduSub's depth/position hold keeps it there), the state's
+        timers stop and the poses seen meanwhile are not collected.
+        :meth:`resume` carries on in the same state, where it was. The
+        failsafes keep running while paused: abort requests, link loss and
+        ``parameters.max_duration`` (mission time does not stop). A ``pause``
+        record is logged; pausing a paused mission only logs a note."""
+        with self._lock:
+            self._requests.append(("pause", reason))
+
+    def resume(self) -> None:
+        """Carry on after :meth:`pause`, at the next tick (thread-safe); the
+        ``resume`` record gives the seconds held. Resuming a mission that is
+        not paused only logs a note."""
+        with self._lock:
+            self._requests.append(("resume", None))
+
+    @property
+    def paused(self) -> bool:
+        """The mission is held (a pause request has been applied and not resumed)."""
+        return self._paused_since is not None
+
+    @property
+    def time_paused(self) -> float:
+        """Mission seconds spent paused so far (the current pause included)."""
+        held = self.ctx.now - self._paused_since if self._paused_since is not None else 0.0
+        return self._time_paused + held
+
+    def skip_diver(self, reason: str) -> str | None:
+        """Give up the diver being dealt with, at the next tick (thread-safe): it is
+        marked checked without an identity and the active state leaves by its
+        ``lost`` outcome (APPROACH, DATA_COLLECTION); elsewhere a diver in view
+        not yet checked is marked checked, so SEARCH does not pick it. Returns
+        None when queued, else why there is nothing to skip now."""
+        ctx = self.ctx
+        if self._finished or self.paused:
+            return "the mission has ended" if self._finished else "paused: resume first"
+        if "lost" not in self.spec.states[self.state].transitions and (
+                ctx.drp is None or ctx.is_checked(ctx.drp, math.radians(SAME_DIVER_WITHIN_DEG),
+                                                  SAME_DIVER_WITHIN_M)):
+            return f"no diver to skip in {self.state}"
+        with self._lock:
+            self._requests.append(("skip", reason))
+        return None
+
+    def add_listener(self, listener: Callable[[dict], None]) -> None:
+        """Call ``listener(record)`` with every log record as it is written —
+        transitions, decisions, pause/resume, abort, the summary — on the
+        engine's thread, between its steps (keep it short; hand work to your
+        own thread). A listener that raises is removed and a ``listener``
+        record says why; it never stops the mission."""
+        self.log.add_listener(listener)
+
+    def remove_listener(self, listener: Callable[[dict], None]) -> None:
+        """Stop calling ``listener``."""
+        self.log.remove_listener(listener)
+
     def run(self) -> MissionResult:
         """Run the mission to its end; always returns a result (never raises
         for failures of the mission itself)."""
@@ -203,11 +279,11 @@ class Engine:
         one), connect the vehicle and enter the initial state."""
         ctx = self.ctx
         ctx.start_time = ctx.now = self.clock.now()
-        ctx.state = self.spec.initial
+        ctx.state = self.initial
         p = ctx.params
         self.log.record("start", 0.0, mission=self.spec.name, framework=self.spec.framework,
                         source=self.spec.source, seed=p.seed, target=p.target, F=p.F,
-                        divers=p.divers, model=p.model, initial=self.spec.initial)
+                        divers=p.divers, model=p.model, initial=self.initial)
         self._started = True
         ground_truth = getattr(ctx.perception, "ground_truth", None)  # optional (simulators)
         if callable(ground_truth):
@@ -218,7 +294,9 @@ class Engine:
             ctx.set_target(p.target, source="mission file")
         elif p.target not in (None, "random"):
             ctx.target_request = p.target
-        self._enter(self.spec.initial)
+        if self.on_start is not None:
+            self.on_start(ctx)
+        self._enter(self.initial)
 
     def tick(self) -> bool:
         """One engine tick; False once the mission has ended."""
@@ -240,6 +318,9 @@ class Engine:
             self._record_vehicle_notices()
         ctx.perception.update(now)
         ctx.drp = ctx.perception.drp(now)
+        if self._paused_since is not None:
+            self._hold()
+            return not self._finished
         name = self.state
         state = self.states[name]
         outcome = state.step(ctx, dt)
@@ -257,6 +338,38 @@ class Engine:
         return not self._finished
 
     # ------------------------------------------------------------------ internals
+    def _hold(self) -> None:
+        """One paused tick: station held, nothing stepped, nothing collected."""
+        ctx = self.ctx
+        ctx.perception.clear_features()  # the robot is not keeping its distance: not evidence
+        ctx.setpoint = NEUTRAL
+        ctx.vehicle.send_setpoint(ctx.setpoint)
+        self._record_vehicle_notices()
+        self._sample()
+        if self.on_tick is not None:
+            self.on_tick(ctx)
+
+    def _apply_pause(self, reason: str) -> None:
+        ctx = self.ctx
+        if self._paused_since is not None:
+            ctx.note(f"pause requested ({reason}) while already paused ({self._pause_reason})")
+            return
+        self._paused_since, self._pause_reason = ctx.now, reason
+        self.log.record("pause", ctx.elapsed, state=self.state, reason=reason)
+
+    def _apply_resume(self) -> None:
+        ctx = self.ctx
+        if self._paused_since is None:
+            ctx.note("resume requested while not paused")
+            return
+        held = ctx.now - self._paused_since
+        ctx.state_entered += held  # the state's timers (its timeout) did not run while held
+        self._time_paused += held
+        self._paused_since = None
+        self.log.record("resume", ctx.elapsed, state=self.state, reason=self._pause_reason,
+                        paused=held)
+        self._pause_reason = None
+
     def _enter_callback(self, name: str) -> Callable:
         return lambda *_: self._enter(name)
 
@@ -298,7 +411,9 @@ class Engine:
 
     def _account(self, name: str) -> None:
         ctx = self.ctx
-        self._time_in_state[name] = self._time_in_state.get(name, 0.0) + ctx.time_in_state
+        held = ctx.now - self._paused_since if self._paused_since is not None else 0.0
+        self._time_in_state[name] = (self._time_in_state.get(name, 0.0)
+                                     + ctx.time_in_state - held)
         ctx.state_entered = ctx.now  # counted once, even if leaving the state then fails
 
     def _conclude(self, name: str, outcome: str) -> None:
@@ -337,6 +452,14 @@ class Engine:
                 kind, value = self._requests.popleft()
             if kind == "target":
                 ctx.set_target(value, source="api")
+            elif kind == "pause":
+                self._apply_pause(value)
+            elif kind == "resume":
+                self._apply_resume()
+            elif kind == "skip":
+                ctx.record_unusable(value)
+                if "lost" in self.spec.states[self.state].transitions:
+                    self._outcome(self.state, "lost")
             else:
                 self._abort(f"aborted on request: {value}")
                 return True
@@ -441,7 +564,8 @@ class Engine:
             "duration": ctx.elapsed,
             "safe_stop": dict(self.safe_stop) if self.safe_stop is not None else None,
             "time_in_state": dict(self._time_in_state),
-            "states": [self.spec.initial] + [h.dest for h in ctx.history if h.dest],
+            "time_paused": self.time_paused,
+            "states": [self.initial] + [h.dest for h in ctx.history if h.dest],
             "divers_checked": len(ctx.divers_checked),
             "checked": [{"name": c.name, "time": c.time, "heading_deg": math.degrees(c.heading),
                          "position": c.position, "label": c.label, "unusable": c.unusable}
@@ -454,4 +578,4 @@ class Engine:
 
     def state_sequence(self) -> list[str]:
         """The states visited, in order (the initial state first)."""
-        return [self.spec.initial] + [h.dest for h in self.ctx.history if h.dest]
+        return [self.initial] + [h.dest for h in self.ctx.history if h.dest]

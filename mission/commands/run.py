@@ -23,19 +23,47 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "parameters.target=diver_C (repeatable)")
     parser.add_argument("--log", metavar="FILE",
                         help="mission log (JSON Lines); default runs/<mission>-<time>.jsonl")
+    parser.add_argument("--resume", metavar="LOG",
+                        help="continue the interrupted mission of this log (same mission file): "
+                             "its saved samples and on-line models are reused, nothing already "
+                             "collected is collected again; it restarts in INIT (arm, mode) and "
+                             "searches for the divers again")
     parser.add_argument("--quiet", action="store_true", help="no status line and no summary")
     parser.add_argument("--annotate", metavar="OUT.mp4|DIR",
                         help="write the camera frames with skeletons, filter verdicts, DRP, "
                              "mission state and identity to a video (.mp4/.avi/...) or a folder "
                              "of PNGs (image backends only: mediapipe, onnx)")
+    from ..live import add_arguments as add_live_arguments
+    add_live_arguments(parser)  # --mcap, --foxglove, --operator, --web
 
 
 def _sigterm_as_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+class FrameSinks:
+    """Annotated camera frames to the live outputs (recording, web page) and to
+    ``--annotate``'s writer; closing it closes only that writer (the live
+    outputs close after the mission's last record)."""
+
+    def __init__(self, live):
+        self.live = live
+        self.writer = None
+
+    def write(self, image, index=None) -> None:
+        self.live.write(image, index)
+        if self.writer is not None:
+            self.writer.write(image, index)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+
 def run(args: argparse.Namespace) -> int:
+    from ..collected import SampleStore, load_resume, restore, resumed_models
     from ..engine import Engine, check_parts
+    from ..live import LiveOutputs
     from ..log import MissionLog, format_summary
     from ..spec import load_mission
     from ..status import StatusLine
@@ -47,21 +75,34 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--annotate needs camera frames, but perception.backend is "
                          f"{spec.perception.backend!r} (expected mediapipe or onnx)",
                          spec.where("perception.backend"))
-    parts = build_parts(spec)
-    overlay_state: dict = {"state": None, "identity": None, "confidence": None}
-    if args.annotate:
-        from perception.annotate import AnnotatedWriter
-        try:
-            writer = AnnotatedWriter(args.annotate, fps=spec.perception.camera_rate)
-        except BaseException:
-            parts.close()
-            raise
-        parts.perception.annotate_to(writer, lambda: (overlay_state["state"],
-                                                      overlay_state["identity"],
-                                                      overlay_state["confidence"]))
     stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", spec.name)
     log_path = Path(args.log) if args.log else \
         Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}.jsonl"
+    # --resume: the interrupted mission's log, samples and models are checked before
+    # anything is built or written (a bad one is one line and exit 2).
+    carried = load_resume(args.resume, spec, log_path) if args.resume else None
+    store = SampleStore(log_path)  # where the poses collected and the on-line models go
+    parts = build_parts(spec)
+    overlay_state: dict = {"state": None, "identity": None, "confidence": None}
+    try:
+        models = resumed_models(carried, parts.trainer) if carried is not None else None
+        live = LiveOutputs(args, spec, log_path)
+    except BaseException:
+        parts.close()
+        raise
+    if hasattr(parts.perception, "annotate_to"):  # camera frames: to the recording (and --annotate)
+        frames = FrameSinks(live)
+        if args.annotate:
+            from perception.annotate import AnnotatedWriter
+            try:
+                frames.writer = AnnotatedWriter(args.annotate, fps=spec.perception.camera_rate)
+            except BaseException:
+                live.close()
+                parts.close()
+                raise
+        parts.perception.annotate_to(frames, lambda: (overlay_state["state"],
+                                                      overlay_state["identity"],
+                                                      overlay_state["confidence"]))
     status = StatusLine(enabled=False if args.quiet else None)
 
     def on_tick(ctx) -> None:
@@ -71,12 +112,22 @@ def run(args: argparse.Namespace) -> int:
                              identity=(decision.label or "unknown") if decision else None,
                              confidence=decision.confidence if decision else None)
         status.update(ctx)
+        live.on_tick(ctx)
 
     try:
         check_parts(spec, parts.models, parts.trainer)
+        if carried is not None:
+            initial = carried.initial_state
+            on_start = lambda ctx: restore(ctx, carried, models)  # noqa: E731
+        else:
+            initial = on_start = None
         engine = Engine(spec, vehicle=parts.vehicle, perception=parts.perception,
                         clock=parts.clock, models=parts.models, trainer=parts.trainer,
-                        log=MissionLog(log_path), on_tick=on_tick)
+                        log=MissionLog(log_path), on_tick=on_tick, initial_state=initial,
+                        on_start=on_start)
+        engine.ctx.store = store
+        store.begin(carried)
+        live.attach(engine, parts.clock)
         previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
         try:
             result = engine.run()
@@ -84,10 +135,18 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGTERM, previous)
             status.close()
     finally:
-        parts.close()
+        try:
+            parts.close()
+        finally:
+            live.close()
     if not args.quiet:
         print(format_summary(engine.summary()))
         print(f"log: {log_path}")
+        if store.path.exists():
+            print(f"samples: {store.path} ({store.rows} poses)")
+        if store.models_saved is not None:
+            print(f"on-line models: {store.models_saved}")
+        print(f"recording: {live.mcap_path}")
     if result.success:  # the target was identified, even if Ctrl-C cut the end short
         return 0
     return 130 if result.interrupted else 1
