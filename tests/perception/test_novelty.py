@@ -129,14 +129,24 @@ def test_streaming_evidence_gives_the_same_novelty(trained, method):
 
 
 def test_decide_matches_identify_window_by_window(trained):
+    """decide is the fixed-window rule; identify is the same with max_frames = F (the paper's
+    decision), and names someone only when clearly known when it may gather more (sequential)."""
     models, _, test = trained
-    ident = models.identifier("Diver_KNN")
     windows = np.stack([_frames(test, s, 40) for s in ("D0", "S0", "D2", "S1")])
+    fixed = override(models.params, ["identify.frames=40", "identify.max_frames=40"]).identify
+    ident = models.identifier("Diver_KNN", fixed)
     best, confidence, accepted, novelty = ident.decide_with_novelty(windows)
     for w in range(len(windows)):
         one = ident.identify(windows[w])
         assert one.novelty == pytest.approx(novelty[w]) and (one.label is not None) == accepted[w]
+        assert one.decisive
     assert list(accepted) == [True, False, True, False]
+    sequential = models.identifier("Diver_KNN")
+    assert sequential.sequential
+    for w in range(len(windows)):
+        one = sequential.identify(windows[w])
+        clear_known = one.confidence >= 0.5 and one.novelty <= 0.8
+        assert (one.label is not None) == clear_known == bool(sequential.accepts(confidence[w], novelty[w]))
 
 
 def test_calibration_survives_save_and_load(trained):
