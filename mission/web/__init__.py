@@ -221,6 +221,10 @@ class MissionPage:
         if not isinstance(body, dict) or body.get("command") not in COMMANDS:
             return web.json_response({"result": "DENIED", "message": "expected JSON "
                                       f"{{\"command\": one of {', '.join(COMMANDS)}}}"}, status=400)
+        with self._lock:
+            finished = self._status["finished"]
+        if finished:  # nobody ticks to carry it out any more
+            return web.json_response({"result": "DENIED", "message": "the mission has ended"})
         future = self.desk.submit(body["command"], body.get("target"), f"web {request.remote}")
         try:
             reply = await asyncio.wait_for(asyncio.wrap_future(future), COMMAND_TIMEOUT_S)

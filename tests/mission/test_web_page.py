@@ -1,6 +1,6 @@
 """The live mission page in a real headless browser (Chromium and chromedriver from
 Debian, driven by Selenium): it loads, updates while a mission runs, and its
-buttons pause, retarget, resume and abort it.
+buttons skip a diver, pause, retarget, resume and abort it.
 
 The mission is ``diverid run`` in its own process on the real clock (the
 scripted online mission: a minute and a half to the end, so the page has
@@ -94,6 +94,10 @@ def test_the_page_follows_the_mission_and_its_buttons_command_it(browser, tmp_pa
         assert browser.execute_script("return window.diverid.series.distance.length") >= 5
         assert "INIT -> SEARCH (ready)" in text("log")
 
+        browser.find_element(By.ID, "skip").click()  # not this diver: on to the next one
+        wait_until(lambda: "skip: ACCEPTED" in text("reply"), what="the skip reply")
+        wait_until(lambda: "APPROACH -> SEARCH (lost)" in text("log"), what="APPROACH left by lost")
+
         browser.find_element(By.ID, "pause").click()
         wait_until(lambda: text("paused") == "PAUSED", what="PAUSED on the page")
         assert "pause: ACCEPTED" in text("reply")
@@ -125,8 +129,10 @@ def test_the_page_follows_the_mission_and_its_buttons_command_it(browser, tmp_pa
             proc.wait(timeout=20)
     records = read_log(log)
     web = [(r["command"], r["result"]) for r in records if r["event"] == "operator"]
-    assert web == [("pause", "ACCEPTED"), ("target", "ACCEPTED"), ("resume", "ACCEPTED"),
-                   ("abort", "ACCEPTED")]
+    assert web == [("skip", "ACCEPTED"), ("pause", "ACCEPTED"), ("target", "ACCEPTED"),
+                   ("resume", "ACCEPTED"), ("abort", "ACCEPTED")]
+    assert any(r["event"] == "note" and "skipped by the operator (web 127.0.0.1)" in r["message"]
+               for r in records)
     assert {r["sender"] for r in records if r["event"] == "operator"} == {"web 127.0.0.1"}
     pause = next(r for r in records if r["event"] == "pause")
     resume = next(r for r in records if r["event"] == "resume")
