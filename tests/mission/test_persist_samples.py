@@ -202,3 +202,39 @@ def test_a_log_run_again_starts_its_samples_afresh_and_a_fifo_is_refused(tmp_pat
     assert main(["run", str(OFFLINE), "--quiet", "--log", str(fifo_log)]) == 2
     err = capsys.readouterr().err
     assert f"{samples_path(fifo_log)}: is not a regular file" in err and not fifo_log.exists()
+
+
+CRASHING = '''
+from mission.states.data_collection import DataCollectionState
+
+class CrashMidCollection(DataCollectionState):
+    def step(self, ctx, dt):
+        if len(ctx.features_by_diver) == 1 and ctx.collected_count() >= 20:
+            raise RuntimeError("perception pipeline died")
+        return super().step(ctx, dt)
+'''
+
+
+@pytest.mark.parametrize("ending", ["crash", "link loss"])
+def test_a_crash_or_a_lost_link_mid_collection_loses_no_sample(tmp_path, monkeypatch, state_module,
+                                                               ending):
+    from mission.context import MissionContext
+    taken = []
+    real = MissionContext.collect
+    monkeypatch.setattr(MissionContext, "collect",
+                        lambda self, batch, *a, **k: (real(self, batch, *a, **k), taken.append(len(batch))))
+    if ending == "crash":
+        state_module("crash_collection", CRASHING)
+        override = "states.DATA_COLLECTION.class=crash_collection:CrashMidCollection"
+    else:
+        override = "world.link_lost_at=42"  # while diver_B is being collected (40.2-44.7 s)
+    log = tmp_path / "cut.jsonl"
+    assert main(["run", str(ONLINE), "--quiet", "--log", str(log), "--set", override]) == 1
+    records = read_log(log)
+    (abort,) = [r for r in records if r["event"] == "abort"]
+    assert abort["state"] == "DATA_COLLECTION" and abort["neutral"] == "confirmed"
+    data = read_keypoint_csv(samples_path(log))
+    assert len(data) == sum(taken) > 50  # diver_A's and the part of diver_B taken
+    numbers = data.extra["collection"].astype(int)
+    (done,) = [r["collection"] for r in records if r["event"] == "collected"]
+    assert 0 < (numbers != done).sum() < 50  # the partial collection, kept
