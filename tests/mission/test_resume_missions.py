@@ -34,6 +34,7 @@ def refused(capsys, tmp_path: Path, resume: Path, mission: Path = ONLINE, log: P
     err = capsys.readouterr().err.strip()
     assert "Traceback" not in err and len(err.splitlines()) == 1, err
     assert not log.exists() if log != resume else resume.read_bytes() == before  # untouched
+    assert not log.with_suffix(".mcap").exists() and not samples_path(log).exists() or log == resume
     assert err.startswith("diverid: error: ")
     return err[len("diverid: error: "):]
 
