@@ -117,7 +117,13 @@ TELEMETRY_SOURCES: dict[str, str] = {
     "position": "LOCAL_POSITION_NED", "velocity": "LOCAL_POSITION_NED",
     "armed": "HEARTBEAT", "mode": "HEARTBEAT", "heartbeat": "HEARTBEAT",
     "statustext": "STATUSTEXT",
+    "battery_voltage": "SYS_STATUS", "battery_remaining": "SYS_STATUS",
+    "leak": "STATUSTEXT",
 }
+#: SYS_STATUS's "not known" values.
+_UNKNOWN_VOLTAGE_MV = 0xFFFF
+#: ArduSub's leak detector announces itself in a STATUSTEXT ("Leak Detected").
+_LEAK_TEXT = "leak detected"
 
 _log = logging.getLogger(__name__)
 
@@ -800,7 +806,17 @@ class MavlinkVehicle:
         elif mtype == "GLOBAL_POSITION_INT":  # the one depth source (module docstring)
             t.depth = -msg.relative_alt / 1000.0
             t.updated["depth"] = now
+        elif mtype == "SYS_STATUS":
+            if msg.voltage_battery != _UNKNOWN_VOLTAGE_MV:
+                t.battery_voltage = msg.voltage_battery / 1000.0
+                t.updated["battery_voltage"] = now
+            if msg.battery_remaining >= 0:  # -1: the autopilot does not estimate it
+                t.battery_remaining = float(msg.battery_remaining)
+                t.updated["battery_remaining"] = now
         elif mtype == "STATUSTEXT":
+            if _LEAK_TEXT in msg.text.lower():
+                t.leak = True
+                t.updated["leak"] = now
             t.statustext.append(msg.text)
             self._statustexts_received += 1
             del t.statustext[:-self.statustext_history]

@@ -66,6 +66,9 @@ class Telemetry:
     velocity: tuple[float, float, float] | None = None  #: NED m/s
     armed: bool = False
     mode: str = "UNKNOWN"
+    battery_voltage: float = math.nan  #: V, when the vehicle has a battery monitor
+    battery_remaining: float = math.nan  #: %, when the vehicle estimates it
+    leak: bool | None = None  #: True once the vehicle reported a leak; None: never reported
     statustext: list[str] = field(default_factory=list)
     updated: dict[str, float] = field(default_factory=dict)
     sources: dict[str, str] = field(default_factory=dict)

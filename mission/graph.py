@@ -1,4 +1,10 @@
-"""The mission's state diagram, drawn from the same spec the engine runs."""
+"""The mission's state diagram, drawn from the same spec the engine runs.
+
+Sub-missions are nested boxes (their outcomes lead out of the box: ``[*]``
+in Mermaid, a small exit node in DOT, and the parent's edges leave the box);
+parallel regions are drawn side by side inside their state's box (Mermaid's
+``--`` separator, DOT clusters). The mission's guards label the diagram.
+"""
 
 from __future__ import annotations
 
@@ -9,34 +15,100 @@ from pathlib import Path
 
 from perception.errors import InputError
 
-from .spec import MissionSpec
+from .spec import MachineSpec, MissionSpec, StateSpec
 
 
-def _edges(spec: MissionSpec) -> list[tuple[str, str, str]]:
-    """(source, dest, label) with the outcomes between two states merged;
-    timeouts show their delay."""
+def _node_id(path: str) -> str:
+    """A diagram id for a state path (``FIND.SEARCH`` → ``FIND__SEARCH``)."""
+    return path.replace(".", "__")
+
+
+def _label(state: StateSpec, outcome: str) -> str:
+    label = outcome
+    if state.timeout is not None and outcome == state.timeout.outcome:
+        also = "also " if outcome in state.declared_outcomes() else ""
+        label += f" ({also}after {state.timeout.after:g} s)"
+    if state.on_error == outcome:
+        label += " (on error)"
+    if state.retries is not None and outcome == state.retries.then:
+        label += f" (after {state.retries.max} retries)"
+    return label
+
+
+def _edges(machine: MachineSpec, at: str) -> list[tuple[str, str, str]]:
+    """(source path, dest path or ``@outcome``, label) of one machine, with the
+    outcomes between two states merged; timeouts show their delay."""
     merged: dict[tuple[str, str], list[str]] = defaultdict(list)
-    for name, state in spec.states.items():
+    for name, state in machine.states.items():
         for outcome, dest in state.transitions.items():
-            label = outcome
-            if state.timeout is not None and outcome == state.timeout.outcome:
-                also = "also " if outcome in state.cls.outcomes else ""
-                label += f" ({also}after {state.timeout.after:g} s)"
-            merged[(name, dest)].append(label)
+            target = "@" + dest if dest in machine.outcomes else (f"{at}.{dest}" if at else dest)
+            merged[(state.path, target)].append(_label(state, outcome))
     return [(src, dst, " / ".join(labels)) for (src, dst), labels in merged.items()]
+
+
+def _guards_text(machine: MachineSpec) -> list[str]:
+    return [f"guard {g.name}: {g.describe()} → {g.outcome}" for g in machine.guards.values()]
+
+
+# ------------------------------------------------------------------ Mermaid
+def _mermaid_machine(machine: MachineSpec, at: str, indent: str) -> list[str]:
+    lines = []
+    for name, state in machine.states.items():
+        sid = _node_id(state.path)
+        if state.machine is not None:
+            lines.append(f"{indent}state \"{name} ({state.class_name})\" as {sid} {{")
+            lines += _mermaid_machine(state.machine, state.path, indent + "    ")
+            lines.append(f"{indent}}}")
+        elif state.regions is not None:
+            lines.append(f"{indent}state \"{name} (parallel, {_policy_text(state)})\" as {sid} {{")
+            for i, (region, inner) in enumerate(state.regions.items()):
+                if i:
+                    lines.append(f"{indent}    --")
+                rid = _node_id(f"{state.path}.{region}")
+                lines.append(f"{indent}    state \"{region}\" as {rid} {{")
+                lines += _mermaid_machine(inner, f"{state.path}.{region}", indent + "        ")
+                lines.append(f"{indent}    }}")
+            lines.append(f"{indent}}}")
+        else:
+            lines.append(f"{indent}{sid} : " + (state.class_name if sid == name
+                                                 else f"{name} ({state.class_name})"))
+    if at:
+        lines.append(f"{indent}[*] --> {_node_id(f'{at}.{machine.initial}')}")
+    for src, dst, label in _edges(machine, at):
+        dest = "[*]" if dst.startswith("@") else _node_id(dst)
+        if dst.startswith("@"):
+            label = f"{label} → {dst[1:]}" if label != dst[1:] else label
+        lines.append(f"{indent}{_node_id(src)} --> {dest} : {label}")
+    for text in _guards_text(machine) if at else []:
+        lines.append(f"{indent}note right of {_node_id(f'{at}.{machine.initial}')} : {text}")
+    return lines
+
+
+def _policy_text(state: StateSpec) -> str:
+    policy = state.policy
+    if policy is None:
+        return ""
+    if policy.kind != "map":
+        return policy.kind
+    entries = "; ".join(f"{o} when " + ", ".join(f"{r} {ro}" for r, ro in c.items())
+                        for o, c in policy.map.items())
+    return f"{entries}; else {policy.default}"
 
 
 def to_mermaid(spec: MissionSpec) -> str:
     """A Mermaid ``stateDiagram-v2`` of the mission."""
     lines = ["---", f"title: {spec.name} ({spec.framework})", "---", "stateDiagram-v2"]
-    for name, state in spec.states.items():
-        lines.append(f"    {name} : {state.class_name}")
-    lines.append(f"    [*] --> {spec.initial}")
-    for src, dst, label in _edges(spec):
-        lines.append(f"    {src} --> {dst} : {label}")
+    machine = spec.machine
+    lines += _mermaid_machine(machine, "", "    ")
+    lines.insert(4 + 0, f"    [*] --> {_node_id(spec.initial)}")
+    for guard in machine.guards.values():
+        dest = spec.transitions.get(guard.outcome)
+        if dest:
+            lines.append(f"    note left of {_node_id(dest)} : guard {guard.name} "
+                         f"({guard.describe()}) → {guard.outcome}, from any state")
     for name in spec.terminal_states:
         outcomes = " / ".join(spec.states[name].cls.outcomes)
-        lines.append(f"    {name} --> [*] : {outcomes}")
+        lines.append(f"    {_node_id(name)} --> [*] : {outcomes}")
     return "\n".join(lines) + "\n"
 
 
@@ -45,29 +117,101 @@ def to_markdown(spec: MissionSpec) -> str:
     return f"# {spec.name}\n\n```mermaid\n{to_mermaid(spec)}```\n"
 
 
+# ------------------------------------------------------------------ DOT
 def _dot_quote(text: str) -> str:
     escaped = text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
     return f'"{escaped}"'
 
 
+def _first_leaf(state: StateSpec) -> str:
+    """A node inside a box, for edges that enter or leave it (``lhead``/``ltail``)."""
+    if state.machine is not None:
+        return _first_leaf(state.machine.states[state.machine.initial])
+    if state.regions is not None:
+        inner = next(iter(state.regions.values()))
+        return _first_leaf(inner.states[inner.initial])
+    return state.path
+
+
+def _dot_machine(machine: MachineSpec, at: str, indent: str, lines: list[str],
+                 edges: list[str], index: dict[str, StateSpec]) -> None:
+    for name, state in machine.states.items():
+        index[state.path] = state
+        if state.machine is not None or state.regions is not None:
+            cid = "cluster_" + _node_id(state.path)
+            title = (f"{name}\n{state.class_name}" if state.machine is not None
+                     else f"{name}\nparallel: {_policy_text(state)}")
+            lines.append(f"{indent}subgraph {cid} {{")
+            lines.append(f"{indent}  label={_dot_quote(title)}; style=rounded;")
+            if state.machine is not None:
+                _dot_machine(state.machine, state.path, indent + "  ", lines, edges, index)
+            else:
+                for region, inner in state.regions.items():
+                    rpath = f"{state.path}.{region}"
+                    lines.append(f"{indent}  subgraph cluster_{_node_id(rpath)} {{")
+                    lines.append(f"{indent}    label={_dot_quote(region)}; style=dashed;")
+                    _dot_machine(inner, rpath, indent + "    ", lines, edges, index)
+                    lines.append(f"{indent}  }}")
+            lines.append(f"{indent}}}")
+        else:
+            shape = ", peripheries=2" if state.terminal else ""
+            label = _dot_quote(name + "\n" + state.class_name)
+            lines.append(f"{indent}{_node_id(state.path)} [label={label}{shape}];")
+    if at:
+        start = f"__start_{_node_id(at)}"
+        lines.append(f"{indent}{start} [shape=point, width=0.08, label=\"\"];")
+        edges.append(f"  {start} -> {_dot_endpoint(machine.states[machine.initial], 'head')};")
+        for outcome in machine.outcomes:
+            lines.append(f"{indent}{_node_id(at)}__exit_{outcome} [shape=circle, width=0.1, "
+                         f"label=\"\", xlabel={_dot_quote(outcome)}];")
+    for src, dst, label in _edges(machine, at):
+        source = _dot_endpoint(machine.states[src.rpartition(".")[2]], "tail")
+        if dst.startswith("@"):
+            target = f"{_node_id(at)}__exit_{dst[1:]}"
+        else:
+            target = _dot_endpoint(machine.states[dst.rpartition(".")[2]], "head")
+        edges.append(f"  {_merge_attributes(source, target, label)};")
+
+
+def _dot_endpoint(state: StateSpec, end: str) -> str:
+    """``node`` or ``node [lhead=cluster]`` pieces for an edge end at a state or a box."""
+    if state.cls is not None:
+        return _node_id(state.path)
+    return f"{_node_id(_first_leaf(state))}|l{end}=cluster_{_node_id(state.path)}"
+
+
+def _merge_attributes(source: str, target: str, label: str) -> str:
+    src, _, tail = source.partition("|")
+    dst, _, head = target.partition("|")
+    attributes = [f"label={_dot_quote(label)}"] if label else []
+    attributes += [a for a in (tail, head) if a]
+    return f"{src} -> {dst}" + (f" [{', '.join(attributes)}]" if attributes else "")
+
+
 def to_dot(spec: MissionSpec) -> str:
-    """The diagram in Graphviz DOT."""
+    """The diagram in Graphviz DOT (sub-missions and regions as clusters)."""
     lines = [f"digraph {_dot_quote(spec.name)} {{",
              f"  label={_dot_quote(f'{spec.name} ({spec.framework})')}; labelloc=t;",
+             "  compound=true;",
              "  node [shape=box, style=rounded, fontname=Helvetica];",
              "  edge [fontname=Helvetica, fontsize=10];",
              "  __start [shape=point, width=0.15, label=\"\"];"]
-    for name, state in spec.states.items():
-        shape = ", peripheries=2" if state.terminal else ""
-        label = _dot_quote(name + "\n" + state.class_name)
-        lines.append(f"  {name} [label={label}{shape}];")
-    lines.append(f"  __start -> {spec.initial};")
-    for src, dst, label in _edges(spec):
-        lines.append(f"  {src} -> {dst} [label={_dot_quote(label)}];")
+    edges: list[str] = []
+    index: dict[str, StateSpec] = {}
+    _dot_machine(spec.machine, "", "  ", lines, edges, index)
+    lines.append(f"  __start -> {_dot_endpoint(spec.states[spec.initial], 'head')};")
+    lines += edges
+    for guard in spec.guards.values():
+        dest = spec.transitions.get(guard.outcome)
+        if dest in spec.states:
+            gid = f"__guard_{guard.name}"
+            lines.append(f"  {gid} [shape=note, label="
+                         f"{_dot_quote(f'guard {guard.name}: {guard.describe()}')}];")
+            lines.append(f"  {_merge_attributes(gid, _dot_endpoint(spec.states[dest], 'head'), guard.outcome)};")
     for i, name in enumerate(spec.terminal_states):
         lines.append(f"  __end{i} [shape=doublecircle, width=0.15, label=\"\"];")
         outcomes = " / ".join(spec.states[name].cls.outcomes)
-        lines.append(f"  {name} -> __end{i} [label={_dot_quote(outcomes)}];")
+        lines.append(f"  {_node_id(name)} -> __end{i} [label={_dot_quote(outcomes)}];")
     lines.append("}")
     return "\n".join(lines) + "\n"
 
@@ -75,20 +219,22 @@ def to_dot(spec: MissionSpec) -> str:
 IMAGE_FORMATS = ("png", "svg", "pdf")
 
 
-def render_image(spec: MissionSpec, out: Path, dot: str | None = None) -> bool:
-    """Render with Graphviz ``dot``; False (nothing written) when it is not installed.
+def render_image(spec: MissionSpec, out: Path, dot: str | None = None) -> None:
+    """Render with Graphviz ``dot``.
 
     Raises:
-        InputError: ``dot`` failed on the diagram or could not write ``out``.
+        InputError: ``dot`` is not installed, failed on the diagram or could
+            not write ``out``.
     """
     dot = dot or shutil.which("dot")
-    if dot is None:
-        return False
     fmt = out.suffix.lstrip(".").lower()
+    if dot is None:
+        raise InputError(f"found no Graphviz `dot` on PATH, expected it to render the {fmt} "
+                         "image (install graphviz, e.g. apt-get install graphviz, or write "
+                         "--out FILE.md / FILE.dot, which need no Graphviz)", str(out))
     proc = subprocess.run([dot, f"-T{fmt}", "-o", str(out)], input=to_dot(spec).encode(),
                           capture_output=True, timeout=60)
     if proc.returncode != 0:
         problem = proc.stderr.decode(errors="replace").strip() or f"exit code {proc.returncode}"
         raise InputError(f"found graphviz dot failing ({problem}), expected it to write the "
                          f"{fmt} image", str(out))
-    return True

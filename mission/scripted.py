@@ -79,12 +79,12 @@ class ScriptedWorld:
         distances = np.array([d.distance for d in self.divers], dtype=float)
         self.positions = np.stack([distances * np.cos(bearings), distances * np.sin(bearings)],
                                   axis=1) if self.divers else np.empty((0, 2))
-        self.depths = np.array([d.depth for d in self.divers], dtype=float)
+        self.depths = world.start_depth + np.array([d.depth for d in self.divers], dtype=float)
         self._looks = [self.centroids[d.appears_as or d.label] for d in self.divers]
         self.rng = np.random.default_rng([seed, 1])
         self.start_time = self.time = float(start_time)
         self.position = np.zeros(2)
-        self.depth = 0.0
+        self.depth = float(world.start_depth)
         self.heading = 0.0
         self.velocity = np.zeros(3)
         self.setpoint = NEUTRAL
@@ -224,8 +224,19 @@ class ScriptedVehicle:
         tel.depth = w.depth
         tel.position = (float(w.position[0]), float(w.position[1]), w.depth)
         tel.velocity = tuple(float(v) for v in w.velocity)
-        for name in ("attitude", "yaw", "depth", "position", "velocity", "heartbeat"):
+        for name in ("attitude", "yaw", "depth", "position", "velocity"):
             tel.updated[name] = t
+        elapsed = t - w.start_time
+        gap = w.spec.heartbeat_gap
+        if gap is None or not gap.start <= elapsed < gap.end:
+            tel.updated["heartbeat"] = t
+        if w.spec.battery_voltage is not None:
+            tel.battery_voltage = w.spec.battery_voltage - w.spec.battery_drain * elapsed
+            tel.battery_remaining = max(0.0, min(100.0, (tel.battery_voltage - 13.6) / 3.2 * 100))
+            tel.updated["battery_voltage"] = tel.updated["battery_remaining"] = t
+        if w.spec.leak_at is not None and elapsed >= w.spec.leak_at:
+            tel.leak = True
+            tel.updated["leak"] = t
 
     @property
     def telemetry(self) -> Telemetry:

@@ -48,9 +48,11 @@ from perception.camera import CAMERA_PRESETS
 from perception.errors import InputError, InputErrors
 from perception.params import FilterParams, IdentifyParams
 
-from .fields import (INVALID, MAX_DEPTH, MAX_FILE_CHARS, Bool, Checker, Float, Int, ListOf,
+from .fields import (INVALID, MAX_DEPTH, MAX_FILE_CHARS, REPORTED_TAG, Bool, Checker, Float, Int, ListOf,
                      MapOf, Nullable, PathStr, RawNode, Section, Str, abbreviate, compose,
-                     construct_scalar, describe_node, join_path, param)
+                     construct_scalar, describe_node, is_reported, join_path, mapping_items,
+                     param)
+from .guards import GUARD_KINDS, GuardSpec
 
 FRAMEWORKS = ("offline", "online")
 
@@ -350,9 +352,23 @@ class WorldSpec:
                                     "Yaw rate at full yaw demand.")
     max_heave: float = param(Float(exclusive_minimum=0, maximum=20, unit="m/s"), 0.5,
                              "Vertical speed at full heave demand.")
+    start_depth: float = param(Float(0, 1000, unit="m"), 0.0,
+                               "Scripted vehicle: depth at the start (the divers' depths stay "
+                               "relative to it).")
     link_lost_at: float | None = param(Nullable(Float(0, 86_400, unit="s")), None,
                                        "Mission time at which the vehicle link drops "
                                        "(failsafe tests).")
+    battery_voltage: float | None = param(Nullable(Float(0, 100, unit="V")), 16.8,
+                                          "Scripted vehicle: battery voltage at the start "
+                                          "(null: no battery monitor reported).")
+    battery_drain: float = param(Float(0, 10, unit="V/s"), 0.0,
+                                 "Scripted vehicle: the battery voltage falls this much per "
+                                 "second (guard tests).")
+    leak_at: float | None = param(Nullable(Float(0, 86_400, unit="s")), None,
+                                  "Scripted vehicle: mission time at which it reports a leak.")
+    heartbeat_gap: Interval | None = param(Nullable(Section(Interval)), None,
+                                           "Scripted vehicle: no heartbeat in this span of "
+                                           "mission time (a poor link; guard tests).")
 
 
 _PRESET = " Default: the preset's."
@@ -514,33 +530,163 @@ class TimeoutSpec:
 
 
 @dataclass(frozen=True)
-class _StateSection:
-    """One state of the machine."""
+class RetrySpec:
+    """How often a state may be entered again through its own transitions."""
 
-    class_: str = param(Str(pattern=CLASS_PATTERN,
-                            what="a built-in state class, package.module:Class or "
-                                 "file.py:Class"),
-                        doc="Built-in short name (Init, Search, Approach, DataCollection, "
-                            "AngleYaw, ModelTraining, Identification, Conclusion), an installed "
-                            "module's class package.module:Class, or a file next to the mission "
-                            "file, file.py:Class. A custom class is code: its module runs when "
-                            "the mission is loaded (validate too).")
+    max: int = param(Int(1, 10_000), doc="Times in a row the state may be entered again "
+                     "through an outcome mapped to itself (a retry).")
+    then: str = param(Str(pattern=OUTCOME_PATTERN, what="an outcome name"),
+                      doc="The outcome raised instead once the retries are used up (map it "
+                          "under transitions, to another state).")
+
+
+#: Parallel policies given by name (``policy: all`` / ``policy: first``).
+PARALLEL_POLICIES = ("all", "first")
+#: The outcome of a parallel state with ``policy: all``.
+ALL_DONE_OUTCOME = "done"
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """When a parallel state ends, and with which outcome.
+
+    ``all``: once every region has ended, with the outcome ``done``.
+    ``first``: as soon as one region ends, with that region's outcome (the
+    other regions are stopped). A map (``{map: {outcome: {REGION:
+    region_outcome, ...}}, default: outcome}``): as soon as every region an
+    entry names has ended with the outcome it gives, with the entry's
+    outcome (first entry first); once every region has ended and no entry
+    matched, with ``default``.
+    """
+
+    kind: str
+    map: dict[str, dict[str, str]] = dataclasses.field(default_factory=dict)
+    default: str | None = None
+
+
+class _PolicyKind(RawNode):
+    """``all``, ``first`` or ``{map: {...}, default: outcome}`` (checked with the regions)."""
+
+    def __init__(self):
+        super().__init__({"anyOf": [
+            {"enum": list(PARALLEL_POLICIES)},
+            {"type": "object", "properties": {
+                "map": {"type": "object", "additionalProperties": {
+                    "type": "object", "additionalProperties": {"type": "string"}}},
+                "default": {"type": "string"}},
+             "required": ["map", "default"], "additionalProperties": False}]},
+            what="all, first, or a mapping {map: {outcome: {REGION: region_outcome}}, "
+                 "default: outcome}")
+
+    def check(self, node, path, ck):
+        if isinstance(node, ScalarNode) and not is_reported(node):
+            value = _plain_value(node)
+            if value in PARALLEL_POLICIES:
+                return node
+            ck.error(node, path, describe_node(node, True), self.expected())
+            return INVALID
+        return super().check(node, path, ck)
+
+
+_SUBMISSION_DOC = ("A sub-mission: ``mission: file.yaml`` (relative to this file) or an inline "
+                   "``states:`` block, with its own ``outcomes`` (its exits, mapped by this "
+                   "state's transitions), ``parameters`` (defaults, overridden by this state's "
+                   "``params``; ``${name}`` in the sub-mission's values stands for them) and "
+                   "``guards``.")
+
+
+@dataclass(frozen=True)
+class _StateSection:
+    """One state of the machine: a class (``class``), a sub-mission
+    (``mission`` or ``states``) or parallel regions (``parallel``)."""
+
+    class_: str | None = param(
+        Nullable(Str(pattern=CLASS_PATTERN, what="a built-in state class, package.module:Class "
+                                                 "or file.py:Class")), None,
+        "Built-in short name (Init, Search, Approach, DataCollection, AngleYaw, ModelTraining, "
+        "Identification, Surface, Conclusion), an installed module's class "
+        "package.module:Class, or a file next to the mission file, file.py:Class. A custom "
+        "class is code: its module runs when the mission is loaded (validate too).")
+    mission: str | None = param(Nullable(PathStr(what="a sub-mission YAML file")), None,
+                                _SUBMISSION_DOC)
+    states: Any = param(Nullable(RawNode(what="a mapping of state names to states")), None,
+                        "An inline sub-mission's states (see mission); beside mission, "
+                        "changes merged into the file's states (e.g. --set "
+                        "states.FIND_DIVER.states.SEARCH.timeout.after=10).")
+    outcomes: tuple[str, ...] | None = param(
+        Nullable(ListOf(Str(pattern=OUTCOME_PATTERN, what="an outcome name"), min_items=1)),
+        None, "An inline sub-mission's outcomes: the names its transitions may lead to "
+              "instead of a state, each mapped by this state's transitions.")
+    initial: str | None = param(Nullable(Str(pattern=STATE_NAME_PATTERN, what="a state name")),
+                                None, "An inline sub-mission's first state; default: the first "
+                                      "one listed.")
+    parameters: Any = param(Nullable(RawNode(what="a mapping of parameter names to defaults")),
+                            None, "An inline sub-mission's parameters and their defaults.")
+    guards: Any = param(Nullable(RawNode(what="a mapping of guard names to guards")), None,
+                        "An inline sub-mission's guards (mission.guards): each raises one of "
+                        "its outcomes, whatever state of it is active.")
+    parallel: dict[str, Any] | None = param(
+        Nullable(MapOf(Str(pattern=STATE_NAME_PATTERN, what="a region name"),
+                       RawNode(what="a region: a sub-mission {mission: file.yaml} or "
+                                    "{states: ..., outcomes: [...]}"))), None,
+        "Regions that run at the same time, each a sub-mission; they step in the order "
+        "listed (a later region's setpoint wins). policy says when the state ends.")
+    policy: Any = param(Nullable(_PolicyKind()), None,
+                        "A parallel state's policy: all (every region ended: outcome done), "
+                        "first (the first region's outcome wins), or {map: {outcome: {REGION: "
+                        "region_outcome}}, default: outcome}. Required with parallel.")
     params: Any = param(Nullable(RawNode(what="a mapping of the class's parameters")), None,
-                        "Parameters of the state class.")
+                        "Parameters of the state class, or of the sub-mission.")
     timeout: TimeoutSpec | None = param(Nullable(Section(TimeoutSpec)), None,
                                         "Raise an outcome after some time in the state.")
+    retries: RetrySpec | None = param(Nullable(Section(RetrySpec)), None,
+                                      "Retry limit: outcomes mapped to the state itself re-enter "
+                                      "it at most max times in a row, then the outcome then is "
+                                      "raised instead.")
+    on_error: str | None = param(Nullable(Str(pattern=OUTCOME_PATTERN, what="an outcome name")),
+                                 None, "An exception in the state (or in a state of its "
+                                       "sub-mission without its own on_error) raises this "
+                                       "outcome instead of aborting the mission; the traceback "
+                                       "goes to the log. Default: abort.")
     transitions: dict[str, str] | None = param(
         Nullable(MapOf(Str(pattern=OUTCOME_PATTERN, what="an outcome name"),
                        Str(pattern=STATE_NAME_PATTERN, what="a state name"))), None,
-        "outcome: NEXT_STATE for every outcome the state can raise.")
+        "outcome: NEXT_STATE for every outcome the state can raise (in a sub-mission: a "
+        "state, or one of its outcomes).")
     description: str | None = param(Nullable(Str(max_length=10_000)), None,
                                     "What the state is for.")
 
 
+@dataclass(frozen=True, kw_only=True)
+class _SubMissionDocument:
+    """A sub-mission file: states with their own outcomes, reusable by missions
+    (``mission: file.yaml`` in a state) with parameters they may override."""
+
+    version: int = param(Int(1, 1), 1, "Format version.")
+    description: str | None = param(Nullable(Str(max_length=10_000)), None,
+                                    "What the sub-mission does.")
+    parameters: Any = param(Nullable(RawNode(what="a mapping of parameter names to defaults")),
+                            None, "Parameters and their defaults; a mission's state overrides "
+                                  "them with params; ``${name}`` in a value stands for one.")
+    outcomes: tuple[str, ...] = param(
+        ListOf(Str(pattern=OUTCOME_PATTERN, what="an outcome name"), min_items=1),
+        doc="The sub-mission's exits: names its transitions may lead to instead of a state.")
+    initial: str | None = param(Nullable(Str(pattern=STATE_NAME_PATTERN, what="a state name")),
+                                None, "The first state; default: the first one listed.")
+    guards: Any = param(Nullable(RawNode(what="a mapping of guard names to guards")), None,
+                        "Guards (mission.guards) watching every state of the sub-mission.")
+    states: Any = param(RawNode(what="a mapping of state names to states"),
+                        doc="The states, by name.")
+
+
+SUBMISSION_DOCUMENT = Section(_SubMissionDocument,
+                              what="a sub-mission: a mapping with outcomes and states")
+
+
 def _state_section() -> Section:
     # "class" is a Python keyword: the YAML key ``class`` is the attribute ``class_``.
-    return Section(_StateSection, what="a state: {class, params, timeout, transitions}",
-                   keys={"class": "class_"})
+    return Section(_StateSection, what="a state: {class (or mission, states, parallel), params, "
+                   "timeout, transitions}", keys={"class": "class_"})
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -566,6 +712,13 @@ class _Document:
                                           "Scheduled parameter changes.")
     initial: str | None = param(Nullable(Str(pattern=STATE_NAME_PATTERN, what="a state name")),
                                 None, "The first state; default: the first one listed.")
+    guards: Any = param(Nullable(RawNode(what="a mapping of guard names to guards")), None,
+                        "Guards (mission.guards) watching the whole mission: each preempts "
+                        "whatever state is active with its outcome, mapped under transitions.")
+    transitions: dict[str, str] | None = param(
+        Nullable(MapOf(Str(pattern=OUTCOME_PATTERN, what="an outcome name"),
+                       Str(pattern=STATE_NAME_PATTERN, what="a state name"))), None,
+        "Where each outcome of the mission's guards leads: outcome: STATE.")
     states: dict[str, _StateSection] = param(
         MapOf(Str(pattern=STATE_NAME_PATTERN, what="a state name (letters, digits, _)"),
               _state_section()),
@@ -579,26 +732,121 @@ DOCUMENT = Section(_Document, what="a mission: a mapping with mission, framework
 
 @dataclass(frozen=True)
 class StateSpec:
-    """A validated state: its class (resolved), params, timeout and transitions."""
+    """A validated state: a class (resolved) with its params, a sub-mission
+    (``machine``) or parallel regions (``regions`` and ``policy``); its
+    timeout, retries, on_error and transitions.
+
+    Attributes:
+        path: the state's place in the machine: ``FIND.SEARCH`` for SEARCH
+            inside the sub-mission state FIND (its name at the top level).
+    """
 
     name: str
-    cls: type
+    cls: type | None
     class_name: str
     params: Any
     timeout: TimeoutSpec | None
     transitions: dict[str, str]
     description: str | None = None
+    retries: RetrySpec | None = None
+    on_error: str | None = None
+    machine: "MachineSpec | None" = None
+    regions: "dict[str, MachineSpec] | None" = None
+    policy: PolicySpec | None = None
+    path: str = ""
+
+    @property
+    def kind(self) -> str:
+        """``state`` (a class), ``submission`` or ``parallel``."""
+        return "parallel" if self.regions is not None else (
+            "submission" if self.machine is not None else "state")
 
     @property
     def terminal(self) -> bool:
         return bool(getattr(self.cls, "terminal", False))
 
-    def outcomes(self, framework: str) -> tuple[str, ...]:
-        """The outcomes the state can raise in this framework (with its timeout's)."""
-        names = list(self.cls.outcomes_for(framework))
-        if self.timeout is not None and self.timeout.outcome not in names:
-            names.append(self.timeout.outcome)
+    def own_outcomes(self, framework: str) -> tuple[str, ...]:
+        """What the class, the sub-mission or the regions raise in this framework."""
+        if self.cls is not None:
+            return tuple(self.cls.outcomes_for(framework))
+        if self.machine is not None:
+            return self.machine.exits_for(framework)
+        return self.policy_outcomes(framework)
+
+    def declared_outcomes(self) -> tuple[str, ...]:
+        """Every outcome the state could raise in any framework (for the YAML's transitions)."""
+        if self.cls is not None:
+            return tuple(self.cls.outcomes)
+        if self.machine is not None:
+            return self.machine.outcomes
+        names = []
+        for framework in FRAMEWORKS:
+            names += [o for o in self.policy_outcomes(framework) if o not in names]
         return tuple(names)
+
+    def policy_outcomes(self, framework: str) -> tuple[str, ...]:
+        policy = self.policy
+        if policy is None or self.regions is None:
+            return ()
+        if policy.kind == "all":
+            return (ALL_DONE_OUTCOME,)
+        if policy.kind == "first":
+            names: list[str] = []
+            for region in self.regions.values():
+                names += [o for o in region.exits_for(framework) if o not in names]
+            return tuple(names)
+        return tuple(list(policy.map) + ([policy.default] if policy.default not in policy.map
+                                         else []))
+
+    def outcomes(self, framework: str) -> tuple[str, ...]:
+        """The outcomes the state can raise in this framework (with its timeout's,
+        its retries' and its on_error's)."""
+        names = list(self.own_outcomes(framework))
+        extra = [self.timeout.outcome if self.timeout else None,
+                 self.retries.then if self.retries else None, self.on_error]
+        names += [o for o in extra if o is not None and o not in names]
+        return tuple(names)
+
+
+@dataclass(frozen=True)
+class MachineSpec:
+    """A validated machine: the mission's, a sub-mission's or a region's.
+
+    Attributes:
+        states: by name, in file order.
+        initial: the first state.
+        outcomes: the exits a sub-mission declares (empty for the mission).
+        guards: watching every state of this machine.
+        source: the file it comes from (a sub-mission file, or the mission's).
+        parameters: the sub-mission's parameter values after overrides.
+    """
+
+    states: dict[str, StateSpec]
+    initial: str
+    outcomes: tuple[str, ...] = ()
+    guards: dict[str, GuardSpec] = dataclasses.field(default_factory=dict)
+    source: str = ""
+    parameters: dict[str, Any] = dataclasses.field(default_factory=dict)
+    description: str | None = None
+
+    def exits_for(self, framework: str) -> tuple[str, ...]:
+        """The declared outcomes this machine can end with in a framework (a
+        transition or a guard leads to them), in declaration order."""
+        reached = {g.outcome for g in self.guards.values()}
+        for state in self.states.values():
+            for outcome in state.outcomes(framework):
+                dest = state.transitions.get(outcome)
+                if dest in self.outcomes:
+                    reached.add(dest)
+        return tuple(o for o in self.outcomes if o in reached)
+
+    def walk(self):
+        """Every state of this machine and of the machines inside it, depth first."""
+        for state in self.states.values():
+            yield state
+            for inner in ([state.machine] if state.machine else []) + list(
+                    (state.regions or {}).values()):
+                yield from inner.walk()
 
 
 @dataclass(frozen=True)
@@ -622,6 +870,33 @@ class MissionSpec:
     locations: dict[str, str] = dataclasses.field(default_factory=dict, repr=False,
                                                   compare=False)
     simulator: SimulatorSpec = SimulatorSpec()
+    #: The mission's guards and where their outcomes lead (top-level ``transitions``).
+    guards: dict[str, GuardSpec] = dataclasses.field(default_factory=dict)
+    transitions: dict[str, str] = dataclasses.field(default_factory=dict)
+
+    @property
+    def machine(self) -> MachineSpec:
+        """The mission's own machine (its states, initial state and guards)."""
+        return MachineSpec(self.states, self.initial, (), self.guards, self.source)
+
+    def leaves(self) -> dict[str, StateSpec]:
+        """Every state that runs a class, at any depth, by path (``FIND.SEARCH``)."""
+        return {s.path: s for s in self.machine.walk() if s.cls is not None}
+
+    def state(self, name: str) -> StateSpec:
+        """A state by its path (``FIND.SEARCH``) or, when only one state has it,
+        its name (``SEARCH``).
+
+        Raises:
+            KeyError: no such state, or the name is not unique.
+        """
+        every = {s.path: s for s in self.machine.walk()}
+        if name in every:
+            return every[name]
+        found = [s for s in every.values() if s.name == name]
+        if len(found) != 1:
+            raise KeyError(name)
+        return found[0]
 
     def where(self, path: str) -> str:
         """``location: key.path`` for messages about a value after loading."""
@@ -1071,6 +1346,42 @@ def _compose(text: str, source: str, ck: Checker, path: str = "") -> Node | None
     return root if ok else _FAILED
 
 
+def _read_yaml_file(path: Path, what: str) -> str:
+    """The text of a mission (or sub-mission) file.
+
+    Raises:
+        InputErrors: missing, a directory or special file, too big, not UTF-8, unreadable.
+    """
+    source = str(path)
+    try:
+        info = path.stat()
+        if stat.S_ISDIR(info.st_mode):
+            raise IsADirectoryError
+        if not stat.S_ISREG(info.st_mode):  # a FIFO or a device would block or never end
+            raise InputErrors([InputError(f"found a special file (a pipe or a device), expected "
+                                          f"a regular {what} YAML file", source)])
+        if info.st_size > 4 * MAX_FILE_CHARS:
+            raise InputErrors([InputError(f"found a file of {info.st_size:,} bytes, expected a "
+                                          f"{what} file of at most {MAX_FILE_CHARS:,} "
+                                          "characters", source)])
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputErrors([InputError(f"found no such file, expected a {what} YAML file",
+                                      source)]) from None
+    except IsADirectoryError:
+        raise InputErrors([InputError(f"found a directory, expected a {what} YAML file",
+                                      source)]) from None
+    except UnicodeDecodeError as exc:
+        raise InputErrors([InputError(f"found bytes that are not UTF-8 text (at byte "
+                                      f"{exc.start}), expected a YAML text file",
+                                      source)]) from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
+        problem = getattr(exc, "strerror", None) or str(exc)
+        raise InputErrors([InputError(f"found an unreadable file ({problem}), expected a "
+                                      f"readable {what} YAML file", source)]) from None
+    return text
+
+
 def load_mission(path: str | Path, overrides: Sequence[str] = (), *,
                  model_check: ModelCheck | None | object = _USE_WIRING) -> MissionSpec:
     """Read, override and validate a mission file.
@@ -1086,34 +1397,8 @@ def load_mission(path: str | Path, overrides: Sequence[str] = (), *,
         InputErrors: every problem found, each with file:line:column.
     """
     path = Path(path)
-    source = str(path)
-    try:
-        info = path.stat()
-        if stat.S_ISDIR(info.st_mode):
-            raise IsADirectoryError
-        if not stat.S_ISREG(info.st_mode):  # a FIFO or a device would block or never end
-            raise InputErrors([InputError("found a special file (a pipe or a device), expected "
-                                          "a regular mission YAML file", source)])
-        if info.st_size > 4 * MAX_FILE_CHARS:
-            raise InputErrors([InputError(f"found a file of {info.st_size:,} bytes, expected a "
-                                          f"mission file of at most {MAX_FILE_CHARS:,} "
-                                          "characters", source)])
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputErrors([InputError("found no such file, expected a mission YAML file",
-                                      source)]) from None
-    except IsADirectoryError:
-        raise InputErrors([InputError("found a directory, expected a mission YAML file",
-                                      source)]) from None
-    except UnicodeDecodeError as exc:
-        raise InputErrors([InputError(f"found bytes that are not UTF-8 text (at byte "
-                                      f"{exc.start}), expected a YAML text file",
-                                      source)]) from None
-    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
-        problem = getattr(exc, "strerror", None) or str(exc)
-        raise InputErrors([InputError(f"found an unreadable file ({problem}), expected a "
-                                      "readable mission YAML file", source)]) from None
-    return load_mission_text(text, source=source, base_dir=path.parent, overrides=overrides,
+    text = _read_yaml_file(path, "mission")
+    return load_mission_text(text, source=str(path), base_dir=path.parent, overrides=overrides,
                              model_check=model_check)
 
 
@@ -1176,130 +1461,635 @@ def _partial_checks(root: Node, ck: Checker, base_dir: Path) -> None:
     if sections:
         initial_node = _find(root, "initial")
         initial = _plain_value(initial_node) or names[0]
-        _check_states(sections, framework, initial if isinstance(initial, str) else None,
-                      root, ck, base_dir, all_names=names)
+        _Machines(ck, framework).check(
+            root, sections, initial if isinstance(initial, str) else None, path="",
+            exits=(), base_dir=base_dir, all_names=names)
     return None
 
 
-def _check_states(sections: dict[str, _StateSection], framework: str, initial: str | None,
-                  root: Node, ck: Checker, base_dir: Path | None,
-                  all_names: list[str] | None = None) -> dict[str, StateSpec]:
-    """Resolve classes and params, check outcomes, targets and the graph."""
-    names = all_names or list(sections)
-    resolved: dict[str, StateSpec] = {}
-    for name, section in sections.items():
-        path = join_path("states", name)
-        cls, problem = resolve_state_class(section.class_, base_dir)
-        if cls is None:
-            ck.error(_find(root, "states", name, "class"), join_path(path, "class"),
-                     repr(section.class_), problem)
-            continue
-        params_node = section.params
-        if params_node is None:
-            state_node = _find(root, "states", name)
-            params_node = MappingNode("tag:yaml.org,2002:map", [],
-                                      start_mark=state_node.start_mark if state_node else None)
-            if state_node is not None and id(state_node) in ck.origins:
-                ck.origins[id(params_node)] = ck.origins[id(state_node)]
-        params = Section(cls.Params, what=f"the parameters of {section.class_}").check(
-            params_node, join_path(path, "params"), ck)
+#: Deepest nesting of sub-missions (a sub-mission inside a sub-mission ...).
+MAX_SUBMISSION_DEPTH = 16
+_PARAMETER_REFERENCE = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
+
+
+class _Machines:
+    """Checks a machine's states — classes, sub-missions, parallel regions —
+    its outcomes, guards and graph, recursively; builds the specs."""
+
+    def __init__(self, ck: Checker, framework: str):
+        self.ck = ck
+        self.framework = framework
+        self.files: list[Path] = []  # the sub-mission files being read (cycle check)
+
+    # -------------------------------------------------------------- one machine
+    def check(self, node: Node, sections: dict[str, _StateSection], initial: str | None, *,
+              path: str, exits: tuple[str, ...], base_dir: Path | None,
+              all_names: list[str] | None = None, guards_node: Node | None = None,
+              top_transitions: dict[str, str] | None = None, source: str = "",
+              parameters: dict[str, Any] | None = None,
+              description: str | None = None) -> MachineSpec | None:
+        """``node`` holds ``states`` (and ``initial``, ``guards``); ``path`` is its key path."""
+        ck = self.ck
+        names = all_names or list(sections)
+        clash = [o for o in exits if o in names]
+        for outcome in clash:
+            ck.error(_find(node, "states", outcome, key_node=True),
+                     join_path(path, f"states.{outcome}"), f"a state named like the outcome "
+                     f"{outcome!r}", "state names apart from the sub-mission's outcomes")
+        resolved: dict[str, StateSpec] = {}
+        for name, section in sections.items():
+            spec = self.state(node, name, section, path=path, names=names, exits=exits,
+                              base_dir=base_dir)
+            if spec is not None:
+                resolved[name] = spec
+        guards = self.guards(node, guards_node, path, exits, top_transitions, names)
+        if initial is not None and initial not in names:
+            close = difflib.get_close_matches(initial, names, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            ck.error(_find(node, "initial"), join_path(path, "initial"), repr(initial),
+                     "one of the states " + ", ".join(names) + hint)
+            return None
+        if initial is None:
+            return None
+        # With unresolved classes, terminals are unknown: judge reachability only.
+        self.graph(resolved, sections, initial, node, path, exits,
+                   complete=len(resolved) == len(names))
+        if len(resolved) != len(names):
+            return None
+        return MachineSpec(resolved, initial, exits, guards, source, dict(parameters or {}),
+                           description)
+
+    def state(self, node: Node, name: str, section: _StateSection, *, path: str,
+              names: list[str], exits: tuple[str, ...], base_dir: Path | None
+              ) -> StateSpec | None:
+        ck = self.ck
+        where = join_path(path, join_path("states", name))
+        state_path = name  # placed under its sub-mission's path by _placed
+        state_node = _find(node, "states", name)
+        kinds = [key for key, value in (("class", section.class_), ("mission", section.mission),
+                                        ("states", section.states),
+                                        ("parallel", section.parallel)) if value is not None]
+        if kinds == ["mission", "states"]:
+            kinds = ["mission"]  # states beside mission patch the sub-mission file's states
+        if len(kinds) != 1:
+            found = ("none of them" if not kinds else " and ".join(kinds))
+            ck.error(state_node, where, found, "one of class (a state class), mission or "
+                     "states (a sub-mission), parallel (regions)")
+            return None
+        machine = regions = policy = None
+        cls = params = None
+        if section.class_ is not None:
+            for key in ("outcomes", "initial", "parameters", "guards", "policy"):
+                if getattr(section, key) is not None:
+                    ck.error(_find(node, "states", name, key, key_node=True),
+                             join_path(where, key), f"{key} on a state with a class",
+                             "it only on a sub-mission (mission or states) or a parallel state")
+            cls, problem = resolve_state_class(section.class_, base_dir)
+            if cls is None:
+                ck.error(_find(node, "states", name, "class"), join_path(where, "class"),
+                         repr(section.class_), problem)
+                return None
+            params_node = section.params
+            if params_node is None:
+                params_node = MappingNode("tag:yaml.org,2002:map", [],
+                                          start_mark=state_node.start_mark if state_node else None)
+                if state_node is not None and id(state_node) in ck.origins:
+                    ck.origins[id(params_node)] = ck.origins[id(state_node)]
+            params = Section(cls.Params, what=f"the parameters of {section.class_}").check(
+                params_node, join_path(where, "params"), ck)
+            class_name = section.class_
+        elif section.parallel is not None:
+            if section.policy is None:
+                ck.error(state_node, join_path(where, "policy"), "a parallel state without "
+                         "a policy", "policy: all, first or {map: ..., default: ...}")
+            for key in ("outcomes", "initial", "parameters", "guards", "params"):
+                if getattr(section, key) is not None:
+                    ck.error(_find(node, "states", name, key, key_node=True),
+                             join_path(where, key), f"{key} on a parallel state",
+                             "it on each region (under parallel)")
+            regions = {}
+            for region, region_node in section.parallel.items():
+                region_where = join_path(join_path(where, "parallel"), region)
+                region_section = _state_section().check(region_node, region_where, ck)
+                if region_section is INVALID:
+                    regions = None
+                    continue
+                extra = [k for k in ("class_", "parallel", "timeout", "retries", "on_error",
+                                     "transitions", "policy")
+                         if getattr(region_section, k) is not None]
+                if extra or (region_section.mission is None and region_section.states is None):
+                    ck.error(region_node, region_where, "a region with " + (
+                        ", ".join(k.rstrip("_") for k in extra) if extra else "no states"),
+                        "a sub-mission: {mission: file.yaml, params: ...} or {states: ..., "
+                        "outcomes: [...]}")
+                    regions = None
+                    continue
+                inner = self.submission(region_node, region_section, region_where,
+                                        f"{state_path}.{region}", base_dir)
+                if inner is None:
+                    regions = None
+                elif regions is not None:
+                    regions[region] = inner
+            if regions is None:
+                return None
+            if section.policy is not None:
+                policy = self.policy(section.policy, join_path(where, "policy"), regions)
+                if policy is None:
+                    return None
+            class_name = "parallel"
+        else:
+            if section.mission is not None:
+                for key in ("outcomes", "initial", "parameters", "guards"):
+                    if getattr(section, key) is not None:
+                        ck.error(_find(node, "states", name, key, key_node=True),
+                                 join_path(where, key), f"{key} beside mission",
+                                 f"it in {section.mission} (the sub-mission file)")
+            if section.policy is not None:
+                ck.error(_find(node, "states", name, "policy", key_node=True),
+                         join_path(where, "policy"), "policy on a sub-mission",
+                         "policy only on a parallel state")
+            machine = self.submission(state_node, section, where, state_path, base_dir)
+            if machine is None:
+                return None
+            class_name = f"mission {section.mission}" if section.mission else "sub-mission"
         transitions = dict(section.transitions or {})
         timeout = section.timeout
-        spec = StateSpec(name, cls, section.class_, params, timeout, transitions,
-                         section.description)
+        spec = StateSpec(name, cls, class_name, params, timeout, transitions,
+                         section.description, section.retries, section.on_error, machine,
+                         regions, policy, state_path)
+        self.outcomes(node, spec, section, where, names, exits)
+        return spec
+
+    def outcomes(self, node: Node, spec: StateSpec, section: _StateSection, where: str,
+                 names: list[str], exits: tuple[str, ...]) -> None:
+        """Terminal states have no exits; every other state maps each outcome it
+        can raise, to a state or (in a sub-mission) one of its outcomes."""
+        ck, name = self.ck, spec.name
+        transitions, timeout, framework = spec.transitions, spec.timeout, self.framework
+        what = spec.class_name
         if spec.terminal:
-            if transitions:
-                ck.error(_find(root, "states", name, "transitions", key_node=True),
-                         join_path(path, "transitions"),
-                         "transitions on a terminal state",
-                         f"none: the outcomes of {section.class_} "
-                         f"({', '.join(cls.outcomes)}) end the mission")
-            if timeout is not None:
-                ck.error(_find(root, "states", name, "timeout", key_node=True),
-                         join_path(path, "timeout"), "a timeout on a terminal state",
-                         "none: a terminal state ends the mission at once")
+            for key, value in (("transitions", transitions), ("timeout", timeout),
+                               ("retries", spec.retries), ("on_error", spec.on_error)):
+                if value:
+                    ck.error(_find(node, "states", name, key, key_node=True),
+                             join_path(where, key), f"{key.replace('_', ' ')} on a terminal "
+                             "state" if key != "transitions" else "transitions on a terminal "
+                             "state", f"none: the outcomes of {what} "
+                             f"({', '.join(spec.cls.outcomes)}) end the mission"
+                             if key == "transitions" else "none: a terminal state ends the "
+                             "mission at once")
+            return
+        for key, outcome in (("timeout.outcome", timeout.outcome if timeout else None),
+                             ("retries.then", spec.retries.then if spec.retries else None),
+                             ("on_error", spec.on_error)):
+            if outcome is not None and _reserved(outcome):
+                ck.error(_find(node, "states", name, *key.split(".")), join_path(where, key),
+                         repr(outcome), "an outcome name other than state, trigger, may_*, "
+                         "is_*, to_*")
+        allowed = set(spec.declared_outcomes()) | {o for o in (
+            timeout.outcome if timeout else None, spec.retries.then if spec.retries else None,
+            spec.on_error) if o}
+        targets = names + [o for o in exits if o not in names]
+        for outcome, dest in transitions.items():
+            at = join_path(join_path(where, "transitions"), outcome)
+            if outcome not in allowed:
+                close = difflib.get_close_matches(outcome, sorted(allowed), n=1)
+                hint = f" (did you mean {close[0]}?)" if close else ""
+                ck.error(_find(node, "states", name, "transitions", outcome, key_node=True),
+                         at, f"the outcome {outcome!r}, which {what} never raises",
+                         "one of " + ", ".join(sorted(allowed)) + hint)
+            if dest not in targets:
+                close = difflib.get_close_matches(dest, targets, n=1)
+                hint = f" (did you mean {close[0]}?)" if close else ""
+                also = (" or one of the sub-mission's outcomes " + ", ".join(exits)) \
+                    if exits else ""
+                ck.error(_find(node, "states", name, "transitions", outcome), at,
+                         f"a transition to {dest!r}, a state that does not exist",
+                         "one of the states " + ", ".join(names) + also + hint)
+        for outcome in spec.outcomes(framework):
+            if outcome not in transitions:
+                found = (_find(node, "states", name, "transitions")
+                         or _find(node, "states", name, key_node=True))
+                ck.error(found, join_path(join_path(where, "transitions"), outcome),
+                         f"no transition for the outcome {outcome!r} of {what}",
+                         f"{outcome}: NEXT_STATE (the {framework} framework can raise it)")
+        if spec.retries is not None:
+            node_at = _find(node, "states", name, "retries", key_node=True)
+            if name not in transitions.values():
+                ck.error(node_at, join_path(where, "retries"), "retries on a state none of "
+                         "whose outcomes leads back to it", f"an outcome mapped to {name} "
+                         "(a retry), or no retries")
+            elif transitions.get(spec.retries.then) == name:
+                ck.error(_find(node, "states", name, "transitions", spec.retries.then),
+                         join_path(join_path(where, "transitions"), spec.retries.then),
+                         f"retries.then {spec.retries.then!r} leading back to {name}",
+                         "the outcome after the last retry to lead to another state")
+
+    # -------------------------------------------------------------- sub-missions
+    def submission(self, state_node: Node | None, section: _StateSection, where: str,
+                   state_path: str, base_dir: Path | None) -> MachineSpec | None:
+        """The machine of a ``mission: file.yaml`` or inline ``states:`` sub-mission,
+        with its parameters substituted."""
+        ck = self.ck
+        if len(self.files) >= MAX_SUBMISSION_DEPTH:
+            ck.error(state_node, where, f"sub-missions nested more than "
+                     f"{MAX_SUBMISSION_DEPTH} deep", "fewer levels of sub-missions")
+            return None
+        pushed = False
+        if section.mission is not None:
+            file = Path(section.mission).expanduser()
+            if not file.is_absolute():
+                file = (base_dir or Path(".")) / file
+            resolved_file = file.resolve()
+            if resolved_file in self.files:
+                chain = " -> ".join(p.name for p in self.files + [resolved_file])
+                ck.error(_find(state_node, "mission"), join_path(where, "mission"),
+                         f"a sub-mission that includes itself ({chain})",
+                         "sub-missions that do not include their own file")
+                return None
+            text = _read_submission(file, _find(state_node, "mission"),
+                                    join_path(where, "mission"), ck)
+            if text is None:
+                return None
+            source = str(file)
+            file_ck = Checker(source)
+            root = _compose(text, source, file_ck)
+            ck.errors.extend(file_ck.errors)
+            if root is _FAILED or root is None:
+                if root is None:
+                    ck.error(_find(state_node, "mission"), join_path(where, "mission"),
+                             f"an empty file {section.mission}",
+                             "a sub-mission: a mapping with outcomes and states")
+                return None
+            _locate_file(root, source, ck.origins)
+            if isinstance(root, MappingNode):
+                for key in ("mission", "framework"):
+                    if _find(root, key) is not None:
+                        ck.error(_find(root, key, key_node=True), key, f"{key}: in a sub-mission "
+                                 "file", "a sub-mission (outcomes, parameters, guards, states); "
+                                 "a mission file cannot be used as a sub-mission")
+                        return None
+            if section.states is not None:
+                _patch(_find(root, "states"), section.states)
+            doc = SUBMISSION_DOCUMENT.check(root, "", ck)
+            if doc is INVALID:
+                return None
+            machine_node, prefix = root, ""
+            outcomes, initial, parameters_node = doc.outcomes, doc.initial, doc.parameters
+            guards_node, states_node, description = doc.guards, doc.states, doc.description
+            inner_dir = file.parent
+            self.files.append(resolved_file)
+            pushed = True
         else:
-            if timeout is not None and _reserved(timeout.outcome):
-                ck.error(_find(root, "states", name, "timeout", "outcome"),
-                         join_path(path, "timeout.outcome"), repr(timeout.outcome),
-                         "an outcome name other than state, trigger, may_*, is_*, to_*")
-            allowed = set(cls.outcomes) | ({timeout.outcome} if timeout else set())
-            for outcome, dest in transitions.items():
-                where = join_path(join_path(path, "transitions"), outcome)
-                if outcome not in allowed:
-                    close = difflib.get_close_matches(outcome, sorted(allowed), n=1)
+            if section.outcomes is None:
+                ck.error(state_node, join_path(where, "outcomes"), "an inline sub-mission "
+                         "without outcomes", "outcomes: [...], the names its transitions may "
+                         "lead to instead of a state")
+                return None
+            source = ck.source
+            machine_node, prefix = state_node, where
+            outcomes, initial, parameters_node = section.outcomes, section.initial, \
+                section.parameters
+            guards_node, states_node, description = section.guards, section.states, \
+                section.description
+            inner_dir = base_dir
+        try:
+            values = self.parameters(parameters_node, section.params, prefix, where)
+            if values is None:
+                return None
+            _substitute(states_node, values, join_path(prefix, "states"), ck)
+            if guards_node is not None:
+                _substitute(guards_node, values, join_path(prefix, "guards"), ck)
+            sections = MapOf(Str(pattern=STATE_NAME_PATTERN,
+                                 what="a state name (letters, digits, _)"),
+                             _state_section()).check(states_node, join_path(prefix, "states"),
+                                                     ck)
+            if sections is INVALID:
+                return None
+            if not sections:
+                ck.error(states_node, join_path(prefix, "states"), "no states",
+                         "at least the sub-mission's first state")
+                return None
+            machine = self.check(machine_node, sections, initial or next(iter(sections)),
+                                 path=prefix, exits=tuple(outcomes), base_dir=inner_dir,
+                                 guards_node=guards_node, source=source,
+                                 parameters={k: _plain_value(v) for k, v in values.items()},
+                                 description=description)
+        finally:
+            if pushed:
+                self.files.pop()
+        if machine is None:
+            return None
+        # Paths of the inner states are relative to the sub-mission: place them under it.
+        return _placed(machine, state_path)
+
+    def parameters(self, declared: Node | None, given: Node | None, prefix: str,
+                   where: str) -> dict[str, Node] | None:
+        """Parameter name → value node: the sub-mission's defaults, overridden by
+        the state's ``params``."""
+        ck = self.ck
+        values: dict[str, Node] = {}
+        if declared is not None:
+            for key, _key_node, value in mapping_items(declared, join_path(prefix, "parameters"),
+                                                        ck):
+                if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", key):
+                    ck.error(_key_node, join_path(join_path(prefix, "parameters"), key),
+                             repr(key), "a parameter name (letters, digits, _)")
+                    return None
+                values[key] = value
+        ok = True
+        if given is not None:
+            for key, key_node, value in mapping_items(given, join_path(where, "params"), ck):
+                if key not in values:
+                    names = sorted(values)
+                    close = difflib.get_close_matches(key, names, n=1)
                     hint = f" (did you mean {close[0]}?)" if close else ""
-                    ck.error(_find(root, "states", name, "transitions", outcome, key_node=True),
-                             where, f"the outcome {outcome!r}, which {section.class_} never "
-                             "raises", "one of " + ", ".join(sorted(allowed)) + hint)
+                    ck.error(key_node, join_path(join_path(where, "params"), key),
+                             f"the unknown parameter {key!r}",
+                             ("one of the sub-mission's parameters " + ", ".join(names)
+                              if names else "none: the sub-mission declares no parameters")
+                             + hint)
+                    ok = False
+                    continue
+                values[key] = value
+        return values if ok else None
+
+    def policy(self, node: Node, where: str, regions: dict[str, MachineSpec]
+               ) -> PolicySpec | None:
+        ck = self.ck
+        if isinstance(node, ScalarNode):
+            return PolicySpec(_plain_value(node))
+        keys = {k: (kn, v) for k, kn, v in mapping_items(node, where, ck)}
+        ok = True
+        for key, (key_node, _v) in keys.items():
+            if key not in ("map", "default"):
+                ck.error(key_node, join_path(where, key), f"the unknown key {key!r}",
+                         "map and default")
+                ok = False
+        for key in ("map", "default"):
+            if key not in keys:
+                ck.error(node, join_path(where, key), "no such key",
+                         "map: {outcome: {REGION: region_outcome}} and default: outcome")
+                ok = False
+        if not ok:
+            return None
+        default = Str(pattern=OUTCOME_PATTERN, what="an outcome name").check(
+            keys["default"][1], join_path(where, "default"), ck)
+        entries = MapOf(Str(pattern=OUTCOME_PATTERN, what="an outcome name"),
+                        MapOf(Str(pattern=STATE_NAME_PATTERN, what="a region name"),
+                              Str(pattern=OUTCOME_PATTERN, what="an outcome name"))).check(
+            keys["map"][1], join_path(where, "map"), ck)
+        if default is INVALID or entries is INVALID:
+            return None
+        map_node = keys["map"][1]
+        for outcome, conditions in entries.items():
+            if not conditions:
+                ck.error(_find(map_node, outcome), join_path(join_path(where, "map"), outcome),
+                         "no condition", "{REGION: region_outcome, ...}")
+                ok = False
+            for region, region_outcome in conditions.items():
+                at = join_path(join_path(join_path(where, "map"), outcome), region)
+                if region not in regions:
+                    close = difflib.get_close_matches(region, list(regions), n=1)
+                    hint = f" (did you mean {close[0]}?)" if close else ""
+                    ck.error(_find(map_node, outcome, region, key_node=True), at,
+                             f"the region {region!r}", "one of the regions "
+                             + ", ".join(regions) + hint)
+                    ok = False
+                elif region_outcome not in regions[region].outcomes:
+                    exits = regions[region].outcomes
+                    close = difflib.get_close_matches(region_outcome, list(exits), n=1)
+                    hint = f" (did you mean {close[0]}?)" if close else ""
+                    ck.error(_find(map_node, outcome, region), at,
+                             f"{region_outcome!r}, which region {region} never ends with",
+                             "one of its outcomes " + ", ".join(exits) + hint)
+                    ok = False
+        return PolicySpec("map", entries, default) if ok else None
+
+    # -------------------------------------------------------------- guards
+    def guards(self, node: Node, guards_node: Node | None, path: str, exits: tuple[str, ...],
+               top_transitions: dict[str, str] | None, names: list[str]
+               ) -> dict[str, GuardSpec]:
+        ck = self.ck
+        where = join_path(path, "guards")
+        if guards_node is None:
+            if top_transitions:
+                for outcome in top_transitions:
+                    ck.error(_find(node, "transitions", outcome, key_node=True),
+                             join_path("transitions", outcome), f"the outcome {outcome!r}, "
+                             "which no guard of the mission raises",
+                             "only the mission's guards' outcomes here")
+            return {}
+        found: dict[str, GuardSpec] = {}
+        for name, key_node, value in mapping_items(guards_node, where, ck):
+            at = join_path(where, name)
+            kind_node = _find(value, "kind") if isinstance(value, MappingNode) else None
+            kind = _plain_value(kind_node) if kind_node is not None else name
+            if kind not in GUARD_KINDS:
+                close = difflib.get_close_matches(str(kind), list(GUARD_KINDS), n=1)
+                hint = f" (did you mean {close[0]}?)" if close else ""
+                ck.error(kind_node or key_node, join_path(at, "kind") if kind_node else at,
+                         f"the guard kind {kind!r}", "one of " + ", ".join(GUARD_KINDS)
+                         + (" (or kind: one of them)" if kind_node is None else "") + hint)
+                continue
+            params = Section(GUARD_KINDS[kind].Params, what=f"a {kind} guard").check(
+                value, at, ck)
+            if params is INVALID:
+                continue
+            found[name] = GuardSpec(name, kind, params)
+        if top_transitions is not None:  # the mission's: outcomes mapped at the top level
+            raised = {g.outcome for g in found.values()}
+            for guard in found.values():
+                if guard.outcome not in top_transitions:
+                    ck.error(_find(node, "transitions") or _find(node, "guards", key_node=True),
+                             join_path("transitions", guard.outcome),
+                             f"no transition for the outcome {guard.outcome!r} of the guard "
+                             f"{guard.name}", f"{guard.outcome}: STATE in the mission's "
+                             "transitions")
+            for outcome, dest in top_transitions.items():
+                if outcome not in raised:
+                    ck.error(_find(node, "transitions", outcome, key_node=True),
+                             join_path("transitions", outcome), f"the outcome {outcome!r}, "
+                             "which no guard of the mission raises",
+                             "one of " + ", ".join(sorted(raised)))
                 if dest not in names:
                     close = difflib.get_close_matches(dest, names, n=1)
                     hint = f" (did you mean {close[0]}?)" if close else ""
-                    ck.error(_find(root, "states", name, "transitions", outcome), where,
+                    ck.error(_find(node, "transitions", outcome),
+                             join_path("transitions", outcome),
                              f"a transition to {dest!r}, a state that does not exist",
                              "one of the states " + ", ".join(names) + hint)
-            for outcome in spec.outcomes(framework):
-                if outcome not in transitions:
-                    node = (_find(root, "states", name, "transitions")
-                            or _find(root, "states", name, key_node=True))
-                    ck.error(node, join_path(join_path(path, "transitions"), outcome),
-                             f"no transition for the outcome {outcome!r} of {section.class_}",
-                             f"{outcome}: NEXT_STATE (the {framework} framework can raise it)")
-        resolved[name] = spec
-    if initial is not None and initial not in names:
-        close = difflib.get_close_matches(initial, names, n=1)
-        hint = f" (did you mean {close[0]}?)" if close else ""
-        ck.error(_find(root, "initial"), "initial", repr(initial),
-                 "one of the states " + ", ".join(names) + hint)
-        return resolved
-    if initial is not None:
-        # With unresolved classes, terminals are unknown: judge reachability only.
-        _check_graph(resolved, sections, initial, root, ck,
-                     complete=len(resolved) == len(names))
-    return resolved
+        else:
+            for guard in found.values():
+                if guard.outcome not in exits:
+                    ck.error(_find(guards_node, guard.name, "outcome"),
+                             join_path(join_path(where, guard.name), "outcome"),
+                             repr(guard.outcome), "one of the sub-mission's outcomes "
+                             + ", ".join(exits) if exits else "an outcome of the machine")
+        return found
+
+    # -------------------------------------------------------------- graph
+    def graph(self, states: dict[str, StateSpec], sections: dict[str, _StateSection],
+              initial: str, node: Node, path: str, exits: tuple[str, ...],
+              complete: bool) -> None:
+        ck = self.ck
+        ends_here = {n for n, s in states.items()
+                     if s.terminal or any(inner.terminal for inner in _inner(s))}
+        edges = {n: {d for d in (s.transitions or {}).values() if d in sections}
+                 for n, s in sections.items()}
+        exiting = {n for n, s in sections.items()
+                   if any(d in exits for d in (s.transitions or {}).values())}
+        if initial not in edges:
+            return
+        targets = set(sections) | set(exits)
+        if any(d not in targets for s in sections.values() for d in (s.transitions or {}).values()):
+            return  # a transition to a missing state is reported; the rest would only cascade
+        every_terminal = [s for s in states.values() if s.terminal] + [
+            inner for s in states.values() for inner in _inner(s) if inner.terminal]
+        if complete and not exits and not every_terminal:
+            ck.error(_find(node, "states", key_node=True), "states", "no terminal state",
+                     "a state of class Conclusion (or another terminal class) to end the mission")
+            return
+        reachable, queue = {initial}, deque([initial])
+        while queue:
+            for dest in edges[queue.popleft()]:
+                if dest not in reachable:
+                    reachable.add(dest)
+                    queue.append(dest)
+        for name in sections:
+            if name not in reachable:
+                ck.error(_find(node, "states", name, key_node=True),
+                         join_path(path, join_path("states", name)),
+                         f"a state that no transition from {initial} leads to",
+                         f"every state reachable from the initial state {initial}")
+        if not complete or not (ends_here | exiting):
+            if complete and exits and not (ends_here | exiting):
+                ck.error(_find(node, "states", key_node=True), join_path(path, "states"),
+                         "no state leading to one of the sub-mission's outcomes",
+                         "a transition to one of " + ", ".join(exits))
+            return
+        reverse: dict[str, set[str]] = {n: set() for n in states}
+        for src, dests in edges.items():
+            for dest in dests:
+                if dest in reverse:
+                    reverse[dest].add(src)
+        ends = ends_here | exiting
+        queue = deque(ends)
+        while queue:
+            for src in reverse.get(queue.popleft(), ()):
+                if src not in ends:
+                    ends.add(src)
+                    queue.append(src)
+        goal = ("a terminal state or one of the sub-mission's outcomes" if exits else
+                " or ".join(sorted(n for n in ends_here)) or "a terminal state")
+        for name in states:
+            if name in reachable and name not in ends:
+                ck.error(_find(node, "states", name, key_node=True),
+                         join_path(path, join_path("states", name)),
+                         "no path from this state to a terminal state"
+                         if not exits else "no path from this state out of the sub-mission",
+                         "every state to lead to " + goal)
 
 
-def _check_graph(states: dict[str, StateSpec], sections: dict[str, _StateSection],
-                 initial: str, root: Node, ck: Checker, complete: bool) -> None:
-    terminals = {n for n, s in states.items() if s.terminal}
-    edges = {n: {d for d in (s.transitions or {}).values() if d in sections}
-             for n, s in sections.items()}
-    if initial not in edges:
+def _inner(state: StateSpec):
+    """The states inside a sub-mission or parallel state, at any depth."""
+    for machine in ([state.machine] if state.machine else []) + list(
+            (state.regions or {}).values()):
+        yield from machine.walk()
+
+
+def _placed(machine: MachineSpec, prefix: str) -> MachineSpec:
+    """The machine with each state's path under ``prefix`` (``FIND`` + ``SEARCH``)."""
+    states = {}
+    for name, state in machine.states.items():
+        inner = _placed(state.machine, f"{prefix}.{name}") if state.machine else None
+        regions = ({region: _placed(m, f"{prefix}.{name}.{region}")
+                    for region, m in state.regions.items()} if state.regions else None)
+        states[name] = dataclasses.replace(state, path=f"{prefix}.{name}", machine=inner,
+                                           regions=regions)
+    return dataclasses.replace(machine, states=states)
+
+
+def _read_submission(file: Path, node: Node | None, where: str, ck: Checker) -> str | None:
+    """The text of a sub-mission file, or None with the problem reported at ``mission:``."""
+    try:
+        return _read_yaml_file(file, "sub-mission")
+    except InputErrors as errors:
+        for error in errors.errors:
+            found, _, expected = error.problem.removeprefix("found ").partition(
+                ", expected ")
+            ck.error(node, where, f"{file.name}: {found}", expected or "a sub-mission file")
+        return None
+
+
+def _patch(base: Node | None, patch: Node) -> None:
+    """Merge ``patch`` (a mapping) into ``base`` key by key, as ``--set`` would:
+    a mission's ``states:`` beside ``mission: file.yaml`` overrides the file's
+    states (their class, params, timeout, transitions ...)."""
+    if not isinstance(base, MappingNode) or not isinstance(patch, MappingNode):
         return
-    if any(d not in sections for s in sections.values() for d in (s.transitions or {}).values()):
-        return  # a transition to a missing state is reported; the rest would only cascade
-    if complete and not terminals:
-        ck.error(_find(root, "states", key_node=True), "states", "no terminal state",
-                 "a state of class Conclusion (or another terminal class) to end the mission")
+    for key, value in patch.value:
+        entry = next((i for i, (k, _) in enumerate(base.value) if isinstance(k, ScalarNode)
+                      and isinstance(key, ScalarNode) and k.value == key.value), None)
+        if entry is None:
+            base.value.append((key, value))
+        elif isinstance(value, MappingNode) and isinstance(base.value[entry][1], MappingNode):
+            _patch(base.value[entry][1], value)
+        else:
+            base.value[entry] = (base.value[entry][0], value)
+
+
+def _locate_file(root: Node, source: str, origins: dict[int, str]) -> None:
+    """Locate every node of a sub-mission file's tree in that file (the mission's
+    checker reports its errors there)."""
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        mark = node.start_mark
+        origins[id(node)] = f"{source}:{mark.line + 1}:{mark.column + 1}"
+        if isinstance(node, MappingNode):
+            for k, v in node.value:
+                stack.extend((k, v))
+        elif isinstance(node, SequenceNode):
+            stack.extend(node.value)
+
+
+def _substitute(node: Node | None, values: dict[str, Node], path: str, ck: Checker) -> None:
+    """Replace each ``${name}`` scalar under ``node`` by the parameter's value node."""
+    if node is None:
         return
-    reachable, queue = {initial}, deque([initial])
-    while queue:
-        for dest in edges[queue.popleft()]:
-            if dest not in reachable:
-                reachable.add(dest)
-                queue.append(dest)
-    for name in sections:
-        if name not in reachable:
-            ck.error(_find(root, "states", name, key_node=True), join_path("states", name),
-                     f"a state that no transition from {initial} leads to",
-                     f"every state reachable from the initial state {initial}")
-    if not complete or not terminals:
-        return
-    reverse: dict[str, set[str]] = {n: set() for n in states}
-    for src, dests in edges.items():
-        for dest in dests:
-            reverse[dest].add(src)
-    ends, queue = set(terminals), deque(terminals)
-    while queue:
-        for src in reverse[queue.popleft()]:
-            if src not in ends:
-                ends.add(src)
-                queue.append(src)
-    for name in states:
-        if name in reachable and name not in ends:
-            ck.error(_find(root, "states", name, key_node=True), join_path("states", name),
-                     "no path from this state to a terminal state",
-                     "every state to lead to " + " or ".join(sorted(terminals)))
+    stack: list[tuple[Node, str]] = [(node, path)]
+    while stack:
+        parent, at = stack.pop()
+        if isinstance(parent, MappingNode):
+            children = [(i, v, join_path(at, k.value if isinstance(k, ScalarNode) else "?"))
+                        for i, (k, v) in enumerate(parent.value)]
+        elif isinstance(parent, SequenceNode):
+            children = [(i, v, join_path(at, i)) for i, v in enumerate(parent.value)]
+        else:
+            continue
+        for i, child, child_at in children:
+            if isinstance(child, ScalarNode) and child.tag == "tag:yaml.org,2002:str" \
+                    and "${" in child.value:
+                match = _PARAMETER_REFERENCE.fullmatch(child.value)
+                if match is None or match.group(1) not in values:
+                    names = sorted(values)
+                    wanted = match.group(1) if match else child.value
+                    close = difflib.get_close_matches(wanted, names, n=1)
+                    hint = f" (did you mean ${{{close[0]}}}?)" if close else ""
+                    ck.error(child, child_at, f"{child.value!r}", (
+                        "${name} of one of the sub-mission's parameters " + ", ".join(names)
+                        if names else "a value (the sub-mission declares no parameters)")
+                        + hint)
+                    child.tag = REPORTED_TAG  # reported once, not again as a wrong type
+                    continue
+                replacement = values[match.group(1)]
+                if isinstance(parent, MappingNode):
+                    parent.value[i] = (parent.value[i][0], replacement)
+                else:
+                    parent.value[i] = replacement
+            else:
+                stack.append((child, child_at))
 
 
 def _build(doc: _Document, root: Node, ck: Checker, source: str, base_dir: Path,
@@ -1308,7 +2098,11 @@ def _build(doc: _Document, root: Node, ck: Checker, source: str, base_dir: Path,
     if not doc.states:
         ck.error(_find(root, "states"), "states", "no states",
                  "at least an initial state and a terminal state")
-    states = _check_states(doc.states, doc.framework, initial, root, ck, base_dir)
+    machine = _Machines(ck, doc.framework).check(
+        root, doc.states, initial, path="", exits=(), base_dir=base_dir, guards_node=doc.guards,
+        top_transitions=dict(doc.transitions or {}), source=source)
+    states = machine.states if machine is not None else {}
+    guards = machine.guards if machine is not None else {}
     p = doc.parameters
     if p.approach_tolerance >= p.approach_distance:
         ck.error(_find(root, "parameters", "approach_tolerance") or _find(root, "parameters"),
@@ -1352,7 +2146,8 @@ def _build(doc: _Document, root: Node, ck: Checker, source: str, base_dir: Path,
                  f"at least simulator.distance_min ({doc.simulator.distance_min:g} m)")
     spec = MissionSpec(doc.mission, doc.framework, doc.description, p, doc.vehicle,
                        doc.perception, doc.control, doc.world, doc.events, initial or "",
-                       states, source, base_dir, _locations(root, ck), doc.simulator)
+                       states, source, base_dir, _locations(root, ck), doc.simulator,
+                       guards, dict(doc.transitions or {}))
     preflight = model_check is _USE_WIRING
     if model_check is _USE_WIRING:
         from . import wiring

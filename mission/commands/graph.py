@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from perception.errors import InputError
 
 NAME = "graph"
 HELP = ("Draw a mission's state diagram: Mermaid text on stdout, or --out FILE.md/.mmd/.dot, "
-        "or an image FILE.png/.svg/.pdf when Graphviz is installed.")
+        "or an image FILE.png/.svg/.pdf with Graphviz (exit 2 without it). Sub-missions are "
+        "drawn as nested boxes, parallel regions side by side.")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,10 +42,6 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"found the suffix {out.suffix or '(none)'!r}, expected one of .md, "
                          ".mmd, .dot, " + ", ".join(f".{f}" for f in graph.IMAGE_FORMATS),
                          "--out")
-    if graph.render_image(spec, out):
-        print(f"wrote {out}")
-        return 0
-    print(f"graphviz `dot` is not on PATH: no {suffix} image written (install graphviz, or use "
-          "--out FILE.md for Mermaid). The Mermaid diagram follows.", file=sys.stderr)
-    print(graph.to_mermaid(spec), end="")
+    graph.render_image(spec, out)  # no Graphviz: one clear error, exit 2
+    print(f"wrote {out}")
     return 0

@@ -29,6 +29,8 @@ def run(args: argparse.Namespace) -> int:
         count = len(exc.errors)
         print(f"{args.file}: {count} error{'s' if count != 1 else ''}", file=sys.stderr)
         return 2
-    print(f"{args.file}: OK — {spec.framework} mission {spec.name!r}, {len(spec.states)} "
-          f"states, initial {spec.initial}")
+    nested = len(spec.states) != len(spec.leaves())
+    inside = f" (in {len(spec.states)} at the top level)" if nested else ""
+    print(f"{args.file}: OK — {spec.framework} mission {spec.name!r}, {len(spec.leaves())} "
+          f"states{inside}, initial {spec.initial}")
     return 0

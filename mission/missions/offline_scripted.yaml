@@ -67,22 +67,15 @@ states:
   INIT:
     class: Init
     params: {arm: true, mode: ALT_HOLD}
-    transitions: {ready: SEARCH}
+    transitions: {ready: FIND_DIVER}
 
-  SEARCH:
-    class: Search
-    timeout: {after: 120, outcome: timeout}
-    transitions: {found: APPROACH, timeout: CONCLUSION}
-
-  APPROACH:
-    class: Approach
-    timeout: {after: 60, outcome: timeout}
-    transitions: {held: DATA_COLLECTION, lost: SEARCH, timeout: SEARCH}
-
-  DATA_COLLECTION:
-    class: DataCollection
-    timeout: {after: 60, outcome: timeout}
-    transitions: {collected: IDENTIFICATION, lost: SEARCH, timeout: SEARCH}
+  FIND_DIVER:                        # SEARCH → APPROACH → DATA_COLLECTION
+    mission: find_diver.yaml
+    params: {collection_timeout: 60}
+    transitions:
+      collected: IDENTIFICATION      # F poses, models ready: identify the diver
+      unusable: FIND_DIVER           # no usable pose in time: search again
+      not_found: CONCLUSION          # nobody (left) to find
 
   IDENTIFICATION:
     class: Identification
@@ -94,7 +87,7 @@ states:
   ANGLE_YAW:
     class: AngleYaw
     timeout: {after: 20, outcome: done}   # without heading telemetry
-    transitions: {done: SEARCH}
+    transitions: {done: FIND_DIVER}
 
   CONCLUSION:
     class: Conclusion

@@ -66,27 +66,16 @@ states:
   INIT:
     class: Init
     params: {arm: true, mode: ALT_HOLD}
-    transitions: {ready: SEARCH}
+    transitions: {ready: FIND_DIVER}
 
-  SEARCH:
-    class: Search
-    timeout: {after: 120, outcome: timeout}
-    transitions: {found: APPROACH, timeout: CONCLUSION}
-
-  APPROACH:
-    class: Approach
-    timeout: {after: 60, outcome: timeout}
-    transitions: {held: DATA_COLLECTION, lost: SEARCH, timeout: SEARCH}
-
-  DATA_COLLECTION:
-    class: DataCollection
-    timeout: {after: 30, outcome: timeout}
+  FIND_DIVER:                        # SEARCH → APPROACH → DATA_COLLECTION
+    mission: find_diver.yaml
     transitions:
+      collected: IDENTIFICATION      # F poses, models ready: identify the diver
       next_diver: ANGLE_YAW          # F poses of this diver kept; more divers to meet
       all_collected: MODEL_TRAINING  # F poses of all X divers: train
-      collected: IDENTIFICATION      # after training: identify this diver
-      lost: SEARCH
-      timeout: ANGLE_YAW             # no usable pose: next diver
+      unusable: ANGLE_YAW            # no usable pose in time: next diver
+      not_found: CONCLUSION          # nobody (left) to find
 
   MODEL_TRAINING:
     class: ModelTraining
@@ -102,7 +91,7 @@ states:
   ANGLE_YAW:
     class: AngleYaw
     timeout: {after: 20, outcome: done}   # without heading telemetry
-    transitions: {done: SEARCH}
+    transitions: {done: FIND_DIVER}
 
   CONCLUSION:
     class: Conclusion

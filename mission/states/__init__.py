@@ -1,4 +1,4 @@
-"""The eight states of the paper's diver-identification framework (§III-B).
+"""The eight states of the paper's diver-identification framework (§III-B), and SURFACE.
 
 One module per state. A mission YAML names a built-in class by its short
 name (``class: Search``) or any other :class:`~mission.states.base.State`
@@ -15,5 +15,6 @@ BUILTIN_STATES = {
     "AngleYaw": "mission.states.angle_yaw:AngleYawState",
     "ModelTraining": "mission.states.model_training:ModelTrainingState",
     "Identification": "mission.states.identification:IdentificationState",
+    "Surface": "mission.states.surface:SurfaceState",
     "Conclusion": "mission.states.conclusion:ConclusionState",
 }

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 if TYPE_CHECKING:
     from ..context import MissionContext
+    from ..spec import StateSpec
 
 
 class State(abc.ABC):
@@ -49,6 +50,8 @@ class State(abc.ABC):
     def __init__(self, name: str, params: Any = None):
         self.name = name
         self.params = params if params is not None else self.Params()
+        #: The state's validated declaration (timeout, transitions), set by the engine.
+        self.spec: "StateSpec | None" = None
 
     @classmethod
     def outcomes_for(cls, framework: str) -> tuple[str, ...]:

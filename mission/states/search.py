@@ -49,7 +49,7 @@ class SearchState(State):
         self._direction = 1.0
 
     def step(self, ctx, dt: float) -> str | None:
-        timeout = ctx.spec.states[self.name].timeout
+        timeout = self.spec.timeout if self.spec is not None else None
         if timeout is not None and len(ctx.divers_checked) >= ctx.params.divers:
             ctx.setpoint = Setpoint()
             ctx.note(f"all {len(ctx.divers_checked)} divers checked: nobody left to search for")

@@ -93,10 +93,16 @@ def test_video_replayed_on_simulated_clock_gives_drp_adrs_and_goes_stale(video):
         port.close()
 
 
+def _copy_submission(folder: Path) -> None:
+    """The scripted mission's shared sub-mission, next to a copy of it."""
+    (folder / "find_diver.yaml").write_text((SCRIPTED.parent / "find_diver.yaml").read_text())
+
+
 def test_bad_camera_path_is_input_error_exit_2(tmp_path, capsys):
     pytest.importorskip("mediapipe")
     mission = tmp_path / "mission.yaml"
     mission.write_text(_mission_text(str(tmp_path / "no_such_video.mp4")))
+    _copy_submission(tmp_path)
     code = main(["run", str(mission), "--log", str(tmp_path / "log.jsonl"), "--quiet"])
     err = capsys.readouterr().err
     assert code == 2
@@ -116,6 +122,7 @@ def test_annotate_with_sim_backend_is_input_error_exit_2(tmp_path, capsys):
 def test_run_with_annotate_writes_video_with_mission_state(video, tmp_path, capsys):
     mission = tmp_path / "mission.yaml"
     mission.write_text(_mission_text(str(video)))
+    _copy_submission(tmp_path)
     out = tmp_path / "annotated.mp4"
     log = tmp_path / "log.jsonl"
     # The diver is seen, approached and lost when the video ends; SEARCH then times out.
@@ -253,8 +260,8 @@ def test_camera_pitch_is_a_validated_mission_parameter():
 
     text = _mission_text("dive.mp4")
     spec = load_mission_text(text.replace("camera_rate:", "camera_pitch_deg: 25\n  camera_rate:"),
-                             source="pitch.yaml", model_check=None)
+                             source="pitch.yaml", base_dir=SCRIPTED.parent, model_check=None)
     assert spec.perception.camera_pitch_deg == 25.0
     with pytest.raises(InputErrors, match="perception.camera_pitch_deg"):
         load_mission_text(text.replace("camera_rate:", "camera_pitch_deg: 120\n  camera_rate:"),
-                          source="pitch.yaml", model_check=None)
+                          source="pitch.yaml", base_dir=SCRIPTED.parent, model_check=None)

@@ -264,6 +264,8 @@ def test_a_models_dir_that_does_not_exist_is_a_validation_error(tmp_path, capsys
     online = tmp_path / "online"
     online.mkdir()
     text = (REPO / "mission" / "missions" / "online.yaml").read_text()
+    (online / "find_diver.yaml").write_text(  # its shared sub-mission
+        (REPO / "mission" / "missions" / "find_diver.yaml").read_text())
     (line,) = exits_2_with(online, text, capsys, "parameters.models_dir=nowhere")
     assert "parameters.models_dir: found" in line and "which does not exist" in line
 
@@ -344,6 +346,8 @@ def test_a_module_beside_the_mission_shadows_no_installed_one(tmp_path):
                                             "class PID(object): pass\n")
     mission = tmp_path / "ordinary.yaml"
     mission.write_text((REPO / "mission" / "missions" / "offline_scripted.yaml").read_text())
+    (tmp_path / "find_diver.yaml").write_text(  # its shared sub-mission
+        (REPO / "mission" / "missions" / "find_diver.yaml").read_text())
     # A fresh interpreter, so that the built-in states really import simple_pid now.
     code = ("import sys\nfrom mission.cli import main\n"
             f"code = main(['validate', {str(mission)!r}])\n"

@@ -33,7 +33,7 @@ def test_pause_freezes_the_state_timeout_and_holds_station(run_mission):
     # SEARCH sees nobody (max_range 1 m) and times out after 10 s of SEARCH —
     # 20 s held in the middle do not count.
     hook, on_tick, seen = _pause_between(3.0, 23.0)
-    run = run_mission("offline", "world.max_range=1.0", "states.SEARCH.timeout.after=10",
+    run = run_mission("offline", "world.max_range=1.0", "states.FIND_DIVER.params.search_timeout=10",
                       engine_hook=hook, on_tick=on_tick)
     assert run.states == ["INIT", "SEARCH", "CONCLUSION"]
     timeout = run.engine.ctx.history[1]

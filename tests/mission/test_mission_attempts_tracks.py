@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
-UNHOLDABLE = ("parameters.hold_time=30", "states.APPROACH.timeout.after=4")
+UNHOLDABLE = ("parameters.hold_time=30", "states.FIND_DIVER.params.approach_timeout=4")
 
 
 def test_unreachable_divers_are_given_up_after_max_attempts_and_the_mission_concludes(run_mission):

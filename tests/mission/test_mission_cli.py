@@ -22,7 +22,8 @@ REPO = Path(__file__).resolve().parents[2]
 def test_validate_ok(mission_files, capsys):
     assert main(["validate", str(mission_files["offline"])]) == 0
     out = capsys.readouterr().out
-    assert "OK — offline mission 'offline-three-divers', 7 states, initial INIT" in out
+    assert ("OK — offline mission 'offline-three-divers', 7 states (in 5 at the top level), "
+            "initial INIT") in out
 
 
 def test_validate_lists_every_error_and_exits_2(tmp_path, capsys):
@@ -137,10 +138,14 @@ def test_graph_prints_mermaid(mission_files, capsys):
     out = capsys.readouterr().out
     assert "stateDiagram-v2" in out
     assert "    [*] --> INIT" in out
-    assert "    INIT --> SEARCH : ready" in out
+    assert "    INIT --> FIND_DIVER : ready" in out
     assert "    IDENTIFICATION --> CONCLUSION : target_found / all_checked" in out
-    assert "    SEARCH --> CONCLUSION : timeout (after 120 s)" in out
-    assert "    ANGLE_YAW --> SEARCH : done (also after 20 s)" in out
+    # the shared sub-mission is a nested box; its outcomes leave it
+    assert '    state "FIND_DIVER (mission find_diver.yaml)" as FIND_DIVER {' in out
+    assert "        [*] --> FIND_DIVER__SEARCH" in out
+    assert "        FIND_DIVER__SEARCH --> [*] : timeout (after 120 s) → not_found" in out
+    assert "    FIND_DIVER --> CONCLUSION : not_found" in out
+    assert "    ANGLE_YAW --> FIND_DIVER : done (also after 20 s)" in out
     assert "    CONCLUSION --> [*] : success / failure" in out
     assert "MODEL_TRAINING" not in out
 
@@ -148,7 +153,8 @@ def test_graph_prints_mermaid(mission_files, capsys):
 def test_graph_online_has_model_training(mission_files, capsys):
     assert main(["graph", str(mission_files["online"])]) == 0
     out = capsys.readouterr().out
-    assert "    DATA_COLLECTION --> MODEL_TRAINING : all_collected" in out
+    assert "        FIND_DIVER__DATA_COLLECTION --> [*] : all_collected" in out
+    assert "    FIND_DIVER --> MODEL_TRAINING : all_collected" in out
     assert "    MODEL_TRAINING --> INIT : trained" in out
 
 
@@ -159,17 +165,19 @@ def test_graph_writes_markdown_and_dot(mission_files, tmp_path):
     text = md.read_text()
     assert text.startswith("# offline-three-divers\n\n```mermaid\n") and text.endswith("```\n")
     dot_text = dot.read_text()
-    assert "INIT -> SEARCH [label=\"ready\"];" in dot_text
+    assert "INIT -> FIND_DIVER__SEARCH [label=\"ready\", lhead=cluster_FIND_DIVER];" in dot_text
+    assert "subgraph cluster_FIND_DIVER {" in dot_text
     assert "CONCLUSION [label=\"CONCLUSION\\nConclusion\", peripheries=2];" in dot_text
 
 
 def test_graph_png_without_graphviz_says_so(mission_files, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("PATH", str(tmp_path))  # no dot here
     png = tmp_path / "g.png"
-    assert main(["graph", str(mission_files["offline"]), "--out", str(png)]) == 0
+    assert main(["graph", str(mission_files["offline"]), "--out", str(png)]) == 2
     captured = capsys.readouterr()
-    assert "graphviz `dot` is not on PATH: no png image written" in captured.err
-    assert "stateDiagram-v2" in captured.out
+    assert f"{png}: found no Graphviz `dot` on PATH, expected it to render the png image" \
+        in captured.err
+    assert "Traceback" not in captured.err
     assert not png.exists()
 
 

@@ -37,7 +37,7 @@ class Crashing(ApproachState):
     def step(self, ctx, dt):
         raise RuntimeError("controller diverged")
 ''')
-    run = run_mission("offline", "states.APPROACH.class=crash_states:Crashing")
+    run = run_mission("offline", "states.FIND_DIVER.states.APPROACH.class=crash_states:Crashing")
     vehicle = run.parts.vehicle
     assert [c for _, c in vehicle.commands][-2:] == ["neutral", "disarm"]
     assert not vehicle.telemetry.armed and vehicle.world.setpoint.surge == 0.0
@@ -129,7 +129,7 @@ class TermDuringDisarm(ConclusionState):
 
 
 @pytest.mark.parametrize("override, code, outcome", [
-    ("states.SEARCH.class=term_states:TermInSearch", 130, "aborted"),
+    ("states.FIND_DIVER.states.SEARCH.class=term_states:TermInSearch", 130, "aborted"),
     ("states.CONCLUSION.class=term_states:TermDuringDisarm", 0, "success"),
 ])
 def test_sigterm_under_diverid_run(mission_files, state_module, tmp_path, override, code, outcome):

@@ -58,7 +58,7 @@ def test_diver_lost_during_approach_goes_back_to_search(run_mission):
 
 
 def test_state_timeout_raises_its_outcome(run_mission):
-    run = run_mission("offline", "world.max_range=1.0", "states.SEARCH.timeout.after=10")
+    run = run_mission("offline", "world.max_range=1.0", "states.FIND_DIVER.params.search_timeout=10")
     assert run.states == ["INIT", "SEARCH", "CONCLUSION"]
     assert run.outcomes == ["ready", "timeout", "failure"]
     timeout = run.engine.ctx.history[1]
@@ -257,7 +257,7 @@ class Hover(State):
     run = run_mission("offline", "parameters.target=diver_A",
                       "states.INIT.transitions.ready=REST",
                       "states.REST={class: 'hover_states:Hover', params: {seconds: 2.5}, "
-                      "transitions: {rested: SEARCH}}")
+                      "transitions: {rested: FIND_DIVER}}")
     assert run.states == ["INIT", "REST"] + FIRST[1:] + ["CONCLUSION"]
     assert run.engine.ctx.history[1].time == pytest.approx(2.5, abs=0.051)
 

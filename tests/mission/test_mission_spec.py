@@ -50,9 +50,10 @@ def test_shipped_missions_validate(mission_files):
     assert online.framework == "online" and "MODEL_TRAINING" in online.states
     assert offline.initial == "INIT" and offline.terminal_states == ["CONCLUSION"]
     assert offline.parameters.F == 50 and offline.parameters.target == "diver_B"
-    assert offline.states["SEARCH"].timeout.after == 120
+    assert offline.state("SEARCH").timeout.after == 120  # in the shared sub-mission
+    assert offline.state("SEARCH").path == "FIND_DIVER.SEARCH"
     # the same state classes serve both frameworks
-    assert {s.cls for s in offline.states.values()} <= {s.cls for s in online.states.values()}
+    assert {s.cls for s in offline.leaves().values()} <= {s.cls for s in online.leaves().values()}
 
 
 def test_minimal_mission_gets_the_documented_defaults():
@@ -179,7 +180,8 @@ def test_unknown_state_class():
     text = MINIMAL.replace("class: Search", "class: Serch")
     assert one_error(text) == (
         "m.yaml:8:19: states.SEARCH.class: found 'Serch', expected a built-in state class (Init, "
-        "Search, Approach, DataCollection, AngleYaw, ModelTraining, Identification, Conclusion) "
+        "Search, Approach, DataCollection, AngleYaw, ModelTraining, Identification, Surface, "
+        "Conclusion) "
         "or package.module:Class (did you mean Search?)")
 
 
@@ -269,7 +271,7 @@ def test_switching_framework_by_config_demands_the_online_outcomes(mission_files
         load_mission(mission_files["offline"], ["framework=online"])
     messages = [str(e) for e in info.value.errors]
     assert len(messages) == 2
-    assert all("states.DATA_COLLECTION.transitions." in m for m in messages)
+    assert all("states.FIND_DIVER.transitions." in m for m in messages)
     assert "next_diver" in messages[0] and "all_collected" in messages[1]
 
 

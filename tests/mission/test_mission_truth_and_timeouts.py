@@ -38,8 +38,8 @@ def test_a_collection_timeout_marks_the_diver_checked_so_search_moves_on(run_mis
     # No pose passes the filter: every collection times out (the shipped
     # simulator missions route that timeout to ANGLE_YAW).
     run = run_mission("offline", "world.filter_pass=0", "parameters.max_duration=100",
-                      "states.DATA_COLLECTION.timeout.after=5",
-                      "states.DATA_COLLECTION.transitions.timeout=ANGLE_YAW")
+                      "states.FIND_DIVER.params.collection_timeout=5",
+                      "states.FIND_DIVER.transitions.unusable=ANGLE_YAW")
     timeouts = [r for r in run.log.of("transition")
                 if r["from"] == "DATA_COLLECTION" and r["outcome"] == "timeout"]
     assert len(timeouts) >= 3 and all(r["to"] == "ANGLE_YAW" for r in timeouts)
