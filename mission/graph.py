@@ -18,9 +18,21 @@ from perception.errors import InputError
 from .spec import MachineSpec, MissionSpec, StateSpec
 
 
-def _node_id(path: str) -> str:
-    """A diagram id for a state path (``FIND.SEARCH`` → ``FIND__SEARCH``)."""
-    return path.replace(".", "__")
+def _node_ids(spec: MissionSpec) -> dict[str, str]:
+    """Diagram ids by state path: a state's name where no other state has it (the
+    name the log and the live page use), else its path (``FIND.SEARCH`` →
+    ``FIND__SEARCH``)."""
+    every = [s.path for s in spec.machine.walk()]
+    names = [p.rpartition(".")[2] for p in every]
+    return {p: (n if names.count(n) == 1 else p.replace(".", "__"))
+            for p, n in zip(every, names)}
+
+
+class _Ids(dict):
+    """Path → id, with region paths (not states) spelled out."""
+
+    def __missing__(self, path: str) -> str:
+        return path.replace(".", "__")
 
 
 def _label(state: StateSpec, outcome: str) -> str:
@@ -51,36 +63,38 @@ def _guards_text(machine: MachineSpec) -> list[str]:
 
 
 # ------------------------------------------------------------------ Mermaid
-def _mermaid_machine(machine: MachineSpec, at: str, indent: str) -> list[str]:
+def _mermaid_machine(machine: MachineSpec, at: str, indent: str, ids: dict[str, str]
+                     ) -> list[str]:
     lines = []
     for name, state in machine.states.items():
-        sid = _node_id(state.path)
+        sid = ids[state.path]
         if state.machine is not None:
             lines.append(f"{indent}state \"{name} ({state.class_name})\" as {sid} {{")
-            lines += _mermaid_machine(state.machine, state.path, indent + "    ")
+            lines += _mermaid_machine(state.machine, state.path, indent + "    ", ids)
             lines.append(f"{indent}}}")
         elif state.regions is not None:
             lines.append(f"{indent}state \"{name} (parallel, {_policy_text(state)})\" as {sid} {{")
             for i, (region, inner) in enumerate(state.regions.items()):
                 if i:
                     lines.append(f"{indent}    --")
-                rid = _node_id(f"{state.path}.{region}")
+                rid = ids[f"{state.path}.{region}"]
                 lines.append(f"{indent}    state \"{region}\" as {rid} {{")
-                lines += _mermaid_machine(inner, f"{state.path}.{region}", indent + "        ")
+                lines += _mermaid_machine(inner, f"{state.path}.{region}", indent + "        ",
+                                          ids)
                 lines.append(f"{indent}    }}")
             lines.append(f"{indent}}}")
         else:
             lines.append(f"{indent}{sid} : " + (state.class_name if sid == name
                                                  else f"{name} ({state.class_name})"))
     if at:
-        lines.append(f"{indent}[*] --> {_node_id(f'{at}.{machine.initial}')}")
+        lines.append(f"{indent}[*] --> {ids[f'{at}.{machine.initial}']}")
     for src, dst, label in _edges(machine, at):
-        dest = "[*]" if dst.startswith("@") else _node_id(dst)
+        dest = "[*]" if dst.startswith("@") else ids[dst]
         if dst.startswith("@"):
             label = f"{label} → {dst[1:]}" if label != dst[1:] else label
-        lines.append(f"{indent}{_node_id(src)} --> {dest} : {label}")
+        lines.append(f"{indent}{ids[src]} --> {dest} : {label}")
     for text in _guards_text(machine) if at else []:
-        lines.append(f"{indent}note right of {_node_id(f'{at}.{machine.initial}')} : {text}")
+        lines.append(f"{indent}note right of {ids[f'{at}.{machine.initial}']} : {text}")
     return lines
 
 
@@ -99,16 +113,17 @@ def to_mermaid(spec: MissionSpec) -> str:
     """A Mermaid ``stateDiagram-v2`` of the mission."""
     lines = ["---", f"title: {spec.name} ({spec.framework})", "---", "stateDiagram-v2"]
     machine = spec.machine
-    lines += _mermaid_machine(machine, "", "    ")
-    lines.insert(4 + 0, f"    [*] --> {_node_id(spec.initial)}")
+    ids = _Ids(_node_ids(spec))
+    lines += _mermaid_machine(machine, "", "    ", ids)
+    lines.insert(4 + 0, f"    [*] --> {ids[spec.initial]}")
     for guard in machine.guards.values():
         dest = spec.transitions.get(guard.outcome)
         if dest:
-            lines.append(f"    note left of {_node_id(dest)} : guard {guard.name} "
+            lines.append(f"    note left of {ids[dest]} : guard {guard.name} "
                          f"({guard.describe()}) → {guard.outcome}, from any state")
     for name in spec.terminal_states:
         outcomes = " / ".join(spec.states[name].cls.outcomes)
-        lines.append(f"    {_node_id(name)} --> [*] : {outcomes}")
+        lines.append(f"    {ids[name]} --> [*] : {outcomes}")
     return "\n".join(lines) + "\n"
 
 
@@ -134,50 +149,49 @@ def _first_leaf(state: StateSpec) -> str:
 
 
 def _dot_machine(machine: MachineSpec, at: str, indent: str, lines: list[str],
-                 edges: list[str], index: dict[str, StateSpec]) -> None:
+                 edges: list[str], ids: dict[str, str]) -> None:
     for name, state in machine.states.items():
-        index[state.path] = state
         if state.machine is not None or state.regions is not None:
-            cid = "cluster_" + _node_id(state.path)
+            cid = "cluster_" + ids[state.path]
             title = (f"{name}\n{state.class_name}" if state.machine is not None
                      else f"{name}\nparallel: {_policy_text(state)}")
             lines.append(f"{indent}subgraph {cid} {{")
             lines.append(f"{indent}  label={_dot_quote(title)}; style=rounded;")
             if state.machine is not None:
-                _dot_machine(state.machine, state.path, indent + "  ", lines, edges, index)
+                _dot_machine(state.machine, state.path, indent + "  ", lines, edges, ids)
             else:
                 for region, inner in state.regions.items():
                     rpath = f"{state.path}.{region}"
-                    lines.append(f"{indent}  subgraph cluster_{_node_id(rpath)} {{")
+                    lines.append(f"{indent}  subgraph cluster_{ids[rpath]} {{")
                     lines.append(f"{indent}    label={_dot_quote(region)}; style=dashed;")
-                    _dot_machine(inner, rpath, indent + "    ", lines, edges, index)
+                    _dot_machine(inner, rpath, indent + "    ", lines, edges, ids)
                     lines.append(f"{indent}  }}")
             lines.append(f"{indent}}}")
         else:
             shape = ", peripheries=2" if state.terminal else ""
             label = _dot_quote(name + "\n" + state.class_name)
-            lines.append(f"{indent}{_node_id(state.path)} [label={label}{shape}];")
+            lines.append(f"{indent}{ids[state.path]} [label={label}{shape}];")
     if at:
-        start = f"__start_{_node_id(at)}"
+        start = f"__start_{ids[at]}"
         lines.append(f"{indent}{start} [shape=point, width=0.08, label=\"\"];")
-        edges.append(f"  {start} -> {_dot_endpoint(machine.states[machine.initial], 'head')};")
+        edges.append(f"  {start} -> {_dot_endpoint(machine.states[machine.initial], 'head', ids)};")
         for outcome in machine.outcomes:
-            lines.append(f"{indent}{_node_id(at)}__exit_{outcome} [shape=circle, width=0.1, "
+            lines.append(f"{indent}{ids[at]}__exit_{outcome} [shape=circle, width=0.1, "
                          f"label=\"\", xlabel={_dot_quote(outcome)}];")
     for src, dst, label in _edges(machine, at):
-        source = _dot_endpoint(machine.states[src.rpartition(".")[2]], "tail")
+        source = _dot_endpoint(machine.states[src.rpartition(".")[2]], "tail", ids)
         if dst.startswith("@"):
-            target = f"{_node_id(at)}__exit_{dst[1:]}"
+            target = f"{ids[at]}__exit_{dst[1:]}"
         else:
-            target = _dot_endpoint(machine.states[dst.rpartition(".")[2]], "head")
+            target = _dot_endpoint(machine.states[dst.rpartition(".")[2]], "head", ids)
         edges.append(f"  {_merge_attributes(source, target, label)};")
 
 
-def _dot_endpoint(state: StateSpec, end: str) -> str:
+def _dot_endpoint(state: StateSpec, end: str, ids: dict[str, str]) -> str:
     """``node`` or ``node [lhead=cluster]`` pieces for an edge end at a state or a box."""
     if state.cls is not None:
-        return _node_id(state.path)
-    return f"{_node_id(_first_leaf(state))}|l{end}=cluster_{_node_id(state.path)}"
+        return ids[state.path]
+    return f"{ids[_first_leaf(state)]}|l{end}=cluster_{ids[state.path]}"
 
 
 def _merge_attributes(source: str, target: str, label: str) -> str:
@@ -197,9 +211,9 @@ def to_dot(spec: MissionSpec) -> str:
              "  edge [fontname=Helvetica, fontsize=10];",
              "  __start [shape=point, width=0.15, label=\"\"];"]
     edges: list[str] = []
-    index: dict[str, StateSpec] = {}
-    _dot_machine(spec.machine, "", "  ", lines, edges, index)
-    lines.append(f"  __start -> {_dot_endpoint(spec.states[spec.initial], 'head')};")
+    ids = _Ids(_node_ids(spec))
+    _dot_machine(spec.machine, "", "  ", lines, edges, ids)
+    lines.append(f"  __start -> {_dot_endpoint(spec.states[spec.initial], 'head', ids)};")
     lines += edges
     for guard in spec.guards.values():
         dest = spec.transitions.get(guard.outcome)
@@ -207,11 +221,11 @@ def to_dot(spec: MissionSpec) -> str:
             gid = f"__guard_{guard.name}"
             lines.append(f"  {gid} [shape=note, label="
                          f"{_dot_quote(f'guard {guard.name}: {guard.describe()}')}];")
-            lines.append(f"  {_merge_attributes(gid, _dot_endpoint(spec.states[dest], 'head'), guard.outcome)};")
+            lines.append(f"  {_merge_attributes(gid, _dot_endpoint(spec.states[dest], 'head', ids), guard.outcome)};")
     for i, name in enumerate(spec.terminal_states):
         lines.append(f"  __end{i} [shape=doublecircle, width=0.15, label=\"\"];")
         outcomes = " / ".join(spec.states[name].cls.outcomes)
-        lines.append(f"  {_node_id(name)} -> __end{i} [label={_dot_quote(outcomes)}];")
+        lines.append(f"  {ids[name]} -> __end{i} [label={_dot_quote(outcomes)}];")
     lines.append("}")
     return "\n".join(lines) + "\n"
 

@@ -142,8 +142,8 @@ def test_graph_prints_mermaid(mission_files, capsys):
     assert "    IDENTIFICATION --> CONCLUSION : target_found / all_checked" in out
     # the shared sub-mission is a nested box; its outcomes leave it
     assert '    state "FIND_DIVER (mission find_diver.yaml)" as FIND_DIVER {' in out
-    assert "        [*] --> FIND_DIVER__SEARCH" in out
-    assert "        FIND_DIVER__SEARCH --> [*] : timeout (after 120 s) → not_found" in out
+    assert "        [*] --> SEARCH" in out
+    assert "        SEARCH --> [*] : timeout (after 120 s) → not_found" in out
     assert "    FIND_DIVER --> CONCLUSION : not_found" in out
     assert "    ANGLE_YAW --> FIND_DIVER : done (also after 20 s)" in out
     assert "    CONCLUSION --> [*] : success / failure" in out
@@ -153,7 +153,7 @@ def test_graph_prints_mermaid(mission_files, capsys):
 def test_graph_online_has_model_training(mission_files, capsys):
     assert main(["graph", str(mission_files["online"])]) == 0
     out = capsys.readouterr().out
-    assert "        FIND_DIVER__DATA_COLLECTION --> [*] : all_collected" in out
+    assert "        DATA_COLLECTION --> [*] : all_collected" in out
     assert "    FIND_DIVER --> MODEL_TRAINING : all_collected" in out
     assert "    MODEL_TRAINING --> INIT : trained" in out
 
@@ -165,7 +165,7 @@ def test_graph_writes_markdown_and_dot(mission_files, tmp_path):
     text = md.read_text()
     assert text.startswith("# offline-three-divers\n\n```mermaid\n") and text.endswith("```\n")
     dot_text = dot.read_text()
-    assert "INIT -> FIND_DIVER__SEARCH [label=\"ready\", lhead=cluster_FIND_DIVER];" in dot_text
+    assert "INIT -> SEARCH [label=\"ready\", lhead=cluster_FIND_DIVER];" in dot_text
     assert "subgraph cluster_FIND_DIVER {" in dot_text
     assert "CONCLUSION [label=\"CONCLUSION\\nConclusion\", peripheries=2];" in dot_text
 
