@@ -166,7 +166,8 @@ class MissionRecorder:
                 self.server = fox.start_server(name="diverid", host=host, port=port,
                                                context=self.context)
             except BaseException:
-                self._writer.close()  # an empty, finished file rather than a broken one
+                self._writer.close()
+                self.path.unlink(missing_ok=True)  # nothing was recorded: no file
                 raise
         ctx = self.context
         self._tf = channels.FrameTransformChannel("/tf", context=ctx)
@@ -189,6 +190,7 @@ class MissionRecorder:
         self._identity: str | None = None
         self._truth: list[dict] = []
         self.frames = 0
+        self.records = 0
         self.closed = False
 
     @property
@@ -207,6 +209,7 @@ class MissionRecorder:
             return
         event, t = record.get("event", ""), float(record.get("t") or 0.0)
         with self._lock:
+            self.records += 1
             self._t = max(self._t, t)
             ns = _ns(t)
             self._json["/mission/records"].log(record, log_time=ns)
@@ -267,13 +270,17 @@ class MissionRecorder:
             self.frames += 1
 
     def close(self) -> None:
-        """Finish the file (its summary and index) and stop the live server."""
+        """Finish the file (its summary and index) and stop the live server; a
+        recorder that never got a record (the run stopped before its start, on
+        bad input) leaves no file."""
         with self._lock:
             if self.closed:
                 return
             self.closed = True
             try:
                 self._writer.close()
+                if self.records == 0:
+                    self.path.unlink(missing_ok=True)
             finally:
                 if self.server is not None:
                     self.server.stop()

@@ -204,5 +204,4 @@ def test_a_foxglove_port_that_cannot_be_served_is_one_clear_line(tmp_path, capsy
                      "--log", str(tmp_path / "x.jsonl"), "--foxglove", f"127.0.0.1:{port}"])
     err = capsys.readouterr().err
     assert code == 2 and "--foxglove" in err and str(port) in err and "Traceback" not in err
-    from mission.recording import read_channels
-    assert read_channels(tmp_path / "x.mcap") == {}  # closed whole: no half-written file
+    assert not (tmp_path / "x.mcap").exists()  # nothing recorded, no file (and no broken one)

@@ -154,6 +154,7 @@ def test_a_busy_address_is_one_clear_line(tmp_path):
             cwd=REPO, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "--web" in proc.stderr and str(port) in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "x.mcap").exists()  # refused before its start: nothing recorded
 
 
 def test_camera_frames_and_the_diagram_without_graphviz(tmp_path, monkeypatch):
