@@ -75,7 +75,7 @@ def test_the_extension_stops_at_max_frames(tmp_path):
 
 
 def test_the_extension_stops_when_the_next_frames_would_come_after_extend_until(tmp_path):
-    engine, _ = fly(tmp_path, "states.DATA_COLLECTION.params.extend_until=0", frames=10_000, max_frames=500)
+    engine, _ = fly(tmp_path, "states.FIND_DIVER.params.extend_until=0", frames=10_000, max_frames=500)
     assert not [r for r in engine.log.of("note") if "undecided" in r["message"]]
     assert engine.log.of("identity")[0]["frames"] == 50
 
