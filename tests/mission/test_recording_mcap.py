@@ -158,6 +158,8 @@ def test_camera_frames_with_skeletons_are_recorded(tmp_path):
         text = text.replace(old, new)
     mission = tmp_path / "camera.yaml"
     mission.write_text(text)
+    for sub in (REPO / "mission" / "missions").glob("*.yaml"):  # its shared sub-missions
+        (tmp_path / sub.name).write_text(sub.read_text())
     log = tmp_path / "camera.jsonl"
     assert main(["run", str(mission), "--log", str(log), "--quiet"]) == 1  # the video ends: not found
     frames = decoded(log.with_suffix(".mcap"))["/camera/annotated"]
