@@ -134,6 +134,8 @@ def draw_person(image: np.ndarray, detection: PersonDetection, verdict: PoseVerd
         draw_skeleton(image, detection.keypoints, color)
     text = label or (verdict.label if verdict is not None else
                      ("box only" if detection.keypoints is None else f"score {detection.score:.2f}"))
+    if detection.track is not None and label is None:
+        text = f"#{detection.track} {text}"
     _text(image, text, (x0, y0), color=TEXT_COLOR, background=color)
     return image
 

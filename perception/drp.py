@@ -81,7 +81,9 @@ class DRP:
         timestamp: clock time of the frame the estimate comes from.
         age: ``now - timestamp`` when it was read.
         track: number of the diver track; it changes when the estimator
-            switches to another diver.
+            switches to another diver. Detections tracked by
+            :class:`perception.tracking.PersonTracker` give theirs (a diver
+            re-identified after leaving the view keeps the number).
         world_bearing: ``vehicle_yaw + bearing`` at the time of the frame
             (equal to ``bearing`` when no yaw was given), radians in (-π, π].
         detection: the detection the estimate was last updated from.
@@ -240,6 +242,8 @@ class DRPEstimator:
         """Forget the track and its history (exclusions are kept)."""
         self.track_: int = 0
         self.estimate_: DRP | None = None
+        self.tracks_: dict[int, DRP] = {}
+        self.excluded_tracks_: set[int] = set()
         self.exclusions_: list[float] = [float(b) for b in np.asarray(
             self.excluded_bearings, dtype=float).reshape(-1)]
 
@@ -247,18 +251,38 @@ class DRPEstimator:
         """Ignore divers around ``world_bearing`` from now on.
 
         Without an argument the current track's world bearing is excluded and
-        the track dropped: the mission is done with that diver.
+        the track dropped: the mission is done with that diver (and, when the
+        detections are tracked, with its track number wherever it goes).
         """
         if world_bearing is None:
             if self.estimate_ is None:
                 return
             world_bearing = self.estimate_.world_bearing
+            if self.estimate_.detection is not None and self.estimate_.detection.track is not None:
+                self.excluded_tracks_.add(self.estimate_.detection.track)
             self.estimate_ = None
         self.exclusions_.append(float(wrap_angle(world_bearing)))
 
     def clear_exclusions(self) -> None:
-        """Forget every excluded bearing, including ``excluded_bearings``."""
+        """Forget every excluded bearing, including ``excluded_bearings``, and excluded track."""
         self.exclusions_ = []
+        self.excluded_tracks_ = set()
+
+    def tracks(self, now: float) -> list[DRP]:
+        """Every tracked person's latest position (not stale), by track
+        number: the followed diver's smoothed estimate, the others' last
+        measurement. Needs tracked detections (``PersonDetection.track``)."""
+        out = []
+        followed = self.latest(now)
+        for number, est in sorted(self.tracks_.items()):
+            if followed is not None and number == followed.track:
+                out.append(followed)
+                continue
+            age = float(now) - est.timestamp
+            if age <= self.stale_after_s:
+                out.append(DRP(est.distance, est.bearing, est.elevation, est.source, est.timestamp,
+                               max(age, 0.0), est.track, est.world_bearing, est.detection))
+        return out
 
     def latest(self, now: float) -> DRP | None:
         """The current estimate with its age, or None when there is none or
@@ -405,11 +429,27 @@ class DRPEstimator:
         world_bearing = [_wrap_scalar(row[1] + yaw) for row in rows]
         half_width = self.exclusion_half_width_rad
         candidates = [i for i, row in enumerate(rows) if row[4] and not any(
-            abs(_wrap_scalar(world_bearing[i] - e)) <= half_width for e in self.exclusions_)]
+            abs(_wrap_scalar(world_bearing[i] - e)) <= half_width for e in self.exclusions_)
+            and detections[i].track not in self.excluded_tracks_]
+        self.tracks_ = {k: v for k, v in self.tracks_.items() if now - v.timestamp <= self.stale_after_s}
+        for i in candidates:  # every tracked person, for tracks()
+            number = detections[i].track
+            if number is not None:
+                distance, _, elevation, from_pose, _ = rows[i]
+                self.tracks_[number] = DRP(distance, _wrap_scalar(world_bearing[i] - yaw), elevation,
+                                           "pose" if from_pose else "bbox", float(detections[i].timestamp),
+                                           0.0, number, world_bearing[i], detections[i])
         if not candidates:
             return self.latest(now)
 
-        if current is not None:
+        followed = current.detection.track if current is not None and current.detection is not None else None
+        if followed is not None:
+            # The tracker says who is who: follow the same track number, or nobody.
+            same = [i for i in candidates if detections[i].track == followed]
+            if not same:
+                return self.latest(now)
+            chosen = same[0]
+        elif current is not None:
             # Continue the track with the detection closest to it, within gates.
             gate_log = math.log1p(self.track_gate_distance_ratio)
             best = None
@@ -428,6 +468,7 @@ class DRPEstimator:
             # New track: the nearest diver.
             chosen = min(candidates, key=lambda i: rows[i][0])
             self.track_ += 1
+        number = detections[chosen].track if detections[chosen].track is not None else self.track_
 
         det = detections[chosen]
         stamp = float(det.timestamp)
@@ -441,5 +482,5 @@ class DRPEstimator:
             wb = _wrap_scalar(current.world_bearing + gain * _wrap_scalar(wb - current.world_bearing))
         source = "pose" if from_pose else "bbox"
         self.estimate_ = DRP(distance, _wrap_scalar(wb - yaw), elevation, source, stamp, 0.0,
-                             self.track_, wb, det)
+                             number, wb, det)
         return self.latest(now)

@@ -8,9 +8,15 @@ underwater footage), the DRP estimator for a pinhole camera of
 ``perception.camera_fov`` at the frames' size, and — for the diver the DRP
 tracks — the pose filter the models were trained with and the 45 ADRs::
 
-    update(now) ─▶ frames due by now at perception.camera_rate ─▶ pose backend
-                ─▶ DRPEstimator (tracked diver) ─▶ keypoints kept ─▶ take_features():
+    update(now) ─▶ frames due by now at perception.camera_rate ─▶ pose backend (every person)
+                ─▶ PersonTracker (a stable track number per person)
+                ─▶ DRPEstimator (the followed diver's track) ─▶ keypoints kept ─▶ take_features():
                    PoseFilter ─▶ (k, 45) ADRs
+
+The DRP's ``track`` is the tracker's number of the followed diver, so a
+switch to another person is seen by DATA_COLLECTION (which restarts its
+window), while a diver who left the view and is re-identified on return
+keeps his number. :meth:`CameraPerception.tracks` lists every tracked person.
 
 Time: a camera device stamps frames with the mission clock. A video file or
 an image folder is *replayed*: its frame at source time ``t`` is due at
@@ -44,6 +50,7 @@ import logging
 from drivers.clock import Clock
 from drivers.vehicle import Telemetry
 from perception.errors import InputError
+from perception.tracking import PersonTracker
 
 from ..ports import DRP
 from ..spec import MissionSpec
@@ -135,6 +142,7 @@ class CameraPerception(TrackedPosesFeatures):
         self.frames = 0            # frames processed
         self.frames_skipped = 0    # frames that failed in the pose backend
         self.tracked = TrackedPoses(pose_filter)
+        self.tracker = PersonTracker()
         self.last_error: str | None = None
         self._frames = iter(source)
         self._pending = None       # next recorded frame, not yet due
@@ -193,6 +201,10 @@ class CameraPerception(TrackedPosesFeatures):
                    age=estimate.age, source=estimate.source, timestamp=estimate.timestamp,
                    track=str(estimate.track))
 
+    def tracks(self, now: float) -> list:
+        """Every tracked person's :class:`perception.drp.DRP` now (not stale)."""
+        return [] if self.estimator is None else self.estimator.tracks(now)
+
     def close(self) -> None:
         try:
             self.backend.close()
@@ -245,11 +257,12 @@ class CameraPerception(TrackedPosesFeatures):
             self.last_error = f"frame {frame.index}: {type(exc).__name__}: {exc}"
             return
         self.frames += 1
+        detections = self.tracker.update(detections, t)
         estimator = self._estimator_for(frame.width, frame.height)
         estimate = estimator.update(detections, t, vehicle_yaw=self._yaw())
         if estimate is not None and estimate.timestamp == t and \
                 estimate.detection is not None and estimate.detection.keypoints is not None:
-            self.tracked.add(estimate.detection.keypoints)
+            self.tracked.add(estimate.detection.keypoints, track=estimate.track)
         if self._annotate is not None:
             from perception.annotate import draw_drp
 
@@ -304,7 +317,8 @@ def build_camera_perception(spec: MissionSpec, clock: Clock, shared: dict, *,
         raise InputError(f"cannot open the frame source: {exc}", where) from None
     try:
         pose_filter = mission_pose_filter(spec)
-        backend = make_backend(backend_name, color_correction=bool(source.underwater),
+        # Under water (the default) the frames with a colour cast are corrected.
+        backend = make_backend(backend_name, color_correction="auto" if source.underwater else "off",
                                **(backend_options or {}))
     except BaseException:
         source.close()

@@ -33,6 +33,7 @@ def run(args) -> int:
     from perception.camera import CAMERA_PRESETS
     from perception.errors import InputError
     from perception.filtering import PoseFilter
+    from perception.tracking import PersonTracker
 
     hfov = args.hfov if args.hfov is not None else CAMERA_PRESETS["1080p"].horizontal_fov_deg
     if not 1.0 <= hfov < 180.0:
@@ -42,11 +43,12 @@ def run(args) -> int:
     pose_filter = PoseFilter()
     annotator = FrameAnnotator(pose_filter=pose_filter, horizontal_fov_deg=None if args.no_drp else hfov)
     frames_with_person = persons = kept = 0
+    tracker = PersonTracker()
     try:
         backend = make_backend_from_args(args, source)
         writer = AnnotatedWriter(args.out, fps=source.fps)
         for frame in progress(source, args):
-            detections = backend.detect(frame)
+            detections = tracker.update(backend.detect(frame), frame.timestamp)
             verdicts = filter_verdicts(detections, pose_filter)
             with_pose = [v for v in verdicts if v is not None]
             persons += len(with_pose)
@@ -63,7 +65,7 @@ def run(args) -> int:
         raise InputError(f"no frame could be read ({source.stats.skipped} broken/unreadable; expected a "
                          "video or images OpenCV can decode)", str(source.name))
     print(f"frames read:      {source.stats.read} ({source.stats.skipped} broken/unreadable skipped)")
-    print(f"persons found:    {persons} in {frames_with_person} frames")
+    print(f"persons found:    {persons} in {frames_with_person} frames ({len(tracker.tracks)} tracks)")
     print(f"poses kept:       {kept} of {persons} by the pose filter")
     print(f"annotated frames: {writer.written} to {writer.path}")
     return 0

@@ -1,9 +1,13 @@
 """``diverid extract``: recordings → keypoint dataset rows.
 
-Runs a pose backend over a video, a folder of images or a camera, keeps the
-subject's pose in each frame (the largest person when several are found),
-judges it with the paper's pose filter and appends the kept poses to a
-keypoint dataset CSV (:mod:`perception.datasets`). The file's header is
+Runs a pose backend over a video, a folder of images or a camera, tracks
+every person found (:class:`perception.tracking.PersonTracker`: a stable
+track number per person), judges the poses with the paper's pose filter and
+appends the kept ones to a keypoint dataset CSV (:mod:`perception.datasets`)
+with an extra ``track`` column. ``--subject NAME`` labels the largest person
+of each frame (one row per frame); ``--subject 1=diver_a,2=diver_b`` labels
+those tracks, one row per mapped person per frame, so footage of several
+divers at once builds a dataset of several people. The file's header is
 checked before anything is processed, so one file can collect many
 recordings safely; rows are appended in chunks, so an interrupted run keeps
 what it had done.
@@ -48,8 +52,10 @@ def add_source_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--box", metavar="X0,Y0,X1,Y1",
                         help="fixed person box in pixels for every frame (onnx backend; default: "
                              "MediaPipe's person detector)")
-    parser.add_argument("--no-color-correction", action="store_true",
-                        help="do not white-balance frames (the default corrects the underwater colour cast)")
+    parser.add_argument("--color-correction", choices=("auto", "on", "off"), default="auto",
+                        help="white-balance frames: auto (default: only frames with a colour cast, as "
+                             "under water), on (every frame) or off")
+    parser.add_argument("--no-color-correction", action="store_true", help="the same as --color-correction off")
     parser.add_argument("--clahe", action="store_true",
                         help="also equalise contrast (CLAHE) after the white balance")
     parser.add_argument("--fps", type=positive_number, default=30.0,
@@ -60,7 +66,9 @@ def add_source_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_source_arguments(parser)
-    parser.add_argument("--subject", required=True, help="the person's label written in every row")
+    parser.add_argument("--subject", required=True, metavar="NAME|TRACK=NAME,...",
+                        help="the label of the largest person of each frame, or track numbers mapped to "
+                             "labels (1=diver_a,2=diver_b: one row per mapped person per frame)")
     parser.add_argument("--role", required=True, choices=("diver", "swimmer"), help="diver or swimmer")
     parser.add_argument("--session", required=True, help="recording session label (camera, day, distance …)")
     parser.add_argument("--out", required=True, metavar="FILE.csv",
@@ -93,7 +101,7 @@ def open_source_from_args(args):
 
     if args.max_frames is not None and args.max_frames < 1:
         raise InputError(f"is {args.max_frames} (expected at least 1)", "--max-frames")
-    underwater = not args.no_color_correction
+    underwater = not args.no_color_correction and args.color_correction != "off"
     device = parse_device(args.input)
     if device is not None:
         return open_source({"type": "camera", "device": device, "underwater": underwater,
@@ -115,7 +123,8 @@ def make_backend_from_args(args, source):
     if not backend_takes_images(name):
         raise InputError(f"the {name!r} backend reads simulated frames, not pixels (expected mediapipe or onnx)",
                          "--backend")
-    color = ColorCorrection(clahe=args.clahe) if source.underwater else False
+    mode = "off" if args.no_color_correction or not source.underwater else args.color_correction
+    color = False if mode == "off" else ColorCorrection(mode=mode, clahe=args.clahe)
     options = {}
     if name == "mediapipe":
         # Unrelated images get the detector every time; video is tracked.
@@ -165,6 +174,32 @@ def check_appendable(path: Path) -> None:
     if header[:len(HEADER)] != HEADER:
         raise InputError("cannot append: the file's header is not the keypoint dataset format (expected it "
                          f"to start with {','.join(HEADER[:8])},...; choose a new --out file)", str(path))
+    if header[len(HEADER):] != ("track",):
+        raise InputError(f"cannot append: the file's extra columns are {list(header[len(HEADER):])} (expected "
+                         "['track'], the column extract writes; choose a new --out file)", str(path))
+
+
+def parse_subjects(text: str) -> str | dict[int, str]:
+    """``--subject``: a label, or ``"1=diver_a,2=diver_b"`` → {1: "diver_a", 2: "diver_b"}."""
+    from perception.errors import InputError
+
+    text = str(text).strip()
+    if not text:
+        raise InputError("is empty (expected a label)", "--subject")
+    if "=" not in text:
+        return text
+    mapping: dict[int, str] = {}
+    for item in text.split(","):
+        number, _, name = item.partition("=")
+        try:
+            track = int(number.strip())
+        except ValueError:
+            track = 0
+        if track < 1 or not name.strip() or track in mapping:
+            raise InputError(f"has {item.strip()!r} (expected TRACK=NAME with a track number from 1, each "
+                             "track once, e.g. 1=diver_a,2=diver_b)", "--subject")
+        mapping[track] = name.strip()
+    return mapping
 
 
 def largest(detections) -> int | None:
@@ -185,6 +220,7 @@ class ExtractSummary:
     skipped_items: list[str] = field(default_factory=list)
     frames_with_person: int = 0
     persons_found: int = 0
+    poses_judged: int = 0
     poses_kept: int = 0
     rows_written: int = 0
     rejections: dict[str, int] = field(default_factory=dict)
@@ -196,7 +232,7 @@ class ExtractSummary:
             skipped += f" ({shown})"
         out = [f"frames read:      {self.frames_read} ({skipped})",
                f"persons found:    {self.persons_found} in {self.frames_with_person} frames",
-               f"poses kept:       {self.poses_kept} of {self.frames_with_person} by the pose filter"]
+               f"poses kept:       {self.poses_kept} of {self.poses_judged} by the pose filter"]
         if self.rejections:
             top = sorted(self.rejections.items(), key=lambda kv: -kv[1])
             out.append("  first failed rule: " + ", ".join(f"{rule} {n}" for rule, n in top))
@@ -210,27 +246,30 @@ def run(args) -> int:
     from perception.datasets import KeypointDataset, write_keypoint_csv
     from perception.errors import InputError
     from perception.filtering import PoseFilter
+    from perception.tracking import PersonTracker
 
-    for name in ("subject", "session"):
-        if not str(getattr(args, name)).strip():
-            raise InputError("is empty (expected a label)", f"--{name}")
+    if not str(args.session).strip():
+        raise InputError("is empty (expected a label)", "--session")
+    subjects = parse_subjects(args.subject)
     out = Path(args.out)
     check_appendable(out)
     source = open_source_from_args(args)
     backend = None
     writer = None
     summary = ExtractSummary()
-    pending: list[tuple[int, int, int, np.ndarray]] = []
+    pending: list[tuple[int, int, int, np.ndarray, str, int]] = []
     pose_filter = PoseFilter()
+    tracker = PersonTracker()
 
     def flush() -> None:
         if not pending:
             return
         n = len(pending)
-        data = KeypointDataset(np.stack([p[3] for p in pending]), np.full(n, args.subject.strip()),
+        data = KeypointDataset(np.stack([p[3] for p in pending]), np.array([p[4] for p in pending]),
                                np.full(n, args.role), np.full(n, args.session.strip()),
                                np.array([p[0] for p in pending]), np.array([float(p[1]) for p in pending]),
-                               np.array([float(p[2]) for p in pending]), source=str(out))
+                               np.array([float(p[2]) for p in pending]), source=str(out),
+                               extra={"track": np.array([p[5] for p in pending])})
         write_keypoint_csv(out, data, append=True)
         summary.rows_written += n
         pending.clear()
@@ -246,19 +285,26 @@ def run(args) -> int:
             annotator = FrameAnnotator(pose_filter=pose_filter,
                                        horizontal_fov_deg=CAMERA_PRESETS["1080p"].horizontal_fov_deg)
         for frame in progress(source, args):
-            detections = backend.detect(frame)
+            detections = tracker.update(backend.detect(frame), frame.timestamp)
             summary.persons_found += sum(d.keypoints is not None for d in detections)
-            chosen = largest(detections)
             verdicts = filter_verdicts(detections, pose_filter)
-            if chosen is not None:
-                subject, verdict = detections[chosen], verdicts[chosen]
-                summary.frames_with_person += 1
+            if isinstance(subjects, str):
+                chosen = largest(detections)
+                rows = [] if chosen is None else [(chosen, subjects)]
+            else:
+                rows = [(i, subjects[d.track]) for i, d in enumerate(detections)
+                        if d.keypoints is not None and d.track in subjects]
+            summary.frames_with_person += bool(rows)
+            for i, name in rows:
+                subject, verdict = detections[i], verdicts[i]
+                summary.poses_judged += 1
                 if verdict.kept:
                     summary.poses_kept += 1
                 else:
                     summary.rejections[verdict.failed_rule] = summary.rejections.get(verdict.failed_rule, 0) + 1
                 if verdict.kept or args.keep_rejected:
-                    pending.append((frame.index, frame.width, frame.height, subject.keypoints))
+                    pending.append((frame.index, frame.width, frame.height, subject.keypoints, name,
+                                    subject.track))
                     if len(pending) >= WRITE_CHUNK:
                         flush()
             if writer is not None:
@@ -278,7 +324,8 @@ def run(args) -> int:
                          "video or images OpenCV can decode)", str(source.name))
     for line in summary.lines():
         print(line)
-    print(f"wrote {summary.rows_written} rows to {out} (subject {args.subject.strip()}, role {args.role}, "
+    who = subjects if isinstance(subjects, str) else ", ".join(f"track {k} = {v}" for k, v in subjects.items())
+    print(f"wrote {summary.rows_written} rows to {out} (subject {who}, role {args.role}, "
           f"session {args.session.strip()})")
     if writer is not None:
         print(f"annotated frames: {writer.written} to {writer.path}")

@@ -52,6 +52,8 @@ class PersonDetection:
         image_size: ``(width, height)`` of that frame.
         track_id: optional identity of the track (the simulator gives the
             true diver id for evaluation only; decisions must not use it).
+        track: the number :class:`perception.tracking.PersonTracker` gave
+            this person (stable across frames; None before tracking).
     """
 
     box: tuple[float, float, float, float]
@@ -60,6 +62,7 @@ class PersonDetection:
     timestamp: float
     image_size: tuple[int, int]
     track_id: str | None = None
+    track: int | None = None
     extras: dict = field(default_factory=dict)
 
 

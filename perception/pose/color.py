@@ -10,6 +10,15 @@ The correction is a per-channel look-up table (cheap: one ``cv2.LUT`` pass
 over an already downscaled image) plus, optionally, CLAHE on the lightness
 channel of LAB for contrast lost to haze. :func:`underwater_cast` makes the
 synthetic cast the tests and the benchmark measure the correction on.
+
+Correcting a frame that has no cast costs detections (a gray-world balance
+of a warm indoor photo turns it blue), so by default (``mode="auto"``) the
+frame is corrected only when it has a cast: when :func:`channel_imbalance`,
+the largest channel mean over the smallest, reaches
+:data:`CAST_THRESHOLD`. Measured (tests/perception/test_pose_color.py):
+bus.jpg 1.02, zidane.jpg (warm indoor light) 1.35, brightness changes the
+same; their blue-green water casts 1.8 (mild: red 0.5) to 9.6 (red 0.05).
+``mode="on"`` corrects every frame, ``"off"`` none.
 """
 
 from __future__ import annotations
@@ -22,12 +31,31 @@ import numpy as np
 #: Balancing methods :class:`ColorCorrection` knows.
 METHODS = ("gray_world", "stretch", "none")
 
+#: When to correct: ``auto`` (only frames with a cast), ``on`` (always), ``off``.
+MODES = ("auto", "on", "off")
+
+#: ``auto`` corrects a frame whose largest channel mean is at least this many
+#: times its smallest (see the module docstring for the measured values).
+CAST_THRESHOLD = 1.6
+
+
+def channel_imbalance(image: np.ndarray, stride: int = 4) -> float:
+    """Largest over smallest channel mean of a BGR uint8 image (1 = gray on
+    average; water's red loss makes it large), on every ``stride``-th pixel."""
+    means = image[::stride, ::stride].reshape(-1, 3).mean(axis=0, dtype=np.float64)
+    return float(means.max() / max(means.min(), 1.0))
+
 
 @dataclass(frozen=True)
 class ColorCorrection:
     """A white balance, optionally followed by CLAHE, for BGR uint8 images.
 
     Attributes:
+        mode: ``"auto"`` corrects only frames with a colour cast
+            (:func:`channel_imbalance` at least ``cast_threshold``), ``"on"``
+            every frame. (``"off"`` is no :class:`ColorCorrection` at all:
+            see :func:`resolve_color_correction`.)
+        cast_threshold: the imbalance from which ``auto`` corrects.
         method: ``"gray_world"`` scales each channel so that its mean equals
             the mean over channels (the scene is assumed gray on average);
             ``"stretch"`` maps each channel's ``[low, high]`` percentiles onto
@@ -45,6 +73,8 @@ class ColorCorrection:
             nothing and it keeps the cost per frame small.
     """
 
+    mode: str = "auto"
+    cast_threshold: float = CAST_THRESHOLD
     method: str = "gray_world"
     max_gain: float = 4.0
     stretch_percentiles: tuple[float, float] = (1.0, 99.0)
@@ -54,6 +84,11 @@ class ColorCorrection:
     statistics_stride: int = 4
 
     def __post_init__(self):
+        if self.mode not in ("auto", "on"):
+            raise ValueError(f"unknown colour-correction mode {self.mode!r}; expected 'auto' or 'on' "
+                             "('off' is no correction)")
+        if not self.cast_threshold >= 1.0:
+            raise ValueError(f"cast_threshold must be >= 1, got {self.cast_threshold}")
         if self.method not in METHODS:
             raise ValueError(f"unknown colour-correction method {self.method!r}; expected one of {METHODS}")
         if self.max_gain < 1.0:
@@ -64,8 +99,18 @@ class ColorCorrection:
         if self.clahe_tiles < 1 or self.statistics_stride < 1:
             raise ValueError("clahe_tiles and statistics_stride must be >= 1")
 
+    def needed(self, image: np.ndarray) -> bool:
+        """Whether this image gets corrected (always in ``on`` mode)."""
+        return self.mode == "on" or channel_imbalance(image, self.statistics_stride) >= self.cast_threshold
+
     def lookup_table(self, image: np.ndarray) -> np.ndarray | None:
-        """The ``(256, 1, 3)`` uint8 per-channel table the balance applies, or None."""
+        """The ``(256, 1, 3)`` uint8 per-channel table the balance applies, or
+        None (method ``none``, or no cast in ``auto`` mode)."""
+        if self.method == "none" or not self.needed(image):
+            return None
+        return self._table(image)
+
+    def _table(self, image: np.ndarray) -> np.ndarray | None:
         if self.method == "none":
             return None
         s = self.statistics_stride
@@ -92,7 +137,13 @@ class ColorCorrection:
         """
         if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
             raise ValueError(f"expected a BGR uint8 (H, W, 3) image, got {image.dtype} {image.shape}")
-        table = self.lookup_table(image)
+        if not self.needed(image):
+            if out is None:
+                return image.copy()
+            if out is not image:
+                np.copyto(out, image)
+            return out
+        table = self._table(image)
         if table is None:
             if out is None:
                 out = image.copy()
@@ -117,19 +168,23 @@ def _clahe_lightness(image: np.ndarray, clip_limit: float, tiles: int, out: np.n
 def resolve_color_correction(value) -> ColorCorrection | None:
     """Normalise a backend's ``color_correction`` option.
 
-    ``True`` → the default :class:`ColorCorrection` (what underwater sources
-    get), ``False``/``None`` → no correction, a :class:`ColorCorrection` as
-    given, a dict → ``ColorCorrection(**value)`` (from a YAML config).
+    ``"auto"`` → the default :class:`ColorCorrection` (frames with a cast),
+    ``"on"``/``True`` → every frame, ``"off"``/``False``/``None`` → no
+    correction, a :class:`ColorCorrection` as given, a dict →
+    ``ColorCorrection(**value)`` (from a YAML config).
     """
-    if value is True:
+    if value == "auto":
         return ColorCorrection()
-    if value is False or value is None:
+    if value is True or value == "on":
+        return ColorCorrection(mode="on")
+    if value is False or value is None or value == "off":
         return None
     if isinstance(value, ColorCorrection):
         return value
     if isinstance(value, dict):
         return ColorCorrection(**value)
-    raise TypeError(f"color_correction must be a bool, a dict or a ColorCorrection, got {type(value).__name__}")
+    raise TypeError(f"color_correction must be 'auto', 'on', 'off', a bool, a dict or a ColorCorrection, "
+                    f"got {value!r}")
 
 
 def underwater_cast(image: np.ndarray, *, red: float = 0.15, green: float = 0.65, blue: float = 0.9,

@@ -1,128 +1,66 @@
-"""BlazePose through MediaPipe's legacy ``solutions.pose`` API, as COCO-17.
+"""Every person's BlazePose keypoints, as COCO-17: the ``mediapipe`` backend.
 
-Only mediapipe 0.10.14 … 0.10.21 ship the pose models inside the wheel
-(``pose_detection.tflite`` and ``pose_landmark_full.tflite``), so only
-``model_complexity=1`` works without a network. Install it without its heavy
-dependencies (a plain install drags in opencv-contrib-python, which fights
-opencv-python-headless over ``cv2``, and jax)::
+A top-down pipeline from weights packages ship (nothing fetched at run time):
 
-    pip install --no-deps mediapipe==0.10.14
-    pip install absl-py attrs flatbuffers "protobuf>=4.25.3,<5" matplotlib
+1. **Person boxes** — :class:`~perception.pose.person_detector.PersonDetector`
+   (SSDLite, COCO persons; built once by :mod:`perception.pose.build_models`)
+   on the whole frame and on tiles.
+2. **Landmarks per person** — BlazePose's landmark network
+   (:class:`~perception.pose.blazepose.Landmarker`, the model inside the
+   mediapipe 0.10.14 wheel, run with ai-edge-litert) on a crop around each
+   box, then once more on the region its own alignment landmarks give
+   (hip centre and body circle: the person centred, upright and at the
+   network's scale).
 
-MediaPipe's legacy Pose follows one person. This module offers:
+Video (``static_image_mode=False``): each person's region in the next frame
+comes from this frame's alignment landmarks, as in MediaPipe's own tracking,
+so the detector is not needed frame to frame. It runs when nobody is
+tracked, when a track is lost (pose presence below
+``min_tracking_confidence``) and every ``detect_interval`` seconds for
+people who just came into view — in the background, on the other core,
+its boxes joining the tracked people a frame or two later
+(``pipelined``). The landmark network of several people runs on
+``num_threads`` threads (its TFLite ``invoke`` releases the GIL).
 
-- :class:`MediaPipePoseBackend` — the pose backend. By default it follows
-  the most prominent person of the whole frame (tracking mode for video:
-  the person detector runs only when the track is lost). With
-  ``multi_person=True`` it finds people with :class:`MediaPipePersonDetector`
-  and runs the landmark model on a crop around each; :meth:`detect_in_boxes`
-  does the same for boxes the caller knows.
-- :class:`MediaPipePersonDetector` — BlazePose's own person detector (the
-  first stage of the pose pipeline) as person boxes, also used by the
-  ``onnx`` backend.
+Landmarks outside the image or below ``min_visibility`` are missing (NaN,
+score 0): a person cut by the frame's edge is reported with the joints that
+are in view.
+
+Install: ``pip install --no-deps mediapipe==0.10.14`` (for its model files
+only; mediapipe itself is never imported), ``pip install 'diverid[pose]'``
+(ai-edge-litert, onnxruntime), then ``python -m perception.pose.build_models``.
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
-import sys
-import warnings
-from pathlib import Path
+import threading
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import cv2
 import numpy as np
 
 from ..errors import InputError
 from .base import Frame, PersonDetection
+from .blazepose import (ALIGNMENT_LANDMARKS, BLAZEPOSE_TO_COCO, INSTALL_HINT, LANDMARK_FILES,
+                        SUPPORTED_VERSIONS, Landmarker, Roi, box_inside, box_iou, find_model)
 from .color import ColorCorrection, resolve_color_correction
 
-#: Versions whose wheel ships the pose models (checked, see module docstring).
-SUPPORTED_VERSIONS = "0.10.14 … 0.10.21"
+__all__ = ["BLAZEPOSE_TO_COCO", "INSTALL_HINT", "SUPPORTED_VERSIONS", "MediaPipePoseBackend"]
 
-INSTALL_HINT = ("install it with: pip install --no-deps mediapipe==0.10.14 && "
-                "pip install absl-py attrs flatbuffers 'protobuf>=4.25.3,<5' matplotlib")
-
-#: BlazePose landmark index for each COCO-17 keypoint, in COCO order
-#: (nose, eyes, ears, shoulders, elbows, wrists, hips, knees, ankles). Both
-#: use the person's own left/right. Checked against
-#: ``mediapipe.solutions.pose.PoseLandmark`` in the tests.
-BLAZEPOSE_TO_COCO = np.array([0, 2, 5, 7, 8, 11, 12, 13, 14, 15, 16, 23, 24, 25, 26, 27, 28])
-
-_LANDMARK_MODELS = {0: "pose_landmark_lite.tflite", 1: "pose_landmark_full.tflite",
-                    2: "pose_landmark_heavy.tflite"}
-
-_DEPRECATION_NOISE = r"SymbolDatabase\.GetPrototype\(\) is deprecated"
-
-
-def _process(graph, data):
-    """Run a MediaPipe graph on one input.
-
-    mediapipe 0.10.x calls a protobuf API that protobuf 4.25 flags as
-    deprecated on every result; the call works, the warning is noise.
-    """
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=_DEPRECATION_NOISE)
-        return graph.process(data)
-
-
-def import_mediapipe():
-    """Import mediapipe (quietly) or raise an :class:`InputError` saying how to install it."""
-    os.environ.setdefault("GLOG_minloglevel", "2")  # keep TFLite's start-up chatter off the console
-    try:
-        import mediapipe  # noqa: F401
-        from mediapipe.python.solutions import pose  # noqa: F401
-    except ImportError as exc:
-        raise InputError(f"the mediapipe pose backend needs the mediapipe package ({exc}); "
-                         + INSTALL_HINT, "backend 'mediapipe'") from None
-    return mediapipe
-
-
-@contextlib.contextmanager
-def _native_logs_silenced():
-    """Hide what MediaPipe's C++ side prints on stderr (TFLite delegate notes,
-    absl start-up warnings) while graphs start; Python errors still raise."""
-    sys.stderr.flush()
-    try:
-        saved = os.dup(2)
-    except OSError:  # no real stderr (embedded interpreter): nothing to hide
-        yield
-        return
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 2)
-        yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-        os.close(devnull)
-
-
-def _start(factory, warm_up_input):
-    """Build a MediaPipe graph and run it once on a blank input, quietly: the
-    first run is when TFLite creates its delegates and logs about it."""
-    with _native_logs_silenced():
-        graph = factory()
-        _process(graph, warm_up_input)
-    return graph
-
-
-_BLANK = np.zeros((64, 64, 3), np.uint8)
-
-
-def _check_model_present(mediapipe, model_complexity: int) -> None:
-    if model_complexity not in _LANDMARK_MODELS:
-        raise InputError(f"model_complexity is {model_complexity!r} (expected 0, 1 or 2; only 1 "
-                         "ships with mediapipe)", "backend 'mediapipe' option model_complexity")
-    root = Path(mediapipe.__file__).parent / "modules"
-    needed = [root / "pose_detection" / "pose_detection.tflite",
-              root / "pose_landmark" / _LANDMARK_MODELS[model_complexity]]
-    missing = [p.name for p in needed if not p.exists()]
-    if missing:
-        raise InputError(f"mediapipe {mediapipe.__version__} lacks the pose model(s) {', '.join(missing)} "
-                         f"and would download them (no network here); only releases {SUPPORTED_VERSIONS} "
-                         "ship pose_landmark_full.tflite, i.e. model_complexity=1; " + INSTALL_HINT,
-                         "backend 'mediapipe'")
+#: A person box's region is this many times its long side (BlazePose's
+#: regions are 1.25 x the body's enclosing circle, a bit more than the box).
+BOX_TO_ROI = 1.25
+#: Side (pixels) of the crop around a person box that BlazePose's detector aligns.
+ALIGNMENT_CROP = 224
+#: A box showing only head and torso is about this share of the body's height, inverted.
+UPPER_BODY_EXTENT = 2.2
+#: A detector box overlapping a tracked person's box by more than this is that person.
+SAME_PERSON_IOU = 0.3
+#: Two poses whose keypoint boxes overlap more than this (IoU), or one box
+#: lying inside the other by more than DUPLICATE_INSIDE of its area, are one
+#: person (the less present pose is dropped).
+DUPLICATE_IOU = 0.35
+DUPLICATE_INSIDE = 0.7
 
 
 class _Resizer:
@@ -136,9 +74,8 @@ class _Resizer:
         self._rgb: np.ndarray | None = None
 
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, float]:
-        """Return the RGB model input and the factor from input to original pixels."""
+        """The RGB model input and the factor from input to original pixels."""
         h, w = image.shape[:2]
-        scale = 1.0
         if self.max_side and max(h, w) > self.max_side:
             scale = self.max_side / max(h, w)
             size = (max(1, round(w * scale)), max(1, round(h * scale)))
@@ -150,7 +87,7 @@ class _Resizer:
         if self.color is not None:
             image = self.color.apply(image, out=self._rgb)
         rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB, dst=self._rgb)
-        return rgb, (w / rgb.shape[1])
+        return rgb, w / rgb.shape[1]
 
 
 def _frame_image(frame: Frame) -> np.ndarray:
@@ -164,215 +101,327 @@ def _frame_image(frame: Frame) -> np.ndarray:
     return image
 
 
-class MediaPipePersonDetector:
-    """BlazePose's person detector: people in an image as boxes.
+def _check_unit(option: str, value: float) -> None:
+    if not 0.0 <= value <= 1.0:
+        raise InputError(f"{option} is {value!r} (expected a number in [0, 1])",
+                         f"backend 'mediapipe' option {option}")
 
-    The detector finds a face and two body keypoints per person: the hip
-    centre and a point on the circle enclosing the whole body. The person box
-    is the square around that circle (what MediaPipe crops for the landmark
-    model), clipped to the image.
 
-    Args:
-        min_score: detections below this confidence are dropped.
-        max_input_side: images are downscaled to at most this many pixels on
-            their long side first (the model sees 224 x 224 anyway).
-        box_scale: the box's half side is ``box_scale`` times the circle's
-            radius (MediaPipe itself enlarges its crop by 1.25).
-    """
+def box_roi(box) -> Roi:
+    """The upright region around a person box (before BlazePose refines it)."""
+    x0, y0, x1, y1 = (float(v) for v in box[:4])
+    return Roi(0.5 * (x0 + x1), 0.5 * (y0 + y1), BOX_TO_ROI * max(x1 - x0, y1 - y0, 1.0), 0.0)
 
-    def __init__(self, *, min_score: float = 0.5, max_input_side: int | None = 640, box_scale: float = 1.0):
-        mediapipe = import_mediapipe()
-        _check_model_present(mediapipe, 1)
-        from google.protobuf import text_format
-        from mediapipe.framework import calculator_pb2
-        from mediapipe.python.solution_base import SolutionBase
 
-        config = text_format.Parse(
-            'input_stream: "image" output_stream: "detections" '
-            'node { calculator: "PoseDetectionCpu" input_stream: "IMAGE:image" '
-            'output_stream: "DETECTIONS:detections" }', calculator_pb2.CalculatorGraphConfig())
-        self.min_score = min_score
-        self.box_scale = box_scale
-        self._graph = _start(lambda: SolutionBase(graph_config=config, calculator_params={
-            "posedetectioncpu__TensorsToDetectionsCalculator.min_score_thresh": min_score}),
-            {"image": _BLANK})
-        self._resize = _Resizer(max_input_side, None)
-
-    def detect(self, image: np.ndarray) -> np.ndarray:
-        """Person boxes ``(M, 5)``: ``x0, y0, x1, y1, score`` in pixels of ``image``
-        (BGR uint8, colour-corrected already if it needs to be)."""
-        rgb, _ = self._resize(image)
-        return self.detect_rgb(rgb, image.shape[1], image.shape[0])
-
-    def detect_rgb(self, rgb: np.ndarray, width: int, height: int) -> np.ndarray:
-        """Like :meth:`detect` for an RGB image already prepared at any scale,
-        returning boxes in a ``width`` x ``height`` frame."""
-        result = _process(self._graph, {"image": rgb})
-        detections = result.detections or []
-        boxes = np.zeros((len(detections), 5))
-        for i, det in enumerate(detections):
-            kp = det.location_data.relative_keypoints
-            cx, cy = kp[0].x * width, kp[0].y * height
-            radius = np.hypot(kp[1].x * width - cx, kp[1].y * height - cy) * self.box_scale
-            boxes[i] = (cx - radius, cy - radius, cx + radius, cy + radius, det.score[0])
-        boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, width)
-        boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, height)
-        return boxes[boxes[:, 4] >= self.min_score]
-
-    def close(self) -> None:
-        if self._graph is not None:
-            self._graph.close()
-            self._graph = None
+def upper_body_roi(box) -> Roi:
+    """The region of a whole person whose box shows only the upper body (the
+    detector often boxes head and torso, or the frame cuts the legs off): the
+    body taken as :data:`UPPER_BODY_EXTENT` times the box's height."""
+    x0, y0, x1, y1 = (float(v) for v in box[:4])
+    h = max(y1 - y0, 1.0)
+    return Roi(0.5 * (x0 + x1), y0 + 0.5 * UPPER_BODY_EXTENT * h, BOX_TO_ROI * UPPER_BODY_EXTENT * h, 0.0)
 
 
 class MediaPipePoseBackend:
-    """BlazePose keypoints, mapped onto COCO-17.
+    """Every person's BlazePose keypoints, mapped onto COCO-17.
 
     Args:
-        static_image_mode: False for video (the person is tracked from frame
-            to frame, the detector runs only when the track is lost); True for
-            unrelated images (detector on every image).
-        model_complexity: 1 (the model the wheel ships; see module docstring).
-        min_detection_confidence: MediaPipe's person-detection threshold.
-        min_tracking_confidence: MediaPipe's threshold to keep a track.
-        min_visibility: a landmark whose visibility is below this is missing
-            (NaN, score 0). Landmarks outside the image are missing too.
-        smooth_landmarks: MediaPipe's temporal smoothing (video only).
-        color_correction: ``True`` (default, for underwater footage), False,
-            or a :class:`~perception.pose.color.ColorCorrection`.
-        max_input_side: frames are downscaled to at most this long side before
-            anything else (the models see 224–256 px crops; smaller input
-            costs less to convert, correct and copy).
-        multi_person: find every person with :class:`MediaPipePersonDetector`
-            and estimate each pose on its crop (static mode per crop).
-        box_margin: crops around person boxes are enlarged by this fraction
-            of the box size on each side; the person box returned from a pose
-            is the landmarks' extent enlarged by the same fraction.
+        static_image_mode: True for unrelated images (detector on each);
+            False for video (people tracked, see the module docstring).
+        model_complexity: 1 (``pose_landmark_full``, what the wheel ships).
+        min_detection_confidence: person boxes scoring below this are dropped.
+        min_tracking_confidence: video: a tracked person whose pose presence
+            (the landmark network's own score) falls below this is lost.
+        min_presence: a detected person's pose is reported when its presence
+            is at least this (lower than ``min_tracking_confidence``: people
+            cut by the frame's edge score low but are there).
+        min_visibility: a landmark whose visibility is below this is missing.
+        color_correction: ``"auto"`` (default: frames with a colour cast),
+            ``"on"``, ``"off"``, or a :class:`~perception.pose.color.ColorCorrection`.
+        max_input_side: frames are downscaled to at most this long side first
+            (the networks see 300 and 256 px; smaller input costs less to
+            correct and warp).
+        max_persons: at most this many people (the largest) per frame.
+        detect_interval: video: seconds between detector runs while people
+            are tracked (new people are found within about this long).
+        detector_tiles: also run the detector on tiles (smaller people).
+        num_threads: threads for the landmark network (one per person at a
+            time) — the machine's two cores by default.
+        pipelined: video: the detector runs in the background and its boxes
+            are used when ready (False: wait for it, same frame).
+        box_margin: the person box returned is the seen landmarks' extent
+            enlarged by this fraction on each side.
+        detector_model: the person detector's ONNX file (default: the built one).
     """
 
     name = "mediapipe"
 
     def __init__(self, *, static_image_mode: bool = False, model_complexity: int = 1,
-                 min_detection_confidence: float = 0.5, min_tracking_confidence: float = 0.5,
-                 min_visibility: float = 0.5, smooth_landmarks: bool = True,
-                 color_correction: bool | ColorCorrection | dict | None = True,
-                 max_input_side: int | None = 640, multi_person: bool = False, box_margin: float = 0.1):
-        mediapipe = import_mediapipe()
-        _check_model_present(mediapipe, model_complexity)
+                 min_detection_confidence: float = 0.4, min_tracking_confidence: float = 0.5,
+                 min_presence: float = 0.2,
+                 min_visibility: float = 0.5, color_correction: str | bool | ColorCorrection | dict | None = "auto",
+                 max_input_side: int | None = 640, max_persons: int | None = None,
+                 detect_interval: float = 1.0, detector_tiles: bool = True, num_threads: int = 2,
+                 pipelined: bool = True, box_margin: float = 0.1, detector_model=None):
         for option, value in (("min_detection_confidence", min_detection_confidence),
                               ("min_tracking_confidence", min_tracking_confidence),
+                              ("min_presence", min_presence),
                               ("min_visibility", min_visibility)):
-            if not 0.0 <= value <= 1.0:
-                raise InputError(f"{option} is {value!r} (expected a number in [0, 1])",
-                                 f"backend 'mediapipe' option {option}")
+            _check_unit(option, value)
         if max_input_side is not None and max_input_side < 64:
             raise InputError(f"max_input_side is {max_input_side!r} (expected at least 64 pixels, or none)",
                              "backend 'mediapipe' option max_input_side")
+        if model_complexity not in LANDMARK_FILES:
+            raise InputError(f"model_complexity is {model_complexity!r} (expected 0, 1 or 2; only 1 ships "
+                             "with mediapipe)", "backend 'mediapipe' option model_complexity")
+        if num_threads < 1 or (max_persons is not None and max_persons < 1) or not detect_interval > 0:
+            raise InputError(f"num_threads {num_threads!r}, max_persons {max_persons!r}, detect_interval "
+                             f"{detect_interval!r} (expected at least 1, at least 1 or none, above 0)",
+                             "backend 'mediapipe' options")
+        find_model(LANDMARK_FILES[model_complexity])  # a clear error now, not in a worker thread
+        from .person_detector import PersonDetector
+
         self.static_image_mode = static_image_mode
         self.model_complexity = model_complexity
+        self.min_tracking_confidence = min_tracking_confidence
+        self.min_presence = min_presence
         self.min_visibility = min_visibility
-        self.multi_person = multi_person
+        self.max_persons = max_persons
+        self.detect_interval = float(detect_interval)
+        self.pipelined = pipelined
         self.box_margin = box_margin
         self.color_correction = resolve_color_correction(color_correction)
-        pose = mediapipe.solutions.pose
-        # The whole-frame graph (tracking for video); multi-person mode uses crops instead.
-        self._pose = None if multi_person else _start(
-            lambda: pose.Pose(static_image_mode=static_image_mode, model_complexity=model_complexity,
-                              smooth_landmarks=smooth_landmarks,
-                              min_detection_confidence=min_detection_confidence,
-                              min_tracking_confidence=min_tracking_confidence), _BLANK)
-        # Crops of different people are unrelated images: no tracking there.
-        self._crop_pose = None
-        self._crop_options = dict(static_image_mode=True, model_complexity=model_complexity,
-                                  min_detection_confidence=min_detection_confidence,
-                                  min_tracking_confidence=min_tracking_confidence)
-        self._pose_module = pose
-        self._detector = MediaPipePersonDetector(min_score=min_detection_confidence,
-                                                 max_input_side=max_input_side) if multi_person else None
+        self._detector = PersonDetector(detector_model, min_score=min_detection_confidence,
+                                        tiles=detector_tiles)
+        self._local = threading.local()
+        self._landmarkers: list[Landmarker] = []
+        self._landmarker_lock = threading.Lock()
+        self._landmarker()  # the model loads here, where errors are the caller's
+        self._pool = ThreadPoolExecutor(max_workers=num_threads, thread_name_prefix="blazepose")
+        self._detector_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="person-detector")
         self._resize = _Resizer(max_input_side, self.color_correction)
-        self._crop_resize = _Resizer(None, self.color_correction)
+        self._rois: list[Roi] = []           # tracked people's regions (input pixels)
+        self._pending: Future | None = None  # a detector run in the background
+        self._last_detect: float | None = None
+        self.detector_runs = 0
+        """How many times the person detector ran (tracking keeps it low)."""
 
     # -- public API -------------------------------------------------------
     def detect(self, frame: Frame) -> list[PersonDetection]:
-        """The person (or, with ``multi_person``, people) in ``frame``."""
+        """Every person in ``frame``."""
         image = _frame_image(frame)
-        rgb, _ = self._resize(image)
-        if self.multi_person:
-            boxes = self._detector.detect_rgb(rgb, image.shape[1], image.shape[0])
-            return self.detect_in_boxes(frame, boxes[:, :4])
-        landmarks = self._landmarks(self._pose, rgb)
-        if landmarks is None:
-            return []
-        h, w = image.shape[:2]
-        landmarks[:, 0] *= w
-        landmarks[:, 1] *= h
-        return [self._detection(landmarks, frame, (0.0, 0.0, float(w), float(h)))]
+        rgb, factor = self._resize(image)
+        if self.static_image_mode:
+            poses = self._from_boxes(rgb, self._boxes(rgb))
+        else:
+            poses = self._track(rgb, float(frame.timestamp))
+        return self._detections(poses, frame, factor)
 
     def detect_in_boxes(self, frame: Frame, boxes) -> list[PersonDetection]:
-        """One pose per given person box ``(x0, y0, x1, y1)`` (pixels), found on
-        a crop around it; boxes where no pose is found are left out."""
+        """One pose per given person box ``(x0, y0, x1, y1)`` in pixels; boxes
+        where the network finds nobody are left out."""
         image = _frame_image(frame)
-        h, w = image.shape[:2]
-        if self._crop_pose is None:
-            self._crop_pose = _start(lambda: self._pose_module.Pose(**self._crop_options), _BLANK)
-        out = []
-        for box in np.asarray(boxes, dtype=float).reshape(-1, 4):
-            x0, y0, x1, y1 = box
-            mx, my = (x1 - x0) * self.box_margin, (y1 - y0) * self.box_margin
-            cx0, cy0 = int(max(0, np.floor(x0 - mx))), int(max(0, np.floor(y0 - my)))
-            cx1, cy1 = int(min(w, np.ceil(x1 + mx))), int(min(h, np.ceil(y1 + my)))
-            if cx1 - cx0 < 8 or cy1 - cy0 < 8:
-                continue
-            crop = np.ascontiguousarray(image[cy0:cy1, cx0:cx1])
-            rgb, _ = self._crop_resize(crop)
-            landmarks = self._landmarks(self._crop_pose, rgb)
-            if landmarks is None:
-                continue
-            landmarks[:, 0] = landmarks[:, 0] * (cx1 - cx0) + cx0
-            landmarks[:, 1] = landmarks[:, 1] * (cy1 - cy0) + cy0
-            out.append(self._detection(landmarks, frame, (float(cx0), float(cy0), float(cx1), float(cy1))))
-        return out
+        rgb, factor = self._resize(image)
+        boxes = np.asarray(boxes, dtype=float).reshape(-1, 4) / factor
+        return self._detections(self._from_boxes(rgb, boxes, dedupe=False), frame, factor)
 
     def reset(self) -> None:
-        """Forget the current track (call between unrelated videos)."""
-        if self._pose is not None:
-            self._pose.reset()
+        """Forget the tracked people (call between unrelated videos)."""
+        self._collect_pending(wait=True)
+        self._rois = []
+        self._last_detect = None
 
     def close(self) -> None:
-        for graph in (self._pose, self._crop_pose):
-            if graph is not None:
-                graph.close()
-        self._pose = self._crop_pose = None
-        if self._detector is not None:
-            self._detector.close()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._detector_thread.shutdown(wait=True)
+            self._pool = self._detector_thread = None
+        for landmarker in self._landmarkers:
+            landmarker.close()
+        self._landmarkers.clear()
+        self._detector.close()
 
     # -- internals ----------------------------------------------------------
-    @staticmethod
-    def _landmarks(pose, rgb: np.ndarray) -> np.ndarray | None:
-        """``(33, 3)`` normalised x, y and visibility, or None when nobody is found."""
-        result = _process(pose, rgb)
-        if result.pose_landmarks is None:
-            return None
-        return np.array([(lm.x, lm.y, lm.visibility) for lm in result.pose_landmarks.landmark])
+    def _landmarker(self) -> Landmarker:
+        landmarker = getattr(self._local, "landmarker", None)
+        if landmarker is None:
+            landmarker = self._local.landmarker = Landmarker(model_complexity=self.model_complexity)
+            with self._landmarker_lock:
+                self._landmarkers.append(landmarker)
+        return landmarker
 
-    def _detection(self, landmarks: np.ndarray, frame: Frame,
-                   bounds: tuple[float, float, float, float]) -> PersonDetection:
-        """COCO keypoints and box from ``(33, 3)`` landmarks in frame pixels;
-        landmarks outside ``bounds`` (the image or crop) count as unseen."""
-        x0, y0, x1, y1 = bounds
-        seen = ((landmarks[:, 2] >= self.min_visibility)
-                & (landmarks[:, 0] >= x0) & (landmarks[:, 0] <= x1)
-                & (landmarks[:, 1] >= y0) & (landmarks[:, 1] <= y1))
-        coco = landmarks[BLAZEPOSE_TO_COCO].copy()
-        coco_seen = seen[BLAZEPOSE_TO_COCO]
-        coco[~coco_seen] = (np.nan, np.nan, 0.0)
-        coco[:, 2] = coco[:, 2].clip(0.0, 1.0)
-        pts = landmarks[seen, :2] if seen.any() else landmarks[:, :2]
-        (bx0, by0), (bx1, by1) = pts.min(axis=0), pts.max(axis=0)
-        mx, my = (bx1 - bx0) * self.box_margin, (by1 - by0) * self.box_margin
+    def _boxes(self, rgb: np.ndarray) -> np.ndarray:
+        self.detector_runs += 1
+        return self._detector.detect(rgb)
+
+    def _refine(self, rgb: np.ndarray, roi: Roi, passes: int) -> tuple[np.ndarray, float, Roi]:
+        """Landmarks on ``roi``, re-run ``passes - 1`` times on the region
+        they give; returns the landmarks, presence and the next region."""
+        landmarker = self._landmarker()
+        for _ in range(passes):
+            landmarks, presence = landmarker.run(rgb, roi)
+            a, b = ALIGNMENT_LANDMARKS
+            roi = Roi.from_alignment(landmarks[a, :2], landmarks[b, :2])
+        return landmarks, presence, roi
+
+    def _aligned_rois(self, rgb: np.ndarray, box) -> list[Roi]:
+        """BlazePose's own alignment of the person in ``box``: its detector
+        (hip centre, body circle) on a square crop around the box — the
+        region MediaPipe would track. Empty when it finds no face there."""
+        roi = box_roi(box)
+        side = ALIGNMENT_CROP
+        to_frame = roi.crop_to_frame(side)
+        crop = cv2.warpAffine(rgb, to_frame, (side, side), flags=cv2.INTER_AREA | cv2.WARP_INVERSE_MAP,
+                              borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        _, keypoints, scores = self._aligner().detect(crop)
+        if not len(scores):
+            return []
+        points = keypoints[:, :2] @ to_frame[:, :2].T + to_frame[:, 2]   # (M, 2 points, xy) in the frame
+        x0, y0, x1, y1 = (float(v) for v in box[:4])
+        hips = points[:, 0]
+        inside = (hips[:, 0] >= x0) & (hips[:, 0] <= x1) & (hips[:, 1] >= y0) & (hips[:, 1] <= y1)
+        if not inside.any():
+            return []  # the faces found belong to someone else in the crop
+        # The person whose hip centre is nearest the box's centre.
+        offset = np.hypot(hips[:, 0] - 0.5 * (x0 + x1), hips[:, 1] - 0.5 * (y0 + y1))
+        i = int(np.argmin(np.where(inside, offset, np.inf)))
+        return [Roi.from_alignment(points[i, 0], points[i, 1])]
+
+    def _aligner(self):
+        aligner = getattr(self._local, "aligner", None)
+        if aligner is None:
+            from .blazepose import PersonDetector as BlazePoseDetector
+
+            aligner = self._local.aligner = BlazePoseDetector(min_score=0.5)
+        return aligner
+
+    def _in_box(self, rgb: np.ndarray, box) -> tuple[np.ndarray, float, Roi]:
+        """The pose of the person in a detector box.
+
+        First BlazePose's own alignment of the box's crop (what MediaPipe
+        does: one landmark pass on the aligned region). When that finds no
+        face, or a pose outside the box, the box's region and its upper-body
+        reading, each refined once: the most present pose whose landmarks lie
+        in the box."""
+        x0, y0, x1, y1 = (float(v) for v in box[:4])
+        mx, my = 0.15 * (x1 - x0), 0.15 * (y1 - y0)
+
+        def fit(landmarks, presence):
+            seen = self._seen(landmarks[:33], rgb.shape)
+            pts = landmarks[:33][seen, :2] if seen.any() else landmarks[:33, :2]
+            inside = np.mean((pts[:, 0] >= x0 - mx) & (pts[:, 0] <= x1 + mx)
+                             & (pts[:, 1] >= y0 - my) & (pts[:, 1] <= y1 + my))
+            return presence * inside
+
+        for roi in self._aligned_rois(rgb, box):
+            pose = self._refine(rgb, roi, 1)
+            if fit(*pose[:2]) >= self.min_tracking_confidence:
+                return pose
+        best, best_value = None, -1.0
+        for roi in (box_roi(box), upper_body_roi(box)):
+            for passes in (1, 2):
+                pose = self._refine(rgb, roi, passes)
+                value = fit(*pose[:2])
+                if value > best_value:
+                    best, best_value = pose, value
+        return best
+
+    def _run_all(self, rgb: np.ndarray, rois: list[Roi], passes: int) -> list[tuple[np.ndarray, float, Roi]]:
+        if len(rois) <= 1 or self._pool is None:
+            return [self._refine(rgb, roi, passes) for roi in rois]
+        return list(self._pool.map(lambda roi: self._refine(rgb, roi, passes), rois))
+
+    def _poses_in_boxes(self, rgb: np.ndarray, boxes: np.ndarray):
+        if len(boxes) <= 1 or self._pool is None:
+            return [self._in_box(rgb, b) for b in boxes]
+        return list(self._pool.map(lambda b: self._in_box(rgb, b), boxes))
+
+    def _from_boxes(self, rgb: np.ndarray, boxes: np.ndarray, *, dedupe: bool = True):
+        boxes = np.asarray(boxes, dtype=float)
+        boxes = self._largest(boxes.reshape(-1, boxes.shape[-1]) if boxes.size else np.empty((0, 4)))
+        poses = [p for p in self._poses_in_boxes(rgb, boxes) if p[1] >= self.min_presence]
+        return self._unique(poses, rgb.shape) if dedupe else poses
+
+    def _largest(self, boxes: np.ndarray) -> np.ndarray:
+        if self.max_persons is None or len(boxes) <= self.max_persons:
+            return boxes
+        area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+        return boxes[np.argsort(-area)[:self.max_persons]]
+
+    def _track(self, rgb: np.ndarray, now: float):
+        """Video: tracked regions first, detector boxes for anyone new."""
+        poses = self._run_all(rgb, self._rois, passes=1)
+        kept = [p for p in poses if p[1] >= self.min_tracking_confidence]
+        lost = len(kept) < len(poses)
+        kept = self._unique(kept, rgb.shape)
+        boxes = self._collect_pending(wait=not kept or not self.pipelined)
+        due = (not kept or lost or self._last_detect is None or now - self._last_detect >= self.detect_interval)
+        if boxes is None and due and self._pending is None:
+            self._last_detect = now
+            if kept and self.pipelined:
+                self._pending = self._detector_thread.submit(self._boxes, rgb.copy())
+            else:
+                boxes = self._boxes(rgb)
+        if boxes is not None and len(boxes):
+            known = np.array([self._pose_box(p[0], rgb.shape) for p in kept]).reshape(-1, 4)
+            overlap = box_iou(boxes[:, :4], known).max(axis=1) if len(known) else np.zeros(len(boxes))
+            fresh = boxes[overlap <= SAME_PERSON_IOU]
+            if self.max_persons is not None:
+                fresh = self._largest(fresh)[:max(0, self.max_persons - len(kept))]
+            if len(fresh):
+                new = [p for p in self._poses_in_boxes(rgb, fresh) if p[1] >= self.min_presence]
+                kept = self._unique(kept + new, rgb.shape)
+        self._rois = [p[2] for p in kept]
+        return kept
+
+    def _collect_pending(self, wait: bool) -> np.ndarray | None:
+        pending = self._pending
+        if pending is None or not (wait or pending.done()):
+            return None
+        self._pending = None
+        return pending.result()
+
+    def _pose_box(self, landmarks: np.ndarray, shape) -> tuple[float, float, float, float]:
+        seen = self._seen(landmarks, shape)
+        pts = landmarks[:33][seen[:33], :2] if seen[:33].any() else landmarks[:33, :2]
+        (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
+        return float(x0), float(y0), float(x1), float(y1)
+
+    def _unique(self, poses, shape):
+        """Drop poses of a person already found (keypoint boxes overlapping)."""
+        if len(poses) <= 1:
+            return poses
+        poses = sorted(poses, key=lambda p: -p[1])
+        boxes = np.array([self._pose_box(p[0], shape) for p in poses])
+        iou = box_iou(boxes, boxes)
+        inside = box_inside(boxes, boxes)
+        keep: list[int] = []
+        for i in range(len(poses)):
+            if all(iou[i, k] <= DUPLICATE_IOU and inside[k, i] <= DUPLICATE_INSIDE
+                   and inside[i, k] <= DUPLICATE_INSIDE for k in keep):
+                keep.append(i)
+        return [poses[i] for i in keep]
+
+    def _seen(self, landmarks: np.ndarray, shape) -> np.ndarray:
+        h, w = shape[:2]
+        return ((landmarks[:, 2] >= self.min_visibility) & (landmarks[:, 0] >= 0) & (landmarks[:, 0] <= w)
+                & (landmarks[:, 1] >= 0) & (landmarks[:, 1] <= h))
+
+    def _detections(self, poses, frame: Frame, factor: float) -> list[PersonDetection]:
+        out = []
         h, w = frame.image.shape[:2]
-        box = (float(max(0.0, bx0 - mx)), float(max(0.0, by0 - my)),
-               float(min(w, bx1 + mx)), float(min(h, by1 + my)))
-        score = float(np.clip(landmarks[BLAZEPOSE_TO_COCO, 2].mean(), 0.0, 1.0))
-        return PersonDetection(box=box, score=score, keypoints=coco, timestamp=frame.timestamp,
-                               image_size=(w, h), extras={"backend": self.name})
+        for landmarks, presence, _ in poses:
+            seen = self._seen(landmarks, (h / factor, w / factor))
+            coco = landmarks[BLAZEPOSE_TO_COCO].copy()
+            coco[:, :2] *= factor
+            coco[~seen[BLAZEPOSE_TO_COCO]] = (np.nan, np.nan, 0.0)
+            coco[:, 2] = coco[:, 2].clip(0.0, 1.0)
+            x0, y0, x1, y1 = (v * factor for v in self._pose_box(landmarks, (h / factor, w / factor)))
+            mx, my = (x1 - x0) * self.box_margin, (y1 - y0) * self.box_margin
+            box = (float(max(0.0, x0 - mx)), float(max(0.0, y0 - my)),
+                   float(min(w, x1 + mx)), float(min(h, y1 + my)))
+            score = float(np.clip(landmarks[BLAZEPOSE_TO_COCO, 2].mean(), 0.0, 1.0))
+            out.append(PersonDetection(box=box, score=score, keypoints=coco, timestamp=frame.timestamp,
+                                       image_size=(w, h),
+                                       extras={"backend": self.name, "presence": float(presence)}))
+        return out

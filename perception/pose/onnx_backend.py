@@ -19,8 +19,13 @@ Output types (chosen from the model's outputs, or by ``output_type``):
 Scores are clipped to [0, 1]; a keypoint below ``min_score`` is missing.
 
 Person boxes come from a box the caller gives (``box=`` for every frame, or
-:meth:`OnnxPoseBackend.detect_in_boxes`), from MediaPipe's person detector
-(``detector="mediapipe"``), or are the whole frame (``detector="none"``).
+:meth:`OnnxPoseBackend.detect_in_boxes`), from the SSDLite person detector
+(``detector="ssdlite"``, :mod:`perception.pose.person_detector`), or are the
+whole frame (``detector="none"``).
+
+A real network for it: ``python -m perception.pose.build_models`` converts
+BlazePose's landmark network into ``blazepose_heatmap_coco17.onnx``
+(17 COCO heatmaps of 64 x 64; ``mean=(0, 0, 0), std=(255, 255, 255)``).
 
 Install: ``pip install "diverid[pose]"`` (onnxruntime).
 """
@@ -39,7 +44,7 @@ from .base import Frame, PersonDetection
 from .color import ColorCorrection, resolve_color_correction
 
 OUTPUT_TYPES = ("auto", "heatmap", "simcc")
-DETECTORS = ("mediapipe", "none")
+DETECTORS = ("ssdlite", "none")
 
 #: ImageNet mean and std in 0–255 pixel units (what mmpose's models expect).
 IMAGENET_MEAN = (123.675, 116.28, 103.53)
@@ -136,13 +141,13 @@ class OnnxPoseBackend:
         rgb: the model takes RGB (True, mmpose) or BGR channels.
         box: a fixed person box ``(x0, y0, x1, y1)`` used for every frame.
         detector: where boxes come from when ``box`` is not given:
-            ``"mediapipe"`` (BlazePose's person detector) or ``"none"`` (the
-            whole frame is one person).
+            ``"ssdlite"`` (the person detector) or ``"none"`` (the whole frame
+            is one person).
         box_padding: crop enlargement around each box.
         min_score: keypoints scoring below this are missing.
         min_box_score: detector boxes scoring below this are dropped.
-        color_correction: ``True`` (default, underwater footage), False, or
-            a :class:`~perception.pose.color.ColorCorrection`.
+        color_correction: ``"auto"`` (default: frames with a colour cast),
+            ``"on"``, ``"off"``, or a :class:`~perception.pose.color.ColorCorrection`.
         num_threads: onnxruntime intra-op threads.
         max_persons: at most this many (largest) boxes per frame.
     """
@@ -153,9 +158,9 @@ class OnnxPoseBackend:
                  input_size: tuple[int, int] | None = None,
                  mean: tuple[float, float, float] = IMAGENET_MEAN,
                  std: tuple[float, float, float] = IMAGENET_STD, rgb: bool = True,
-                 box: tuple[float, float, float, float] | None = None, detector: str = "mediapipe",
+                 box: tuple[float, float, float, float] | None = None, detector: str = "ssdlite",
                  box_padding: float = 1.25, min_score: float = 0.3, min_box_score: float = 0.5,
-                 color_correction: bool | ColorCorrection | dict | None = True,
+                 color_correction: str | bool | ColorCorrection | dict | None = "auto",
                  num_threads: int = 1, max_persons: int | None = None):
         where = f"backend 'onnx' model {model}"
         try:
@@ -209,9 +214,9 @@ class OnnxPoseBackend:
         self.color_correction = resolve_color_correction(color_correction)
         self.model_path = str(path)
         self._detector = None
-        if box is None and detector == "mediapipe":
-            from .mediapipe_backend import MediaPipePersonDetector
-            self._detector = MediaPipePersonDetector(min_score=min_box_score)
+        if box is None and detector == "ssdlite":
+            from .person_detector import PersonDetector
+            self._detector = PersonDetector(min_score=min_box_score)
         w, h = self.input_size
         self._corrected: np.ndarray | None = None
         self._crops = np.empty((0, h, w, 3), np.uint8)
@@ -271,7 +276,7 @@ class OnnxPoseBackend:
         if self.box is not None:
             boxes, scores = np.array([self.box]), None
         elif self._detector is not None:
-            found = self._detector.detect(image)
+            found = self._detector.detect(np.ascontiguousarray(image[..., ::-1]))
             boxes, scores = found[:, :4], found[:, 4]
         else:
             boxes, scores = np.array([[0.0, 0.0, float(w), float(h)]]), None

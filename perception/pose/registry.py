@@ -13,8 +13,9 @@ imported before.)
 Other backends can be added with :func:`register_backend`.
 
 Colour correction sits in front of every image backend: the built-in ones
-take a ``color_correction`` option; a registered image backend that does
-not is wrapped in :class:`ColorCorrectedBackend`. Backends without pixels
+take a ``color_correction`` option (``"auto"`` by default: only frames with
+a colour cast are corrected); a registered image backend that does not is
+wrapped in :class:`ColorCorrectedBackend`. Backends without pixels
 (``sim``) get no correction.
 """
 
@@ -47,7 +48,7 @@ class BackendEntry:
 
 _BACKENDS: dict[str, BackendEntry] = {
     "mediapipe": BackendEntry("perception.pose.mediapipe_backend:MediaPipePoseBackend", True,
-                              "BlazePose via MediaPipe (optional install, see docs/pose.md)"),
+                              "every person: SSDLite person boxes + BlazePose landmarks (mediapipe's models)"),
     "onnx": BackendEntry("perception.pose.onnx_backend:OnnxPoseBackend", True,
                          "your own top-down ONNX model (HRNet / ViTPose heatmaps, RTMPose SimCC)"),
     "sim": BackendEntry("drivers.sim.camera:SimPoseBackend", False,
@@ -114,14 +115,14 @@ def _accepts(factory: Callable, option: str) -> bool:
     return any(p.name == option or p.kind is p.VAR_KEYWORD for p in parameters)
 
 
-def make_backend(name: str, *, color_correction: bool | ColorCorrection | dict | None = True,
+def make_backend(name: str, *, color_correction: str | bool | ColorCorrection | dict | None = "auto",
                  **options) -> PoseBackend:
     """Build the pose backend ``name`` with its ``options``.
 
     Args:
         name: ``"mediapipe"``, ``"onnx"``, ``"sim"`` or a registered name.
-        color_correction: for image backends: ``True`` (default; underwater
-            footage), ``False``/None, a dict of
+        color_correction: for image backends: ``"auto"`` (default: frames
+            with a colour cast), ``"on"``/True, ``"off"``/False/None, a dict of
             :class:`~perception.pose.color.ColorCorrection` fields or one.
             Ignored by backends without pixels.
         **options: passed to the backend's constructor.

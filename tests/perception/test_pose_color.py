@@ -1,10 +1,15 @@
-"""Underwater colour correction: gray world, stretch, CLAHE, the synthetic cast."""
+"""Underwater colour correction: gray world, stretch, CLAHE, the synthetic cast,
+and ``auto`` mode's cast detection measured on real photos and water-cast
+copies of them (skipped without the photos: tests/data/fetch_photos.sh)."""
 
 import cv2
 import numpy as np
 import pytest
 
-from perception.pose.color import ColorCorrection, resolve_color_correction, underwater_cast
+import photos  # tests/data (pytest pythonpath)
+
+from perception.pose.color import (CAST_THRESHOLD, ColorCorrection, channel_imbalance, resolve_color_correction,
+                                   underwater_cast)
 
 
 def scene(seed=0, shape=(120, 160)):
@@ -56,7 +61,7 @@ def test_gain_is_capped_so_a_missing_channel_is_not_blown_up():
 def test_stretch_removes_haze_offset():
     img = scene(3)
     hazy = underwater_cast(img, red=0.6, green=0.8, blue=0.9, haze=0.4)
-    corrected = ColorCorrection(method="stretch").apply(hazy)
+    corrected = ColorCorrection(mode="on", method="stretch").apply(hazy)
     for c in range(3):
         assert np.percentile(corrected[..., c], 1) <= 5
         assert np.percentile(corrected[..., c], 99) >= 250
@@ -67,8 +72,10 @@ def test_stretch_removes_haze_offset():
 def test_clahe_raises_local_contrast_of_a_flat_image():
     rng = np.random.default_rng(4)
     flat = (120 + rng.integers(-6, 7, size=(96, 96, 1))).repeat(3, axis=2).astype(np.uint8)
-    out = ColorCorrection(method="none", clahe=True).apply(flat)
+    out = ColorCorrection(mode="on", method="none", clahe=True).apply(flat)
     assert out.std() > 1.5 * flat.std()
+    # auto: a gray image has no cast, so nothing (not even CLAHE) is applied.
+    assert np.array_equal(ColorCorrection(method="none", clahe=True).apply(flat), flat)
 
 
 def test_method_none_without_clahe_copies():
@@ -101,7 +108,9 @@ def test_bad_image_is_rejected():
 
 
 def test_resolve_color_correction():
-    assert resolve_color_correction(True) == ColorCorrection()
+    assert resolve_color_correction("auto") == ColorCorrection()
+    assert resolve_color_correction(True) == ColorCorrection(mode="on") == resolve_color_correction("on")
+    assert resolve_color_correction("off") is None
     assert resolve_color_correction(False) is None
     assert resolve_color_correction(None) is None
     custom = ColorCorrection(clahe=True)
@@ -109,3 +118,48 @@ def test_resolve_color_correction():
     assert resolve_color_correction({"method": "stretch"}).method == "stretch"
     with pytest.raises(TypeError):
         resolve_color_correction("yes")
+
+
+@pytest.mark.parametrize("kwargs", [dict(mode="sometimes"), dict(mode="off"), dict(cast_threshold=0.5)])
+def test_bad_modes_are_rejected(kwargs):
+    with pytest.raises(ValueError):
+        ColorCorrection(**kwargs)
+
+
+def real_photos():
+    found = {name: photos.cached_photo(name) for name in photos.PEOPLE_COUNT}
+    if any(path is None for path in found.values()):
+        pytest.skip("real photos missing: run tests/data/fetch_photos.sh")
+    return {name: cv2.imread(str(path)) for name, path in found.items()}
+
+
+#: Water casts of the real photos: the default, a mild one and strong ones.
+CASTS = {"default": {}, "mild": dict(red=0.5, green=0.85, blue=0.95, haze=0.1),
+         "deep": dict(red=0.05, green=0.6, blue=0.9, haze=0.3), "green": dict(red=0.3, green=0.9, blue=0.6)}
+
+
+def test_auto_mode_leaves_real_photos_alone_and_corrects_their_water_casts():
+    auto = ColorCorrection()
+    for name, image in real_photos().items():
+        # bus.jpg 1.02, zidane.jpg (warm indoor light) 1.35: no cast, no correction.
+        assert channel_imbalance(image) < CAST_THRESHOLD, name
+        for variant in (image, cv2.convertScaleAbs(image, alpha=0.7), cv2.convertScaleAbs(image, alpha=1.3)):
+            assert not auto.needed(variant)
+            assert np.array_equal(auto.apply(variant), variant)
+            assert auto.lookup_table(variant) is None
+        for cast_name, params in CASTS.items():
+            cast = underwater_cast(image, **params)
+            assert channel_imbalance(cast) >= CAST_THRESHOLD, (name, cast_name)
+            assert auto.needed(cast)
+            corrected = auto.apply(cast)
+            # Corrected: the channel balance is much nearer gray (the gain cap
+            # of 4 leaves some of a red transmission of 0.05), as "on" does.
+            assert channel_imbalance(corrected) - 1 < min(1.0, 0.5 * (channel_imbalance(cast) - 1)), (name, cast_name)
+            assert np.array_equal(corrected, ColorCorrection(mode="on").apply(cast))
+
+
+def test_on_mode_corrects_even_a_photo_without_cast():
+    image = real_photos()["zidane.jpg"]
+    forced = ColorCorrection(mode="on").apply(image)
+    assert not np.array_equal(forced, image)
+    assert channel_imbalance(forced) < channel_imbalance(image)

@@ -6,8 +6,8 @@ change (photometric invariance, with colour correction on), and must differ
 between two people more than one person's ADRs vary.
 
 Photo: ``bus.jpg`` from the ultralytics wheel (two fully visible standing
-men), fetched by tests/data/fetch_photos.sh. MediaPipe's legacy Pose is
-single-person, so each man is estimated on a crop around his known box.
+men), fetched by tests/data/fetch_photos.sh. Each man is estimated on a
+crop around his known box (``detect_in_boxes``).
 As the robot does with a batch of frames, each condition takes the median
 over a few slightly shifted crops (the same person in consecutive frames).
 
@@ -71,7 +71,9 @@ def log_adrs():
     from perception.pose.mediapipe_backend import MediaPipePoseBackend
 
     photo = cv2.imread(str(path))
-    backend = MediaPipePoseBackend(static_image_mode=True, color_correction=True)
+    # The cream-coat man's folded arm scores about 0.5 visibility: keypoints
+    # from 0.3 on count, as the pose filter's own keypoint threshold does.
+    backend = MediaPipePoseBackend(static_image_mode=True, min_visibility=0.3)
     out = {}
     try:
         for condition, (transform, scale) in CONDITIONS.items():

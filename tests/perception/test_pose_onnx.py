@@ -244,17 +244,19 @@ def test_frame_without_pixels_is_an_input_error(tmp_path):
         backend.detect(Frame(0.0, 10, 10, image=None))
 
 
-@pytest.mark.skipif(importlib.util.find_spec("mediapipe") is None, reason="mediapipe is not installed")
-def test_person_boxes_from_the_mediapipe_detector(tmp_path):
-    backend = OnnxPoseBackend(heatmap_model(tmp_path / "hm.onnx"), detector="mediapipe", color_correction=False)
+def test_person_boxes_from_the_ssdlite_detector(tmp_path):
+    from perception.pose.build_models import PERSON_DETECTOR, built_model
+
+    if built_model(PERSON_DETECTOR) is None:
+        pytest.skip("the person detector is not built: python -m perception.pose.build_models")
+    backend = OnnxPoseBackend(heatmap_model(tmp_path / "hm.onnx"), detector="ssdlite", color_correction=False)
     assert backend.detect(frame_of(np.full((240, 320, 3), 90, np.uint8))) == []
-    # A person-shaped figure is not guaranteed to fool BlazePose's detector,
-    # so the real photo checks the boxes when it is there.
     photo = Path(__file__).resolve().parents[1] / "data" / ".cache" / "bus.jpg"
     if photo.exists():
         dets = backend.detect(frame_of(cv2.imread(str(photo))))
-        assert len(dets) >= 1
-        x0, y0, x1, y1 = dets[0].box
-        assert 0 <= x0 < x1 <= 810 and 0 <= y0 < y1 <= 1080 and dets[0].score >= 0.5
-        assert dets[0].keypoints.shape == (17, 3)
+        assert len(dets) >= 2
+        for det in dets:
+            x0, y0, x1, y1 = det.box
+            assert 0 <= x0 < x1 <= 810 and 0 <= y0 < y1 <= 1080 and det.score >= 0.5
+            assert det.keypoints.shape == (17, 3)
     backend.close()

@@ -97,7 +97,7 @@ def test_backend_taking_color_correction_gets_it_as_an_option(restore_registry):
     register_backend("direct", factory)
     backend = make_backend("direct", size=2)
     assert isinstance(backend, RecordingBackend)
-    assert received["color_correction"] is True
+    assert received["color_correction"] == "auto"
 
 
 def test_backend_without_pixels_gets_no_correction(restore_registry):
