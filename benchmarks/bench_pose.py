@@ -1,16 +1,22 @@
-"""Pose backend figures: frames per second and detection rate under a colour cast.
+"""Pose backend figures: frames per second per person count, and detection under a colour cast.
 
-1. Frames per second of the mediapipe backend (tracking mode, colour
-   correction on, as for underwater video) at 720p and 1080p, on frames of a
-   real person moving across the image. Target: the camera's 30 fps; at least
-   20 fps at 720p. Also shown: without early downscaling (max_input_side=None)
-   and without colour correction, to see what each costs.
-2. Detection rate with and without colour correction on images with a
-   synthetic blue-green underwater cast of varying strength (red strongly
-   attenuated, green less, blue-green haze added): the share of person crops
-   where all 10 identification keypoints are found.
+1. Frames per second of the mediapipe backend in video (tracking) mode at
+   720p with 1, 2 and 4 people walking across the frame (the two front men of
+   bus.jpg, pasted), and 1080p with one: median and best fps over
+   interleaved rounds, CPU milliseconds per frame (all threads), people found
+   per frame and how often the person detector ran. Target: the camera's
+   30 fps at 720p for one person. Shown for the default (landmarks of
+   several people on 2 threads, detector in the background) and for one
+   thread without pipelining, to see what the second core gives.
+2. People found on the real photos (bus.jpg: 4 people, zidane.jpg: 2) and on
+   water-cast copies, at 0.5x / 1x / 1.5x.
+3. Detection rate with colour correction off / auto / on / variants on
+   images with a synthetic blue-green cast of varying strength: the share
+   of person crops where all 10 identification keypoints are found.
 
-Needs mediapipe and the test photo (tests/data/fetch_photos.sh). Run:
+Needs the pose extra, mediapipe's model files, the built person detector
+(python -m perception.pose.build_models) and the photos
+(tests/data/fetch_photos.sh). Run:
 
     python benchmarks/bench_pose.py [--frames 120] [--rounds 4] [--casts 12]
 """
@@ -43,31 +49,40 @@ def load_photos():
     return module
 
 
-def moving_person_frames(photo, box, size, count=8):
-    """``count`` frames of ``size`` with the person of ``box`` walking across."""
+def people_frames(photo, boxes, size, people, count=16):
+    """``count`` frames of ``size`` with ``people`` persons (the photo's people
+    in turn) walking across a plain background."""
     width, height = size
-    x0, y0, x1, y1 = (int(v) for v in box)
-    person = photo[max(0, y0 - 20):y1 + 20, max(0, x0 - 20):x1 + 20]
-    scale = 0.8 * height / person.shape[0]
-    person = cv2.resize(person, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    crops = []
+    for box in boxes:
+        x0, y0, x1, y1 = (int(v) for v in box)
+        crops.append(photo[max(0, y0 - 20):y1 + 20, max(0, x0 - 10):x1 + 10])
+    target = (0.8 if people == 1 else 0.6) * height
     frames = []
+    slot = width / people
     for i in range(count):
         canvas = np.full((height, width, 3), (120, 100, 60), np.uint8)
-        x = width // 3 + i * width // 200
-        y = (height - person.shape[0]) // 2
-        canvas[y:y + person.shape[0], x:x + person.shape[1]] = person
-        frames.append(underwater_cast(canvas, red=0.5, green=0.85, blue=0.95, haze=0.1))
+        for k in range(people):
+            person = crops[k % len(crops)]
+            scale = target / person.shape[0]
+            person = cv2.resize(person, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+            ph, pw = person.shape[:2]
+            x = int(k * slot + (slot - pw) / 2) + (i * width // 300) * (1 if k % 2 == 0 else -1)
+            x = min(max(0, x), width - pw)
+            y = (height - ph) // 2 + (k % 2) * height // 20
+            canvas[y:y + ph, x:x + pw] = person
+        frames.append(canvas)
     return frames
 
 
 def frames_per_second(backend, frames, n, start_index=0):
     """Wall-clock frames per second over ``n`` frames, CPU milliseconds per
-    frame (all threads of this process) and the share where a person was found."""
+    frame (all threads of this process) and the mean number of people found."""
     found = 0
     start, cpu_start = time.perf_counter(), time.process_time()
     for i in range(start_index, start_index + n):
         image = frames[i % len(frames)]
-        found += bool(backend.detect(Frame(i / 30, image.shape[1], image.shape[0], image, index=i)))
+        found += len(backend.detect(Frame(i / 30, image.shape[1], image.shape[0], image, index=i)))
     elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     return n / elapsed, 1000 * cpu / n, found / n
 
@@ -75,31 +90,57 @@ def frames_per_second(backend, frames, n, start_index=0):
 def bench_fps(photo, boxes, n, rounds):
     """Setups are timed in interleaved rounds (the machine is shared: load
     drifts); the median and the best round are printed, and the CPU time per
-    frame, which other processes do not inflate (1000 / it is the rate one
-    free core would give)."""
+    frame, which other processes do not inflate."""
     from perception.pose.mediapipe_backend import MediaPipePoseBackend
 
-    setups = (("default (640 px input, colour on)", {}),
-              ("no early downscale", {"max_input_side": None}),
-              ("no colour correction", {"color_correction": False}))
+    setups = (("2 threads, pipelined (default)", {}),
+              ("1 thread, detector inline", {"num_threads": 1, "pipelined": False}))
     per_round = max(1, n // rounds)
-    print(f"== mediapipe backend, tracking mode, {rounds} rounds x {per_round} frames ==")
-    print(f"{'resolution':>10}  {'setup':<34} {'median fps':>10} {'best fps':>9} {'CPU ms/frame':>13}  {'found':>6}")
-    for label, size in (("720p", (1280, 720)), ("1080p", (1920, 1080))):
-        frames = moving_person_frames(photo, boxes["black_coat"], size)
+    print(f"== mediapipe backend, video (tracking) mode, {rounds} rounds x {per_round} frames ==")
+    print(f"{'frame':>6} {'people':>6}  {'setup':<32} {'median fps':>10} {'best fps':>9} {'CPU ms/frame':>13}"
+          f" {'found':>6} {'detector runs':>14}")
+    cases = [("720p", (1280, 720), 1), ("720p", (1280, 720), 2), ("720p", (1280, 720), 4),
+             ("1080p", (1920, 1080), 1)]
+    for label, size, people in cases:
+        frames = people_frames(photo, list(boxes.values()), size, people)
         backends = [MediaPipePoseBackend(**options) for _, options in setups]
         for backend in backends:
-            frames_per_second(backend, frames, 5)  # warm up the track
+            frames_per_second(backend, frames, 5)  # start the tracks
         results = [[] for _ in setups]
+        runs_before = [b.detector_runs for b in backends]
         for r in range(rounds):
             for k, backend in enumerate(backends):
                 results[k].append(frames_per_second(backend, frames, per_round, 5 + r * per_round))
-        for (setup, _), backend, res in zip(setups, backends, results):
+        for (setup, _), backend, res, before in zip(setups, backends, results, runs_before):
+            runs = backend.detector_runs - before
             backend.close()
             fps, cpu, found = (np.array(col) for col in zip(*res))
-            print(f"{label:>10}  {setup:<34} {np.median(fps):10.1f} {fps.max():9.1f} {np.median(cpu):13.1f}"
-                  f"  {found.mean():6.0%}")
-    print("target: 30 fps (camera rate); at least 20 fps at 720p")
+            print(f"{label:>6} {people:>6}  {setup:<32} {np.median(fps):10.1f} {fps.max():9.1f} "
+                  f"{np.median(cpu):13.1f} {found.mean():6.2f} {runs:>8} / {rounds * per_round}")
+    print("target: 30 fps (camera rate) at 720p for one person")
+
+
+def bench_people_found(photos):
+    from perception.pose.color import underwater_cast
+    from perception.pose.mediapipe_backend import MediaPipePoseBackend
+
+    backend = MediaPipePoseBackend(static_image_mode=True)
+    print("\n== people found on the real photos (static mode, colour correction auto) ==")
+    print(f"{'photo':<12} {'people':>6} {'variant':<10} {'0.5x':>5} {'1x':>5} {'1.5x':>5}  {'ms/image at 1x':>14}")
+    for name, people in photos.PEOPLE_COUNT.items():
+        image = cv2.imread(str(photos.cached_photo(name)))
+        for variant in ("original", "cast"):
+            counts, ms = [], 0.0
+            for factor in (0.5, 1.0, 1.5):
+                scaled = cv2.resize(image, None, fx=factor, fy=factor)
+                if variant == "cast":
+                    scaled = underwater_cast(scaled)
+                start = time.perf_counter()
+                counts.append(len(backend.detect(Frame(0.0, scaled.shape[1], scaled.shape[0], scaled))))
+                if factor == 1.0:
+                    ms = 1000 * (time.perf_counter() - start)
+            print(f"{name:<12} {people:>6} {variant:<10} {counts[0]:>5} {counts[1]:>5} {counts[2]:>5}  {ms:14.0f}")
+    backend.close()
 
 
 def cast_variants(count, seed=0):
@@ -112,9 +153,9 @@ def cast_variants(count, seed=0):
 def bench_detection_rate(photo, boxes, count):
     from perception.pose.mediapipe_backend import MediaPipePoseBackend
 
-    corrections = {"none": False, "gray world (default)": True,
-                   "gray world + CLAHE": ColorCorrection(clahe=True),
-                   "stretch": ColorCorrection(method="stretch")}
+    corrections = {"off": "off", "auto (default)": "auto", "on": "on",
+                   "on, + CLAHE": ColorCorrection(mode="on", clahe=True),
+                   "on, stretch": ColorCorrection(mode="on", method="stretch")}
     backends = {name: MediaPipePoseBackend(static_image_mode=True, color_correction=c)
                 for name, c in corrections.items()}
     casts = [("original", None)] + [(f"cast {i}", c) for i, c in enumerate(cast_variants(count))]
@@ -147,8 +188,11 @@ def main(argv=None) -> int:
     parser.add_argument("--rounds", type=int, default=4, help="interleaved timing rounds (default 4)")
     parser.add_argument("--casts", type=int, default=12, help="cast variants for the detection rate (default 12)")
     args = parser.parse_args(argv)
-    if importlib.util.find_spec("mediapipe") is None:
-        print("mediapipe is not installed; see docs/pose.md for the install step", file=sys.stderr)
+    from perception.pose.build_models import PERSON_DETECTOR, built_model
+
+    if importlib.util.find_spec("mediapipe") is None or built_model(PERSON_DETECTOR) is None:
+        print("mediapipe or the person detector is missing; see docs/pose.md for the install and "
+              "build steps", file=sys.stderr)
         return 1
     photos = load_photos()
     path = photos.cached_photo("bus.jpg")
@@ -159,6 +203,8 @@ def main(argv=None) -> int:
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
     print(f"cores: {os.cpu_count()}, load average: {load} (other work on the machine lowers the figures)")
     bench_fps(photo, photos.BUS_PEOPLE, args.frames, args.rounds)
+    if all(photos.cached_photo(name) is not None for name in photos.PEOPLE_COUNT):
+        bench_people_found(photos)
     if args.casts > 0:
         bench_detection_rate(photo, photos.BUS_PEOPLE, args.casts)
     return 0

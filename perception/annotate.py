@@ -8,8 +8,13 @@
   the mission runtime calls it on its camera frames.
 - :class:`FrameAnnotator` — all of the above for one frame's detections,
   running the pose filter and (optionally) a DRP estimator.
-- :class:`AnnotatedWriter` — a video file (``.mp4`` etc.) or a folder of PNGs.
+- :class:`AnnotatedWriter` — a video file or a folder of PNGs. ``.mp4``,
+  ``.mov``, ``.m4v`` and ``.mkv`` are H.264 (yuv420p, PyAV's libx264), which
+  browsers and Foxglove play; ``.avi`` is MJPG.
 
+Line widths, markers and text scale with the frame's size (:func:`_scale`:
+1 at 720 lines). The person's left limbs are drawn in one colour and the
+right ones in another, over the verdict's colour for the rest.
 Colours are BGR. Every function draws in place and returns the image.
 """
 
@@ -25,7 +30,7 @@ import cv2
 import numpy as np
 
 from .errors import InputError
-from .keypoints import SKELETON
+from .keypoints import COCO_KEYPOINTS, ID_INDICES, SKELETON
 from .pose.base import Frame, PersonDetection
 
 KEPT_COLOR = (60, 200, 60)
@@ -35,8 +40,14 @@ DRP_COLOR = (0, 215, 255)
 TEXT_COLOR = (255, 255, 255)
 PANEL_COLOR = (30, 30, 30)
 
-#: File suffixes written as video (others are folders of PNG frames).
-VIDEO_SUFFIXES = {".mp4": "mp4v", ".mov": "mp4v", ".m4v": "mp4v", ".mkv": "mp4v", ".avi": "MJPG"}
+LEFT_COLOR = (255, 160, 40)    # the person's left limbs: blue
+RIGHT_COLOR = (40, 160, 255)   # the person's right limbs: orange
+
+#: File suffixes written as video (others are folders of PNG frames): H.264
+#: through PyAV, or MJPG (OpenCV) for .avi.
+VIDEO_SUFFIXES = {".mp4": "h264", ".mov": "h264", ".m4v": "h264", ".mkv": "h264", ".avi": "MJPG"}
+#: The H.264 encoder's constant rate factor (libx264: 18 is visually lossless, 23 its default).
+H264_CRF = 20
 
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 
@@ -52,10 +63,15 @@ class PoseVerdict:
 
     kept: bool
     failed_rule: str | None = None
+    missing: tuple[str, ...] = ()
 
     @property
     def label(self) -> str:
-        return "kept" if self.kept else f"rejected: {self.failed_rule}"
+        if self.kept:
+            return "kept"
+        if self.missing:
+            return f"rejected: {self.failed_rule} ({', '.join(self.missing)})"
+        return f"rejected: {self.failed_rule}"
 
 
 def filter_verdicts(detections: Sequence[PersonDetection], pose_filter) -> list[PoseVerdict | None]:
@@ -70,12 +86,17 @@ def filter_verdicts(detections: Sequence[PersonDetection], pose_filter) -> list[
     verdicts: list[PoseVerdict | None] = [None] * len(detections)
     if not with_pose:
         return verdicts
-    report = pose_filter.evaluate(np.stack([detections[i].keypoints for i in with_pose]))
+    stacked = np.stack([detections[i].keypoints for i in with_pose])
+    report = pose_filter.evaluate(stacked)
     failed = ~np.asarray(report.passed, dtype=bool)
     first = failed.argmax(axis=1)
+    absent = ~(np.isfinite(stacked[:, ID_INDICES, :2]).all(axis=2) & (stacked[:, ID_INDICES, 2] > 0))
     for row, i in enumerate(with_pose):
         kept = not failed[row].any()
-        verdicts[i] = PoseVerdict(kept, None if kept else report.rules[int(first[row])])
+        rule = None if kept else report.rules[int(first[row])]
+        missing = tuple(COCO_KEYPOINTS[ID_INDICES[k]] for k in np.flatnonzero(absent[row])) \
+            if rule == "missing_keypoint" else ()
+        verdicts[i] = PoseVerdict(kept, rule, missing)
     return verdicts
 
 
@@ -101,28 +122,47 @@ def _text(image: np.ndarray, text: str, origin: tuple[int, int], *, color=TEXT_C
     return h + baseline + 2 * pad
 
 
+def _side(a: int, b: int) -> str | None:
+    """``left``/``right`` for a limb of one side of the body, None across it."""
+    names = COCO_KEYPOINTS[a], COCO_KEYPOINTS[b]
+    for side in ("left", "right"):
+        if all(n.startswith(side) for n in names) and not any(n.endswith(("eye", "ear")) for n in names):
+            return side
+    return None
+
+
 def draw_skeleton(image: np.ndarray, keypoints: np.ndarray, color=KEPT_COLOR, *,
-                  min_score: float = 0.0, thickness: int | None = None) -> np.ndarray:
-    """Limbs and joints of one ``(17, 3)`` pose; missing keypoints are skipped."""
+                  min_score: float = 0.0, thickness: int | None = None, sides: bool = True) -> np.ndarray:
+    """Limbs and joints of one ``(17, 3)`` pose; missing keypoints are skipped.
+
+    With ``sides`` the person's left arm and leg are drawn in
+    :data:`LEFT_COLOR`, the right ones in :data:`RIGHT_COLOR`, the rest
+    (shoulders, hips, face, the joints' rims) in ``color``.
+    """
     kps = np.asarray(keypoints, dtype=float)
     seen = np.isfinite(kps[:, 0]) & np.isfinite(kps[:, 1]) & (kps[:, 2] > min_score)
-    t = thickness or max(1, round(2 * _scale(image)))
+    t = thickness or max(2, round(3 * _scale(image)))
     pts = np.where(seen[:, None], kps[:, :2], 0).round().astype(int)
+    limb_colors = {"left": LEFT_COLOR, "right": RIGHT_COLOR, None: color}
     for a, b in SKELETON:
         if seen[a] and seen[b]:
-            cv2.line(image, tuple(pts[a]), tuple(pts[b]), color, t, cv2.LINE_AA)
+            side = _side(a, b) if sides else None
+            cv2.line(image, tuple(pts[a]), tuple(pts[b]), limb_colors[side], t, cv2.LINE_AA)
+    radius = t + max(1, t // 2)
     for k in np.flatnonzero(seen):
-        cv2.circle(image, tuple(pts[k]), t + 2, color, cv2.FILLED, cv2.LINE_AA)
-        cv2.circle(image, tuple(pts[k]), t + 2, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.circle(image, tuple(pts[k]), radius, color, cv2.FILLED, cv2.LINE_AA)
+        cv2.circle(image, tuple(pts[k]), radius, (0, 0, 0), max(1, t // 3), cv2.LINE_AA)
     return image
 
 
 def draw_person(image: np.ndarray, detection: PersonDetection, verdict: PoseVerdict | None = None,
-                *, label: str | None = None) -> np.ndarray:
+                *, label: str | None = None, identity: str | None = None) -> np.ndarray:
     """Box, skeleton and verdict of one detection.
 
     Green: kept by the filter; red: rejected (the first failed rule is
-    written); gray: no verdict (box only, or no filter run).
+    written, and for a missing keypoint which ones); gray: no verdict (box
+    only, or no filter run). The label starts with the track number and the
+    identity when known (``#2 diver_a: kept``).
     """
     if verdict is None:
         color = BOX_ONLY_COLOR
@@ -134,8 +174,10 @@ def draw_person(image: np.ndarray, detection: PersonDetection, verdict: PoseVerd
         draw_skeleton(image, detection.keypoints, color)
     text = label or (verdict.label if verdict is not None else
                      ("box only" if detection.keypoints is None else f"score {detection.score:.2f}"))
-    if detection.track is not None and label is None:
-        text = f"#{detection.track} {text}"
+    if label is None:
+        who = " ".join(part for part in (f"#{detection.track}" if detection.track is not None else None,
+                                         identity) if part)
+        text = f"{who}: {text}" if who else text
     _text(image, text, (x0, y0), color=TEXT_COLOR, background=color)
     return image
 
@@ -218,7 +260,7 @@ class FrameAnnotator:
 
     def annotate(self, frame: Frame, detections: Sequence[PersonDetection], *,
                  verdicts: Sequence[PoseVerdict | None] | None = None, mission: tuple | None = None,
-                 out: np.ndarray | None = None) -> np.ndarray:
+                 identities: dict[int, str] | None = None, out: np.ndarray | None = None) -> np.ndarray:
         """A copy of ``frame.image`` with everything drawn.
 
         Args:
@@ -226,6 +268,8 @@ class FrameAnnotator:
             detections: its detections.
             verdicts: precomputed filter verdicts (else the filter is run).
             mission: optional ``(state, identity, confidence)`` to overlay.
+            identities: optional identity by track number, written beside
+                each tracked person's number.
             out: optional buffer for the result (same shape as the image).
         """
         if frame.image is None:
@@ -239,7 +283,8 @@ class FrameAnnotator:
                         else [None] * len(detections))
         self.last_verdicts = list(verdicts)
         for detection, verdict in zip(detections, verdicts):
-            draw_person(out, detection, verdict)
+            identity = identities.get(detection.track) if identities and detection.track is not None else None
+            draw_person(out, detection, verdict, identity=identity)
         estimator = self._estimator_for(frame)
         if estimator is not None:
             self.last_drp = estimator.update(list(detections), frame.timestamp)
@@ -253,10 +298,12 @@ class FrameAnnotator:
 class AnnotatedWriter:
     """Writes annotated frames to a video file or a folder of PNG frames.
 
-    ``out`` ending in ``.mp4``, ``.mov``, ``.m4v``, ``.mkv`` (MPEG-4 part 2,
-    ``mp4v``) or ``.avi`` (MJPG) is a video; anything else is a folder that
-    receives ``frame_000000.png`` … named by frame index. A video takes its
-    size from the first frame; later frames of another size are resized.
+    ``out`` ending in ``.mp4``, ``.mov``, ``.m4v`` or ``.mkv`` is an H.264
+    video (yuv420p, PyAV's libx264 — what browsers and Foxglove play),
+    ``.avi`` an MJPG one (OpenCV); anything else is a folder that receives
+    ``frame_000000.png`` … named by frame index. A video takes its size from
+    the first frame (H.264 needs even sides: an odd one is cut by a pixel);
+    later frames of another size are resized.
 
     Args:
         out: the video file or folder.
@@ -264,7 +311,7 @@ class AnnotatedWriter:
 
     Raises:
         InputError: the path is an existing file but not a video name, or the
-            video cannot be created.
+            video cannot be created (PyAV missing for H.264).
     """
 
     def __init__(self, out: str | os.PathLike, fps: float = 30.0):
@@ -272,12 +319,21 @@ class AnnotatedWriter:
         self.fps = float(fps) if fps and math.isfinite(fps) and fps > 0 else 30.0
         suffix = self.path.suffix.lower()
         self.is_video = suffix in VIDEO_SUFFIXES
+        self.codec = VIDEO_SUFFIXES.get(suffix)
         self.written = 0
         self._writer = None
+        self._container = None
+        self._stream = None
         self._size: tuple[int, int] | None = None
         if self.is_video:
             if self.path.is_dir():
                 raise InputError("is a folder (expected a video file name to write)", str(self.path))
+            if self.codec == "h264":
+                try:
+                    import av  # noqa: F401
+                except ImportError:
+                    raise InputError("writing H.264 video needs PyAV (pip install 'diverid[pose]'); or write "
+                                     ".avi (MJPG) or a folder of PNG frames", str(self.path)) from None
         else:
             if self.path.exists() and not self.path.is_dir():
                 raise InputError("is an existing file but not a video name (expected a folder for PNG frames "
@@ -292,25 +348,60 @@ class AnnotatedWriter:
             raise InputError(f"cannot be created ({exc.strerror or exc}; expected a writable place for the "
                              f"{'video' if self.is_video else 'PNG frames'})", str(self.path)) from None
 
+    def _open(self, image: np.ndarray) -> None:
+        h, w = image.shape[:2]
+        if self.codec == "h264":
+            import av
+            from fractions import Fraction
+
+            self._size = (w - w % 2, h - h % 2)
+            # mp4/mov: moov atom first ("faststart"), so a browser plays before the whole file is loaded.
+            options = {"movflags": "+faststart"} if self.path.suffix.lower() in (".mp4", ".mov", ".m4v") else {}
+            try:
+                self._container = av.open(str(self.path), mode="w", options=options)
+                self._stream = self._container.add_stream("libx264", rate=Fraction(self.fps).limit_denominator(1001))
+            except (OSError, ValueError, av.FFmpegError) as exc:
+                raise InputError(f"cannot create the video ({exc})", str(self.path)) from None
+            self._stream.width, self._stream.height = self._size
+            self._stream.pix_fmt = "yuv420p"
+            self._stream.options = {"crf": str(H264_CRF), "preset": "veryfast"}
+            return
+        self._size = (w, h)
+        fourcc = cv2.VideoWriter_fourcc(*self.codec)
+        self._writer = cv2.VideoWriter(str(self.path), fourcc, self.fps, self._size)
+        if not self._writer.isOpened():
+            raise InputError("cannot create the video (OpenCV has no writer for it; try .mp4 or "
+                             ".avi, or a folder for PNG frames)", str(self.path))
+
     def write(self, image: np.ndarray, index: int | None = None) -> None:
         """Append one BGR frame (``index`` names the PNG; default: a counter)."""
         if self.is_video:
-            if self._writer is None:
-                self._size = (image.shape[1], image.shape[0])
-                fourcc = cv2.VideoWriter_fourcc(*VIDEO_SUFFIXES[self.path.suffix.lower()])
-                self._writer = cv2.VideoWriter(str(self.path), fourcc, self.fps, self._size)
-                if not self._writer.isOpened():
-                    raise InputError("cannot create the video (OpenCV has no writer for it; try .mp4 or "
-                                     ".avi, or a folder for PNG frames)", str(self.path))
+            if self._size is None:
+                self._open(image)
             if (image.shape[1], image.shape[0]) != self._size:
-                image = cv2.resize(image, self._size, interpolation=cv2.INTER_AREA)
-            self._writer.write(image)
+                if image.shape[1] - self._size[0] in (0, 1) and image.shape[0] - self._size[1] in (0, 1):
+                    image = image[:self._size[1], :self._size[0]]
+                else:
+                    image = cv2.resize(image, self._size, interpolation=cv2.INTER_AREA)
+            if self._stream is not None:
+                import av
+
+                frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="bgr24")
+                for packet in self._stream.encode(frame):
+                    self._container.mux(packet)
+            else:
+                self._writer.write(image)
         else:
             number = self.written if index is None else index
             cv2.imwrite(str(self.path / f"frame_{number:06d}.png"), image)
         self.written += 1
 
     def close(self) -> None:
+        if self._stream is not None:
+            for packet in self._stream.encode(None):  # flush the encoder's delayed frames
+                self._container.mux(packet)
+            self._container.close()
+            self._stream = self._container = None
         if self._writer is not None:
             self._writer.release()
             self._writer = None

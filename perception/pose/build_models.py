@@ -99,9 +99,10 @@ def _detector_graph(tmp: Path) -> Path:
 
 
 def heatmap_head(landmark_onnx: Path, out: Path) -> None:
-    """``out``: the landmark network with its heatmap output turned into the
-    17 COCO heatmaps, ``(N, 17, 64, 64)`` probabilities (sigmoid of the
-    logits, NHWC → NCHW, BlazePose's landmarks in COCO order)."""
+    """``out``: the landmark network with an NCHW image input ``(1, 3, 256,
+    256)``, values 0–1 RGB, and its heatmap output turned into the 17 COCO
+    heatmaps ``(1, 17, 64, 64)``: probabilities (sigmoid of the logits),
+    NHWC → NCHW, BlazePose's landmarks in COCO order."""
     import numpy as np
     import onnx
     from onnx import TensorProto, helper
@@ -110,6 +111,16 @@ def heatmap_head(landmark_onnx: Path, out: Path) -> None:
 
     model = onnx.load(str(landmark_onnx))
     graph = model.graph
+    # NCHW image in (what top-down ONNX pose models take), NHWC for the network.
+    original = graph.input[0]
+    nhwc = original.name
+    original.name = "image_nhwc"
+    for node in graph.node:
+        node.input[:] = ["image_nhwc" if name == nhwc else name for name in node.input]
+    side = original.type.tensor_type.shape.dim[1].dim_value
+    del graph.input[:]
+    graph.input.append(helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, side, side]))
+    graph.node.insert(0, helper.make_node("Transpose", ["image"], ["image_nhwc"], perm=[0, 2, 3, 1]))
     heat = next(o for o in graph.output if o.name.startswith("Identity_3"))
     index = helper.make_tensor("coco17_index", TensorProto.INT64, [17], BLAZEPOSE_TO_COCO.astype(np.int64))
     graph.initializer.append(index)

@@ -54,13 +54,18 @@ BOX_TO_ROI = 1.25
 ALIGNMENT_CROP = 224
 #: A box showing only head and torso is about this share of the body's height, inverted.
 UPPER_BODY_EXTENT = 2.2
-#: A detector box overlapping a tracked person's box by more than this is that person.
+#: A detector box overlapping a tracked person's box by more than this (IoU,
+#: or share of the detector box inside it) is that person.
 SAME_PERSON_IOU = 0.3
 #: Two poses whose keypoint boxes overlap more than this (IoU), or one box
 #: lying inside the other by more than DUPLICATE_INSIDE of its area, are one
 #: person (the less present pose is dropped).
 DUPLICATE_IOU = 0.35
 DUPLICATE_INSIDE = 0.7
+#: ...or when DUPLICATE_LANDMARKS of their landmarks lie within this share of
+#: the smaller pose's size of each other.
+DUPLICATE_LANDMARKS = 4
+DUPLICATE_LANDMARK_DISTANCE = 0.08
 
 
 class _Resizer:
@@ -131,7 +136,9 @@ class MediaPipePoseBackend:
         model_complexity: 1 (``pose_landmark_full``, what the wheel ships).
         min_detection_confidence: person boxes scoring below this are dropped.
         min_tracking_confidence: video: a tracked person whose pose presence
-            (the landmark network's own score) falls below this is lost.
+            (the landmark network's own score) falls below this is lost
+            (lower than MediaPipe's 0.5: people cut by the frame's edge score
+            0.4–0.5 and would be lost and found again frame after frame).
         min_presence: a detected person's pose is reported when its presence
             is at least this (lower than ``min_tracking_confidence``: people
             cut by the frame's edge score low but are there).
@@ -157,7 +164,7 @@ class MediaPipePoseBackend:
     name = "mediapipe"
 
     def __init__(self, *, static_image_mode: bool = False, model_complexity: int = 1,
-                 min_detection_confidence: float = 0.4, min_tracking_confidence: float = 0.5,
+                 min_detection_confidence: float = 0.4, min_tracking_confidence: float = 0.3,
                  min_presence: float = 0.2,
                  min_visibility: float = 0.5, color_correction: str | bool | ColorCorrection | dict | None = "auto",
                  max_input_side: int | None = 640, max_persons: int | None = None,
@@ -364,8 +371,11 @@ class MediaPipePoseBackend:
                 boxes = self._boxes(rgb)
         if boxes is not None and len(boxes):
             known = np.array([self._pose_box(p[0], rgb.shape) for p in kept]).reshape(-1, 4)
-            overlap = box_iou(boxes[:, :4], known).max(axis=1) if len(known) else np.zeros(len(boxes))
-            fresh = boxes[overlap <= SAME_PERSON_IOU]
+            if len(known):
+                overlap = np.maximum(box_iou(boxes[:, :4], known), box_inside(known, boxes[:, :4]).T)
+                fresh = boxes[overlap.max(axis=1) <= SAME_PERSON_IOU]
+            else:
+                fresh = boxes
             if self.max_persons is not None:
                 fresh = self._largest(fresh)[:max(0, self.max_persons - len(kept))]
             if len(fresh):
@@ -395,10 +405,22 @@ class MediaPipePoseBackend:
         boxes = np.array([self._pose_box(p[0], shape) for p in poses])
         iou = box_iou(boxes, boxes)
         inside = box_inside(boxes, boxes)
+        points = np.stack([p[0][:33] for p in poses])
+        seen = np.stack([self._seen(p[0][:33], shape) for p in poses])
+        size = np.maximum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])
+
+        def same(i, k):
+            if iou[i, k] > DUPLICATE_IOU or inside[k, i] > DUPLICATE_INSIDE or inside[i, k] > DUPLICATE_INSIDE:
+                return True
+            # Or several of the same landmarks in the same places: one body seen twice.
+            both = seen[i] & seen[k]
+            close = np.linalg.norm(points[i, :, :2] - points[k, :, :2], axis=1) < \
+                DUPLICATE_LANDMARK_DISTANCE * min(size[i], size[k])
+            return int((both & close).sum()) >= DUPLICATE_LANDMARKS
+
         keep: list[int] = []
         for i in range(len(poses)):
-            if all(iou[i, k] <= DUPLICATE_IOU and inside[k, i] <= DUPLICATE_INSIDE
-                   and inside[i, k] <= DUPLICATE_INSIDE for k in keep):
+            if not any(same(i, k) for k in keep):
                 keep.append(i)
         return [poses[i] for i in keep]
 

@@ -196,6 +196,7 @@ class OnnxPoseBackend:
             shapes = [i.shape for i in inputs]
             raise InputError(f"model inputs are {shapes} (expected one image input (N, 3, H, W))", where)
         self._input_name = inputs[0].name
+        self._batch_of_one = inputs[0].shape[0] == 1
         self.input_size = self._resolve_input_size(inputs[0].shape, input_size, where)
         self._outputs = self._session.get_outputs()
         self.output_type = self._resolve_output_type(output_type, where)
@@ -330,7 +331,12 @@ class OnnxPoseBackend:
         if self.rgb:
             crops = crops[..., ::-1]
         batch = ((crops.astype(np.float32) - self.mean) / self.std).transpose(0, 3, 1, 2)
-        outputs = self._session.run(None, {self._input_name: np.ascontiguousarray(batch)})
+        batch = np.ascontiguousarray(batch)
+        if self._batch_of_one:  # a network exported for one image at a time
+            runs = [self._session.run(None, {self._input_name: batch[i:i + 1]}) for i in range(n)]
+            outputs = [np.concatenate(parts) for parts in zip(*runs)]
+        else:
+            outputs = self._session.run(None, {self._input_name: batch})
         kps = self._decode(outputs)
         # Inverse warp: input pixels → image pixels (the warp is scale + shift).
         scale = warps[:, 0, 0][:, None]

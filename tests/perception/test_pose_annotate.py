@@ -4,7 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from perception.annotate import (KEPT_COLOR, REJECTED_COLOR, AnnotatedWriter, FrameAnnotator, PoseVerdict,
+from perception.annotate import (KEPT_COLOR, LEFT_COLOR, REJECTED_COLOR, RIGHT_COLOR, AnnotatedWriter,
+                                 FrameAnnotator, PoseVerdict,
                                  draw_drp, draw_mission_overlay, draw_person, draw_skeleton, filter_verdicts)
 from perception.drp import DRP, DRPEstimator
 from perception.errors import InputError
@@ -38,10 +39,10 @@ def test_filter_verdicts_name_the_first_failed_rule():
             PersonDetection((0, 0, 5, 9), 0.4, None, 0.0, (320, 360))]
     verdicts = filter_verdicts(dets, PoseFilter())
     assert verdicts[0] == PoseVerdict(True, None)
-    assert verdicts[1] == PoseVerdict(False, "missing_keypoint")
+    assert verdicts[1] == PoseVerdict(False, "missing_keypoint", ("left_knee",))
     assert verdicts[2] == PoseVerdict(False, "hips_below_shoulders")
     assert verdicts[3] is None
-    assert verdicts[1].label == "rejected: missing_keypoint" and verdicts[0].label == "kept"
+    assert verdicts[1].label == "rejected: missing_keypoint (left_knee)" and verdicts[0].label == "kept"
     assert filter_verdicts([], PoseFilter()) == []
 
 
@@ -171,3 +172,53 @@ def test_pose_commands_refuse_impossible_rates_and_counts(tmp_path, capsys, comm
     err = capsys.readouterr().err
     assert exit_info.value.code == 2 and f"argument {option}: found {value!r}" in err
     assert "Traceback" not in err
+
+
+def test_left_and_right_limbs_have_their_own_colours():
+    img = blank()
+    draw_skeleton(img, pose(), color=KEPT_COLOR, thickness=2)
+    kps = pose()
+    from perception.keypoints import KP
+    # Mid-points of the left and right shins.
+    for side, color in (("left", LEFT_COLOR), ("right", RIGHT_COLOR)):
+        x, y = ((kps[KP[f"{side}_knee"], :2] + kps[KP[f"{side}_ankle"], :2]) / 2).round().astype(int)
+        assert count_color(img[y - 2:y + 3, x - 2:x + 3], color) > 0, side
+
+
+def test_lines_and_text_scale_with_the_frame_size():
+    widths = {}
+    for height in (360, 1080):
+        scale = height / 360
+        img = np.full((height, int(640 * scale), 3), 40, np.uint8)  # 640 x 360 and 1920 x 1080
+        kps = pose()
+        kps[:, :2] *= scale
+        draw_skeleton(img, kps, color=KEPT_COLOR)
+        widths[height] = count_color(img, LEFT_COLOR) / scale  # painted length is scale x longer
+    # Per unit of length, the 1080p lines are twice as wide (2 px at 360p, 4 px at 1080p).
+    assert widths[1080] > 1.8 * widths[360]
+
+
+def test_the_label_names_the_track_and_the_identity():
+    annotator = FrameAnnotator()
+    det = detection(pose())
+    det.track = 3
+    image = annotator.annotate(Frame(0.0, 320, 360, blank()), [det], identities={3: "diver_a"})
+    plain = annotator.annotate(Frame(0.0, 320, 360, blank()), [detection(pose())])
+    assert (image != plain).any()
+
+
+def test_mp4_is_h264_that_browsers_play(tmp_path):
+    av = pytest.importorskip("av")
+    out = tmp_path / "browser.mp4"
+    with AnnotatedWriter(out, fps=30) as writer:
+        for i in range(10):
+            writer.write(np.full((121, 161, 3), 20 * i, np.uint8))  # odd sides: cut to even
+    with av.open(str(out)) as container:
+        stream = container.streams.video[0]
+        assert stream.codec_context.name == "h264"
+        assert stream.codec_context.format.name == "yuv420p"
+        assert (stream.width, stream.height) == (160, 120)
+        assert sum(1 for _ in container.decode(stream)) == 10
+    data = out.read_bytes()
+    # "faststart": the index (moov) before the media (mdat), so playback starts while loading.
+    assert data.index(b"moov") < data.index(b"mdat")

@@ -126,3 +126,43 @@ def test_drp_follows_the_tracked_number_and_reports_every_track():
                              detection(skeleton(850, 500, 300, **BEN), t)], t)
     drp = estimator.update(people, t)
     assert drp is not None and drp.track != followed[0]
+
+
+@pytest.mark.slow
+def test_track_numbers_stay_stable_over_a_60_frame_video_of_a_real_photo():
+    """zidane.jpg panned across a 720p frame (both men move 3 px a frame),
+    through the mediapipe backend in video mode and the tracker."""
+    import importlib.util
+
+    import cv2
+    import photos
+
+    from perception.pose.build_models import PERSON_DETECTOR, built_model
+
+    if importlib.util.find_spec("mediapipe") is None or importlib.util.find_spec("ai_edge_litert") is None \
+            or built_model(PERSON_DETECTOR) is None:
+        pytest.skip("mediapipe's models, ai-edge-litert or the built person detector missing")
+    path = photos.cached_photo("zidane.jpg")
+    if path is None:
+        pytest.skip("tests/data/.cache/zidane.jpg missing: run tests/data/fetch_photos.sh")
+    from perception.pose.base import Frame
+    from perception.pose.mediapipe_backend import MediaPipePoseBackend
+
+    image = cv2.imread(str(path))
+    wide = cv2.copyMakeBorder(image, 0, 0, 100, 100, cv2.BORDER_REPLICATE)
+    backend = MediaPipePoseBackend(pipelined=False)
+    tracker = PersonTracker()
+    by_side = {"left": set(), "right": set()}
+    try:
+        for i in range(60):
+            x = 3 * i if i < 30 else 3 * (60 - i)  # pan right, then back
+            frame = np.ascontiguousarray(wide[:, x:x + 1280])
+            people = tracker.update(backend.detect(Frame(i / 30, 1280, 720, frame, index=i)), i / 30)
+            assert len(people) == photos.PEOPLE_COUNT["zidane.jpg"], f"frame {i}"
+            for det in people:
+                by_side["left" if det.box[0] + det.box[2] < 1280 else "right"].add(det.track)
+    finally:
+        backend.close()
+    assert len(by_side["left"]) == len(by_side["right"]) == 1 and by_side["left"] != by_side["right"]
+    # The detector ran on the first frame, once a second, and when a track was lost.
+    assert len(tracker.tracks) == 2 and backend.detector_runs <= 8
