@@ -102,7 +102,7 @@ def filter_verdicts(detections: Sequence[PersonDetection], pose_filter) -> list[
 
 def _scale(image: np.ndarray) -> float:
     """Font/line scale for the image size (1 at 720 lines)."""
-    return max(0.4, min(image.shape[0], image.shape[1] * 9 / 16) / 720.0)
+    return max(0.5, min(image.shape[0], image.shape[1] * 9 / 16) / 720.0)
 
 
 def _text(image: np.ndarray, text: str, origin: tuple[int, int], *, color=TEXT_COLOR,

@@ -13,7 +13,8 @@ top-down pipeline for every person in the frame:
    square rotated so the body is upright, 1.25 times the circle's diameter.
 2. :class:`Landmarker` — the landmark model on each region's crop: 39
    landmarks (33 body points plus two alignment points for the next frame's
-   region), their visibility and a pose-presence score.
+   region), their visibility and a pose-presence score; positions refined
+   from the network's heatmaps as MediaPipe does (:func:`refine_from_heatmap`).
 
 Only the files are taken from the mediapipe wheel (found without importing
 mediapipe); the runtime is ``ai_edge_litert.interpreter.Interpreter``, whose
@@ -62,6 +63,44 @@ NUM_LANDMARKS = 39
 BLAZEPOSE_TO_COCO = np.array([0, 2, 5, 7, 8, 11, 12, 13, 14, 15, 16, 23, 24, 25, 26, 27, 28])
 #: Landmarks 33 and 34: hip centre and body-circle point, for the next frame's region.
 ALIGNMENT_LANDMARKS = (33, 34)
+#: RefineLandmarksFromHeatmapCalculator: a landmark moves to the confidence-
+#: weighted mean cell of a HEATMAP_KERNEL-wide window of its heatmap when the
+#: window's best confidence reaches HEATMAP_MIN_CONFIDENCE.
+HEATMAP_KERNEL = 7
+HEATMAP_MIN_CONFIDENCE = 0.5
+
+
+def refine_from_heatmap(xy: np.ndarray, heatmap: np.ndarray, input_size: int = LANDMARK_INPUT) -> np.ndarray:
+    """MediaPipe's heatmap refinement of landmark positions.
+
+    Args:
+        xy: ``(L, 2)`` landmark positions in crop pixels (``input_size`` wide).
+        heatmap: ``(h, w, L)`` logits.
+
+    Returns:
+        The refined ``(L, 2)`` positions (landmarks off the heatmap or with an
+        unsure window keep theirs).
+    """
+    h, w, n = heatmap.shape
+    col = np.floor(xy[:, 0] / input_size * w).astype(int)
+    row = np.floor(xy[:, 1] / input_size * h).astype(int)
+    on_map = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    offsets = np.arange(HEATMAP_KERNEL) - (HEATMAP_KERNEL - 1) // 2
+    rows = row[:, None, None] + offsets[None, :, None]          # (L, k, 1)
+    cols = col[:, None, None] + offsets[None, None, :]          # (L, 1, k)
+    inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)  # the window shrinks at the edges
+    logits = heatmap[rows.clip(0, h - 1), cols.clip(0, w - 1), np.arange(n)[:, None, None]]
+    confidence = np.where(inside, 1.0 / (1.0 + np.exp(-logits.astype(np.float64))), 0.0)
+    total = confidence.sum(axis=(1, 2))
+    refine = on_map & (confidence.max(axis=(1, 2)) >= HEATMAP_MIN_CONFIDENCE) & (total > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_col = (confidence * cols).sum(axis=(1, 2)) / total
+        mean_row = (confidence * rows).sum(axis=(1, 2)) / total
+    out = xy.copy()
+    # MediaPipe maps the mean cell index back without a half-cell offset.
+    out[refine, 0] = mean_col[refine] / w * input_size
+    out[refine, 1] = mean_row[refine] / h * input_size
+    return out
 
 
 def find_model(parts: tuple[str, str]) -> Path:
@@ -296,8 +335,10 @@ class Landmarker:
         self._interpreter = make_interpreter(find_model(LANDMARK_FILES[model_complexity]), num_threads)
         self._input = self._interpreter.get_input_details()[0]["index"]
         by_name = {d["name"]: d["index"] for d in self._interpreter.get_output_details()}
-        # Identity: landmarks (1, 195); Identity_1: pose presence (1, 1).
+        # Identity: landmarks (1, 195); Identity_1: pose presence (1, 1);
+        # Identity_3: heatmaps (1, 64, 64, 39).
         self._landmarks, self._presence = by_name["Identity"], by_name["Identity_1"]
+        self._heatmap = by_name["Identity_3"]
         self._crop = np.empty((LANDMARK_INPUT, LANDMARK_INPUT, 3), np.uint8)
         self._tensor = np.empty((1, LANDMARK_INPUT, LANDMARK_INPUT, 3), np.float32)
 
@@ -318,7 +359,8 @@ class Landmarker:
         self._interpreter.invoke()
         raw = self._interpreter.get_tensor(self._landmarks).reshape(NUM_LANDMARKS, 5).astype(float)
         presence = float(self._interpreter.get_tensor(self._presence).ravel()[0])
-        xy = raw[:, :2] @ to_frame[:, :2].T + to_frame[:, 2]
+        crop_xy = refine_from_heatmap(raw[:, :2], self._interpreter.get_tensor(self._heatmap)[0])
+        xy = crop_xy @ to_frame[:, :2].T + to_frame[:, 2]
         visibility = 1.0 / (1.0 + np.exp(-np.clip(raw[:, 3], -SCORE_CLIP, SCORE_CLIP)))
         return np.column_stack([xy, visibility]), presence
 

@@ -33,6 +33,7 @@ only; mediapipe itself is never imported), ``pip install 'diverid[pose]'``
 
 from __future__ import annotations
 
+import math
 import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 
@@ -52,6 +53,15 @@ __all__ = ["BLAZEPOSE_TO_COCO", "INSTALL_HINT", "SUPPORTED_VERSIONS", "MediaPipe
 BOX_TO_ROI = 1.25
 #: Side (pixels) of the crop around a person box that BlazePose's detector aligns.
 ALIGNMENT_CROP = 224
+#: Video: landmark smoothing, a one-euro filter per coordinate (as MediaPipe
+#: smooths tracked landmarks: the landmark network jitters from crop to crop,
+#: and the next region comes from the smoothed alignment landmarks). Cut-off
+#: frequencies in Hz; the speed in region sizes per second.
+SMOOTHING_MIN_CUTOFF = 0.5
+SMOOTHING_BETA = 20.0
+SMOOTHING_DERIVATIVE_CUTOFF = 1.0
+#: ...and visibility's low-pass weight of a new frame (MediaPipe: 0.1).
+VISIBILITY_ALPHA = 0.1
 #: A box showing only head and torso is about this share of the body's height, inverted.
 UPPER_BODY_EXTENT = 2.2
 #: A detector box overlapping a tracked person's box by more than this (IoU,
@@ -110,6 +120,33 @@ def _check_unit(option: str, value: float) -> None:
     if not 0.0 <= value <= 1.0:
         raise InputError(f"{option} is {value!r} (expected a number in [0, 1])",
                          f"backend 'mediapipe' option {option}")
+
+
+def _alpha(dt: float, cutoff):
+    return 1.0 / (1.0 + 1.0 / (2.0 * math.pi * np.asarray(cutoff) * dt))
+
+
+class LandmarkFilter:
+    """One-euro smoothing of one tracked person's ``(39, 3)`` landmarks
+    (positions; visibility low-passed), in units of the person's region size."""
+
+    def __init__(self, landmarks: np.ndarray, timestamp: float):
+        self.xy = landmarks[:, :2].copy()
+        self.speed = np.zeros_like(self.xy)
+        self.visibility = landmarks[:, 2].copy()
+        self.timestamp = timestamp
+
+    def __call__(self, landmarks: np.ndarray, timestamp: float, scale: float) -> np.ndarray:
+        dt = timestamp - self.timestamp
+        if not dt > 0:  # the same (or an older) frame: nothing to smooth over
+            return np.column_stack([self.xy, self.visibility])
+        speed = (landmarks[:, :2] - self.xy) / (dt * max(scale, 1.0))
+        self.speed += _alpha(dt, SMOOTHING_DERIVATIVE_CUTOFF) * (speed - self.speed)
+        alpha = _alpha(dt, SMOOTHING_MIN_CUTOFF + SMOOTHING_BETA * np.abs(self.speed))
+        self.xy += alpha * (landmarks[:, :2] - self.xy)
+        self.visibility += VISIBILITY_ALPHA * (landmarks[:, 2] - self.visibility)
+        self.timestamp = timestamp
+        return np.column_stack([self.xy, self.visibility])
 
 
 def box_roi(box) -> Roi:
@@ -207,7 +244,8 @@ class MediaPipePoseBackend:
         self._pool = ThreadPoolExecutor(max_workers=num_threads, thread_name_prefix="blazepose")
         self._detector_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="person-detector")
         self._resize = _Resizer(max_input_side, self.color_correction)
-        self._rois: list[Roi] = []           # tracked people's regions (input pixels)
+        # Tracked people: the next frame's region (input pixels) and the landmark filter.
+        self._tracked: list[tuple[Roi, LandmarkFilter]] = []
         self._pending: Future | None = None  # a detector run in the background
         self._last_detect: float | None = None
         self.detector_runs = 0
@@ -235,7 +273,7 @@ class MediaPipePoseBackend:
     def reset(self) -> None:
         """Forget the tracked people (call between unrelated videos)."""
         self._collect_pending(wait=True)
-        self._rois = []
+        self._tracked = []
         self._last_detect = None
 
     def close(self) -> None:
@@ -357,8 +395,11 @@ class MediaPipePoseBackend:
 
     def _track(self, rgb: np.ndarray, now: float):
         """Video: tracked regions first, detector boxes for anyone new."""
-        poses = self._run_all(rgb, self._rois, passes=1)
-        kept = [p for p in poses if p[1] >= self.min_tracking_confidence]
+        poses = self._run_all(rgb, [roi for roi, _ in self._tracked], passes=1)
+        kept = []
+        for (roi, smoother), (landmarks, presence, _) in zip(self._tracked, poses):
+            if presence >= self.min_tracking_confidence:
+                kept.append(self._follow(landmarks, presence, smoother, now, roi.size))
         lost = len(kept) < len(poses)
         kept = self._unique(kept, rgb.shape)
         boxes = self._collect_pending(wait=not kept or not self.pipelined)
@@ -379,10 +420,18 @@ class MediaPipePoseBackend:
             if self.max_persons is not None:
                 fresh = self._largest(fresh)[:max(0, self.max_persons - len(kept))]
             if len(fresh):
-                new = [p for p in self._poses_in_boxes(rgb, fresh) if p[1] >= self.min_presence]
+                new = [(lm, p, roi, LandmarkFilter(lm, now)) for lm, p, roi in self._poses_in_boxes(rgb, fresh)
+                       if p >= self.min_presence]
                 kept = self._unique(kept + new, rgb.shape)
-        self._rois = [p[2] for p in kept]
+        self._tracked = [(p[2], p[3]) for p in kept]
         return kept
+
+    @staticmethod
+    def _follow(landmarks, presence, smoother: LandmarkFilter, now: float, size: float):
+        """A tracked person's smoothed landmarks and the region they give."""
+        smoothed = smoother(landmarks, now, size)
+        a, b = ALIGNMENT_LANDMARKS
+        return smoothed, presence, Roi.from_alignment(smoothed[a, :2], smoothed[b, :2]), smoother
 
     def _collect_pending(self, wait: bool) -> np.ndarray | None:
         pending = self._pending
@@ -432,7 +481,7 @@ class MediaPipePoseBackend:
     def _detections(self, poses, frame: Frame, factor: float) -> list[PersonDetection]:
         out = []
         h, w = frame.image.shape[:2]
-        for landmarks, presence, _ in poses:
+        for landmarks, presence, *_ in poses:
             seen = self._seen(landmarks, (h / factor, w / factor))
             coco = landmarks[BLAZEPOSE_TO_COCO].copy()
             coco[:, :2] *= factor

@@ -1,7 +1,8 @@
 """Missions on real images: ``perception.backend: mediapipe`` over a recorded video.
 
-The video is built here from a real photo (the cream-coated man of
-``tests/data/.cache/bus.jpg``, cropped and repeated) and replayed on a
+The video is built here from a real photo (the black-coated man of
+``tests/data/.cache/bus.jpg``, cropped and repeated; the cream-coated man's
+folded arms make his forearms fail the pose filter's similarity rule) and replayed on a
 simulated clock by its frame timestamps, through the real BlazePose backend,
 DRP estimator, pose filter and ADRs; the vehicle is the scripted one.
 """
@@ -47,7 +48,7 @@ def video(tmp_path_factory) -> Path:
     if path is None:
         pytest.skip("tests/data/.cache/bus.jpg missing: run tests/data/fetch_photos.sh")
     image = cv2.imread(str(path))
-    x0, y0, x1, y1 = (int(v) for v in photos.BUS_PEOPLE["cream_coat"])
+    x0, y0, x1, y1 = (int(v) for v in photos.BUS_PEOPLE["black_coat"])
     pad = 40
     crop = np.ascontiguousarray(image[max(0, y0 - pad):y1 + pad, max(0, x0 - pad):x1 + pad])
     crop = crop[:crop.shape[0] // 2 * 2, :crop.shape[1] // 2 * 2]
