@@ -193,6 +193,8 @@ class MediaPipePoseBackend:
             time) — the machine's two cores by default.
         pipelined: video: the detector runs in the background and its boxes
             are used when ready (False: wait for it, same frame).
+        smooth_landmarks: video: smooth each tracked person's landmarks over
+            time (one-euro filter, see :class:`LandmarkFilter`).
         box_margin: the person box returned is the seen landmarks' extent
             enlarged by this fraction on each side.
         detector_model: the person detector's ONNX file (default: the built one).
@@ -206,7 +208,8 @@ class MediaPipePoseBackend:
                  min_visibility: float = 0.5, color_correction: str | bool | ColorCorrection | dict | None = "auto",
                  max_input_side: int | None = 640, max_persons: int | None = None,
                  detect_interval: float = 1.0, detector_tiles: bool = True, num_threads: int = 2,
-                 pipelined: bool = True, box_margin: float = 0.1, detector_model=None):
+                 pipelined: bool = True, smooth_landmarks: bool = True, box_margin: float = 0.1,
+                 detector_model=None):
         for option, value in (("min_detection_confidence", min_detection_confidence),
                               ("min_tracking_confidence", min_tracking_confidence),
                               ("min_presence", min_presence),
@@ -233,6 +236,7 @@ class MediaPipePoseBackend:
         self.max_persons = max_persons
         self.detect_interval = float(detect_interval)
         self.pipelined = pipelined
+        self.smooth_landmarks = smooth_landmarks
         self.box_margin = box_margin
         self.color_correction = resolve_color_correction(color_correction)
         self._detector = PersonDetector(detector_model, min_score=min_detection_confidence,
@@ -399,7 +403,8 @@ class MediaPipePoseBackend:
         kept = []
         for (roi, smoother), (landmarks, presence, _) in zip(self._tracked, poses):
             if presence >= self.min_tracking_confidence:
-                kept.append(self._follow(landmarks, presence, smoother, now, roi.size))
+                kept.append(self._follow(landmarks, presence, smoother if self.smooth_landmarks else None,
+                                         now, roi.size))
         lost = len(kept) < len(poses)
         kept = self._unique(kept, rgb.shape)
         boxes = self._collect_pending(wait=not kept or not self.pipelined)
@@ -423,13 +428,13 @@ class MediaPipePoseBackend:
                 new = [(lm, p, roi, LandmarkFilter(lm, now)) for lm, p, roi in self._poses_in_boxes(rgb, fresh)
                        if p >= self.min_presence]
                 kept = self._unique(kept + new, rgb.shape)
-        self._tracked = [(p[2], p[3]) for p in kept]
+        self._tracked = [(p[2], p[3] or LandmarkFilter(p[0], now)) for p in kept]
         return kept
 
     @staticmethod
-    def _follow(landmarks, presence, smoother: LandmarkFilter, now: float, size: float):
-        """A tracked person's smoothed landmarks and the region they give."""
-        smoothed = smoother(landmarks, now, size)
+    def _follow(landmarks, presence, smoother: LandmarkFilter | None, now: float, size: float):
+        """A tracked person's (smoothed) landmarks and the region they give."""
+        smoothed = landmarks if smoother is None else smoother(landmarks, now, size)
         a, b = ALIGNMENT_LANDMARKS
         return smoothed, presence, Roi.from_alignment(smoothed[a, :2], smoothed[b, :2]), smoother
 

@@ -226,7 +226,7 @@ def test_low_visibility_landmarks_are_missing(bus):
 def test_tracking_mode_follows_moving_people_with_few_detector_runs(bus):
     from perception.pose.mediapipe_backend import MediaPipePoseBackend
 
-    backend = MediaPipePoseBackend(static_image_mode=False, pipelined=False)
+    backend = MediaPipePoseBackend(static_image_mode=False, pipelined=False, smooth_landmarks=False)
     x0, y0, x1, y1 = photos.BUS_PEOPLE["cream_coat"]
     person = bus[int(y0) - 20:int(y1) + 20, :int(x1) - 30]  # one man (plus a sliver at the edge)
     hips = []
