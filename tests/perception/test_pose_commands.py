@@ -117,6 +117,32 @@ def test_extract_appends_to_the_same_file(folder, video, tmp_path):
     assert sum(r[:len(HEADER)] == list(HEADER) for r in rows) == 1
 
 
+def test_extract_maps_track_numbers_to_subjects_one_row_per_person(video, tmp_path, capsys):
+    """Both people of the scripted video are tracked (numbers 1 and 2):
+    ``--subject 1=ana,2=bo`` writes both, each with its name and track."""
+    out = tmp_path / "two.csv"
+    assert main(["extract", "--backend", "scripted", "--input", str(video), "--subject", "1=ana,2=bo",
+                 "--role", "diver", "--session", "s", "--out", str(out), "--no-progress", "--keep-rejected"]) == 0
+    data = read_keypoint_csv(out)
+    tracks = data.extra["track"].astype(int)
+    names = dict(zip(tracks.tolist(), data.subject.tolist()))
+    assert names == {1: "ana", 2: "bo"}
+    # The subject is in 5 frames (3 bright, 2 with a knee missing), the
+    # bystander only in the 3 bright ones; each keeps one number throughout.
+    rows = {t: data.frame[tracks == t].tolist() for t in (1, 2)}
+    assert sorted(map(len, rows.values())) == [3, 5]
+    bystander = min(rows, key=lambda t: len(rows[t]))
+    assert rows[bystander] == [0, 1, 4]
+    assert "track 1 = ana, track 2 = bo" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("subject", ["1=ana,1=bo", "0=ana", "x=ana", "1=", " "])
+def test_extract_refuses_bad_track_mappings(folder, tmp_path, capsys, subject):
+    assert main(["extract", "--backend", "scripted", "--input", str(folder), "--subject", subject,
+                 "--role", "diver", "--session", "s", "--out", str(tmp_path / "o.csv"), "--no-progress"]) == 2
+    assert "--subject" in capsys.readouterr().err
+
+
 def test_extract_refuses_to_append_to_another_csv_before_processing(folder, tmp_path, capsys):
     other = tmp_path / "other.csv"
     other.write_text("a,b,c\n1,2,3\n")

@@ -245,3 +245,22 @@ def test_tracking_mode_follows_moving_people_with_few_detector_runs(bus):
     slope, _ = np.polyfit(np.arange(12), hips, 1)
     assert slope == pytest.approx(20, abs=2)
     assert np.abs(np.diff(hips) - 20).max() < 8
+
+
+def test_landmark_filter_steadies_a_still_person_and_follows_a_moving_one():
+    from perception.pose.mediapipe_backend import LandmarkFilter
+
+    rng = np.random.default_rng(0)
+    base = np.column_stack([rng.uniform(0, 500, (39, 2)), np.full(39, 0.9)])
+    still = LandmarkFilter(base, 0.0)
+    out = [still(base + np.column_stack([rng.normal(0, 3, (39, 2)), np.zeros(39)]), i / 30, 500.0)
+           for i in range(1, 60)]
+    jitter = np.std([o[:, :2] - base[:, :2] for o in out[20:]], axis=0).mean()
+    assert jitter < 1.5  # the input jitters by 3 px
+    moving = LandmarkFilter(base, 0.0)
+    for i in range(1, 30):  # 10 px a frame = 0.6 region sizes a second
+        shifted = base.copy()
+        shifted[:, 0] += 10 * i
+        result = moving(shifted, i / 30, 500.0)
+    assert np.abs(result[:, 0] - shifted[:, 0]).max() < 10  # lags by less than a frame's motion
+    assert moving(shifted, 29 / 30, 500.0)[0, 0] == result[0, 0]  # the same frame again: unchanged
