@@ -188,6 +188,7 @@ class Engine:
         self._region_ends: dict[str, dict[str, str]] = {}
         self._exits: dict[str, str] = {}
         self._errors: list[tuple[str, str]] = []  # (path with on_error, outcome) to raise
+        self._raised_by = ""  # the state whose outcome the machine is processing
         self.safe_stop: dict | None = None
         """How the last abort stopped the vehicle: ``neutral`` (``confirmed``: written
         whole to the link, ``not confirmed``, ``unknown`` for a vehicle that does not
@@ -719,6 +720,9 @@ class Engine:
         for leaf in inside:
             self._bind(leaf)
             self._account(leaf)
+        if self._raised_by.startswith(path + ".") and self._raised_by not in inside:
+            # the state whose outcome ended this (it has left already) is part of the move
+            inside = sorted(inside + [self._raised_by], key=self._order.__getitem__)
         trigger = f"{path}:{outcome}"
         if record:
             self._record_transition(inside, self._destination(trigger, path), outcome)
@@ -763,6 +767,7 @@ class Engine:
             return
         trigger = f"{path}:{outcome}"
         self._record_transition([path], self._destination(trigger, path), outcome, decision)
+        self._raised_by = path
         self._model.trigger(trigger)
 
     def _record_transition(self, sources: list[str], dests: list[str], outcome: str,

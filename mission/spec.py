@@ -779,10 +779,12 @@ class StateSpec:
             return tuple(self.cls.outcomes)
         if self.machine is not None:
             return self.machine.outcomes
-        names = []
-        for framework in FRAMEWORKS:
-            names += [o for o in self.policy_outcomes(framework) if o not in names]
-        return tuple(names)
+        if self.policy is not None and self.policy.kind == "first" and self.regions:
+            names: list[str] = []
+            for region in self.regions.values():
+                names += [o for o in region.outcomes if o not in names]
+            return tuple(names)
+        return self.policy_outcomes(FRAMEWORKS[0])
 
     def policy_outcomes(self, framework: str) -> tuple[str, ...]:
         policy = self.policy

@@ -1,4 +1,7 @@
-"""The live status line on stderr: state, distance, identity."""
+"""What a running mission shows: the live status line on stderr (state,
+distance, identity; only on a terminal) and one progress line per
+transition, decision, error, guard, pause and abort on stdout (always, so a
+robot's run under systemd or ``tee`` shows its progress)."""
 
 from __future__ import annotations
 
@@ -57,3 +60,55 @@ class StatusLine:
             self.stream.write("\r" + " " * self._width + "\r")
             self.stream.flush()
             self._width = 0
+
+    def clear(self) -> None:
+        """Blank the line (before other output on the same terminal); the next
+        update draws it again."""
+        self.close()
+        self._last_draw = -1.0
+
+
+def progress_line(record: dict) -> str | None:
+    """The one line a log record shows while the mission runs, or None."""
+    event, t = record.get("event"), f"[{record.get('t', 0.0):7.1f} s]"
+    if event == "transition":
+        to = record.get("to") or "(end of its region)"
+        guard = f", guard {record['guard']}" if record.get("guard") else ""
+        return f"{t} {record.get('from')} -> {to} ({record.get('outcome')}{guard})"
+    if event == "identity":
+        verdict = "TARGET" if record.get("is_target") else "not the target"
+        return (f"{t} {record.get('diver')} identified as {record.get('label') or 'unknown'} "
+                f"(confidence {record.get('confidence') or 0:.2f}, target "
+                f"{record.get('target')}): {verdict}")
+    if event == "error":
+        return (f"{t} error in {record.get('state')} ({record.get('during')}): "
+                f"{record.get('error')} -> {record.get('outcome')}")
+    if event == "guard":
+        return (f"{t} guard {record.get('guard')}: {record.get('condition')} in "
+                f"{record.get('state')} -> {record.get('outcome')}")
+    if event in ("pause", "resume"):
+        return f"{t} {event} in {record.get('state')}: {record.get('reason')}"
+    if event == "abort":
+        return f"{t} abort in {record.get('state') or 'the start'}: {record.get('reason')}"
+    if event == "conclusion":
+        return f"{t} {record.get('state')}: {record.get('outcome')} — {record.get('reason')}"
+    return None
+
+
+class ProgressLines:
+    """A log listener (:meth:`mission.engine.Engine.add_listener`) printing
+    :func:`progress_line` of each record, flushed at once; around the status
+    line when there is one."""
+
+    def __init__(self, stream: IO[str] | None = None, status: StatusLine | None = None):
+        self.stream = stream or sys.stdout
+        self.status = status
+
+    def __call__(self, record: dict) -> None:
+        line = progress_line(record)
+        if line is None:
+            return
+        if self.status is not None:
+            self.status.clear()
+        self.stream.write(line + "\n")
+        self.stream.flush()

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import signal
+import sys
 import time
 from pathlib import Path
 
@@ -66,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from ..live import LiveOutputs
     from ..log import MissionLog, format_summary
     from ..spec import load_mission
-    from ..status import StatusLine
+    from ..status import ProgressLines, StatusLine
     from ..wiring import build_parts
 
     spec = load_mission(args.file, args.overrides)
@@ -104,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
                                                       overlay_state["identity"],
                                                       overlay_state["confidence"]))
     status = StatusLine(enabled=False if args.quiet else None)
+    progress = None if args.quiet else ProgressLines(status=status)
 
     def on_tick(ctx) -> None:
         # What the next annotated frame shows: the state now and the latest decision.
@@ -126,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
                         log=MissionLog(log_path), on_tick=on_tick, initial_state=initial,
                         on_start=on_start)
         engine.ctx.store = store
+        if progress is not None:  # one line per transition, decision, error... as it happens
+            engine.add_listener(progress)
         store.begin(carried)
         live.attach(engine, parts.clock)
         previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
@@ -140,6 +145,15 @@ def run(args: argparse.Namespace) -> int:
         finally:
             live.close()
     if not args.quiet:
+        _print_summary(engine, log_path, store, live, format_summary)
+    if result.success:  # the target was identified, even if Ctrl-C cut the end short
+        return 0
+    return 130 if result.interrupted else 1
+
+
+def _print_summary(engine, log_path, store, live, format_summary) -> None:
+    """The summary on stdout; a closed pipe (``| head``) cuts it short quietly."""
+    try:
         print(format_summary(engine.summary()))
         print(f"log: {log_path}")
         if store.path.exists():
@@ -147,6 +161,8 @@ def run(args: argparse.Namespace) -> int:
         if store.models_saved is not None:
             print(f"on-line models: {store.models_saved}")
         print(f"recording: {live.mcap_path}")
-    if result.success:  # the target was identified, even if Ctrl-C cut the end short
-        return 0
-    return 130 if result.interrupted else 1
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # Nobody reads stdout any more: point it at /dev/null so that the
+        # interpreter's last flush does not complain, and keep the exit code.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
