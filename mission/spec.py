@@ -1514,8 +1514,10 @@ class _Machines:
         if initial is None:
             return None
         # With unresolved classes, terminals are unknown: judge reachability only.
+        # a guard of the mission can lead to a state from any other: reachable too
+        guarded = set((top_transitions or {}).values())
         self.graph(resolved, sections, initial, node, path, exits,
-                   complete=len(resolved) == len(names))
+                   complete=len(resolved) == len(names), also_reached=guarded)
         if len(resolved) != len(names):
             return None
         return MachineSpec(resolved, initial, exits, guards, source, dict(parameters or {}),
@@ -1883,6 +1885,7 @@ class _Machines:
                              "only the mission's guards' outcomes here")
             return {}
         found: dict[str, GuardSpec] = {}
+        failed = False
         for name, key_node, value in mapping_items(guards_node, where, ck):
             at = join_path(where, name)
             kind_node = _find(value, "kind") if isinstance(value, MappingNode) else None
@@ -1893,10 +1896,12 @@ class _Machines:
                 ck.error(kind_node or key_node, join_path(at, "kind") if kind_node else at,
                          f"the guard kind {kind!r}", "one of " + ", ".join(GUARD_KINDS)
                          + (" (or kind: one of them)" if kind_node is None else "") + hint)
+                failed = True
                 continue
             params = Section(GUARD_KINDS[kind].Params, what=f"a {kind} guard").check(
                 value, at, ck)
             if params is INVALID:
+                failed = True
                 continue
             found[name] = GuardSpec(name, kind, params)
         if top_transitions is not None:  # the mission's: outcomes mapped at the top level
@@ -1909,7 +1914,7 @@ class _Machines:
                              f"{guard.name}", f"{guard.outcome}: STATE in the mission's "
                              "transitions")
             for outcome, dest in top_transitions.items():
-                if outcome not in raised:
+                if outcome not in raised and not failed:  # else: reported with its guard
                     ck.error(_find(node, "transitions", outcome, key_node=True),
                              join_path("transitions", outcome), f"the outcome {outcome!r}, "
                              "which no guard of the mission raises",
@@ -1933,7 +1938,7 @@ class _Machines:
     # -------------------------------------------------------------- graph
     def graph(self, states: dict[str, StateSpec], sections: dict[str, _StateSection],
               initial: str, node: Node, path: str, exits: tuple[str, ...],
-              complete: bool) -> None:
+              complete: bool, also_reached: set[str] = frozenset()) -> None:
         ck = self.ck
         ends_here = {n for n, s in states.items()
                      if s.terminal or any(inner.terminal for inner in _inner(s))}
@@ -1952,7 +1957,8 @@ class _Machines:
             ck.error(_find(node, "states", key_node=True), "states", "no terminal state",
                      "a state of class Conclusion (or another terminal class) to end the mission")
             return
-        reachable, queue = {initial}, deque([initial])
+        starts = {initial} | {n for n in also_reached if n in edges}
+        reachable, queue = set(starts), deque(starts)
         while queue:
             for dest in edges[queue.popleft()]:
                 if dest not in reachable:
