@@ -225,7 +225,7 @@ def test_a_crash_or_a_lost_link_mid_collection_loses_no_sample(tmp_path, monkeyp
                         lambda self, batch, *a, **k: (real(self, batch, *a, **k), taken.append(len(batch))))
     if ending == "crash":
         state_module("crash_collection", CRASHING)
-        override = "states.DATA_COLLECTION.class=crash_collection:CrashMidCollection"
+        override = "states.FIND_DIVER.states.DATA_COLLECTION.class=crash_collection:CrashMidCollection"
     else:
         override = "world.link_lost_at=42"  # while diver_B is being collected (40.2-44.7 s)
     log = tmp_path / "cut.jsonl"
