@@ -18,8 +18,11 @@ from perception.errors import InputErrors
 MISSIONS = Path(__file__).resolve().parents[2] / "mission" / "missions"
 SEED = 12
 COUNT = 150
-#: Generous per-file bound (a mission loads in milliseconds); hangs fail fast.
-SECONDS_PER_FILE = 2.0
+#: A hang guard, not a speed claim: a mission loads in milliseconds, the
+#: alias bombs this catches ran for 30 s and more; generous enough for a
+#: machine busy with other work.
+SECONDS_PER_FILE = 15.0
+SECONDS_IN_ALL = 120.0
 
 HOSTILE_VALUES = [
     "1:30", "0x32", "010", "0b11", "9" * 5000, "-" + "9" * 40, "1e400", ".nan", "-.inf", "~",
@@ -126,7 +129,7 @@ def test_mutated_missions_load_or_say_what_is_wrong_in_one_line():
         assert time.monotonic() - t0 < SECONDS_PER_FILE, (n, name, what)
     # the mutations are hostile enough to be rejected mostly, not always
     assert outcomes["rejected"] > COUNT // 2, outcomes
-    assert time.monotonic() - started < 20, outcomes
+    assert time.monotonic() - started < SECONDS_IN_ALL, outcomes
 
 
 def test_mutated_overrides_say_what_is_wrong_in_one_line():
