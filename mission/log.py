@@ -7,6 +7,10 @@ DRP at ``parameters.log_rate``), ``vehicle`` (what the driver reports: a
 non-finite setpoint replaced by neutral, a quiet or lost link), ``abort``
 (reason, outcome, ``neutral``, ``disarm``), ``pause`` / ``resume`` (an
 operator held the mission: reason, state; ``paused``: seconds held),
+``error`` (an exception a state's ``on_error`` turned into an outcome:
+state, during, error, outcome, handled_by, traceback), ``guard`` (a guard
+fired: guard, kind, condition, value, state, outcome), ``region`` (a region
+of a parallel state ended: state, region, outcome),
 ``operator`` (a command from the ground station or the web page: command,
 value, ``sender``, result, message; :mod:`mission.operator`),
 ``listener`` (an observer removed after it failed), ``collected``,

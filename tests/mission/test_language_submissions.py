@@ -238,3 +238,44 @@ def test_a_state_is_one_kind_only(tmp_path):
     assert errors(path) == [f"{path}:15:6: states.A: found class and mission, expected one of "
                             "class (a state class), mission or states (a sub-mission), parallel "
                             "(regions)"]
+
+
+def readme_commands() -> list[list[str]]:
+    """The ``diverid run`` commands of mission/README.md's "Composing missions"."""
+    import re
+    import shlex
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "mission" / "README.md").read_text()
+    section = text[text.index("## Composing missions"):text.index("## Overrides")]
+    blocks = re.findall(r"```sh\n(.*?)```", section, re.S)
+    return [shlex.split(block.replace("\\\n", " ")) for block in blocks]
+
+
+@pytest.mark.parametrize("command", readme_commands(), ids=["submission", "guard"])
+def test_the_readme_examples_run_as_written(command, tmp_path, capsys, monkeypatch):
+    from pathlib import Path
+
+    from mission.cli import main
+
+    monkeypatch.chdir(Path(__file__).resolve().parents[2])
+    assert command[:2] == ["diverid", "run"]
+    code = main(command[1:] + ["--log", str(tmp_path / "run.jsonl")])
+    out = capsys.readouterr().out
+    assert code in (0, 1) and "Traceback" not in out
+    if "guards=" in " ".join(command):
+        assert "guard mission_time: mission time ≥ 20 s in" in out
+        assert "-> SURFACE (time_up, guard mission_time)" in out
+
+
+def test_the_readme_yaml_examples_validate(mission_files):
+    watched = ("states.WATCHED={parallel: {TURN: {outcomes: [turned], states: {YAW: {class: "
+               "AngleYaw, transitions: {done: turned}}}}, WATCH: {mission: find_diver.yaml}}, "
+               "policy: first, transitions: {turned: FIND_DIVER, collected: IDENTIFICATION, "
+               "unusable: ANGLE_YAW, not_found: CONCLUSION}}")
+    spec = load_mission(mission_files["offline"], [
+        watched, "states.ANGLE_YAW.transitions.done=WATCHED",
+        "states.INIT={class: Init, on_error: retry, retries: {max: 2, then: give_up}, "
+        "transitions: {ready: FIND_DIVER, retry: INIT, give_up: CONCLUSION}}"])
+    assert spec.states["WATCHED"].kind == "parallel"
+    assert spec.states["INIT"].outcomes("offline") == ("ready", "give_up", "retry")
