@@ -3,7 +3,20 @@
 from __future__ import annotations
 
 from .fields import Section
+from .guards import GUARD_KINDS
 from .spec import DOCUMENT, resolve_state_class
+
+
+def guards_schema() -> dict:
+    """``guards:``: each guard is one of the kinds of :mod:`mission.guards` (its
+    name is its kind, or it says ``kind:``)."""
+    kinds = []
+    for name, guard in GUARD_KINDS.items():
+        kind = Section(guard.Params, what=f"a {name} guard").json_schema()
+        kind["description"] = (guard.__doc__ or name).strip()
+        kinds.append(kind)
+    return {"anyOf": [{"type": "object", "additionalProperties": {"anyOf": kinds}},
+                      {"type": "null"}]}
 
 SCHEMA_ID = "https://github.com/diverid/diverid/mission.schema.json"
 
@@ -29,5 +42,8 @@ def mission_schema() -> dict:
         clauses.append({"if": {"properties": {"class": {"const": short}}, "required": ["class"]},
                         "then": then})
     state_schema["allOf"] = clauses
+    for where in (schema["properties"], state_schema["properties"]):
+        described = where["guards"].get("description")
+        where["guards"] = {**guards_schema(), "description": described}
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": SCHEMA_ID,
             "title": "diverid mission", **schema}

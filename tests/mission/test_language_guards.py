@@ -194,3 +194,17 @@ def test_battery_and_leak_readings_come_over_mavlink():
             ls.tick()
             vehicle.update()
         assert vehicle.telemetry.leak is True
+
+
+def test_the_schema_checks_guards_like_the_loader():
+    jsonschema = pytest.importorskip("jsonschema")
+    from mission.schema import mission_schema
+
+    schema = mission_schema()
+    doc = {"mission": "x", "framework": "offline", "transitions": {"surface": "S"},
+           "guards": {"battery_low": {"below": 14.0, "outcome": "surface"}},
+           "states": {"S": {"class": "Surface", "params": {"heave": 0.4}}}}
+    jsonschema.validate(doc, schema)
+    doc["guards"]["battery_low"]["belwo"] = 13.0
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(doc, schema)
