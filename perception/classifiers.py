@@ -7,8 +7,11 @@ Names say what a model is::
     <All|Diver>_NN              a two-layer softmax net on that embedding
 
 "All" models are trained on divers and swimmers, "Diver" models on divers
-only. Every model follows scikit-learn's conventions (``fit`` returns self,
-``predict``, ``predict_proba``, ``classes_``) and takes ADRs ``(N, 45)``.
+only. Every model follows scikit-learn's estimator contract: the heads and
+:class:`ADRClassifier` derive from ``BaseEstimator`` and ``ClassifierMixin``,
+``__init__`` only stores parameters (``get_params``/``set_params``,
+``sklearn.base.clone``, ``Pipeline`` and ``GridSearchCV`` work), ``fit``
+returns self and sets the learned ``*_`` attributes; models take ADRs ``(N, 45)``.
 
 Training uses scikit-learn (SVMs, libsvm with Platt scaling) and torch (the
 softmax net). A fitted model is plain arrays extracted from those libraries,
@@ -19,9 +22,12 @@ so a model set loads without executing code; inference runs on those arrays
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
+from sklearn.base import BaseEstimator, ClassifierMixin
 
 from .embedding import EmbeddingModel, check_features, encode_labels
 from .features import NUM_ADRS
@@ -83,8 +89,8 @@ def _require(arrays: dict, shapes: dict[str, tuple]) -> None:
             raise ValueError(f"array {key!r} contains NaN or infinite values")
 
 
-class _Head:
-    """Shared sklearn-style surface of the numpy inference heads."""
+class _Head(ClassifierMixin, BaseEstimator):
+    """Shared scikit-learn surface of the numpy inference heads."""
 
     classes_: np.ndarray
     n_features_in_: int
@@ -220,7 +226,7 @@ class SVMClassifier(_Head):
         self.classes_, yi = _check_labels(y, len(X))
         if np.bincount(yi).min() < 2:
             raise ValueError("every class needs at least 2 samples for the SVM's probability calibration")
-        svc = self._svc(X).fit(X, yi)
+        svc = self._svc(self.gamma).fit(X, yi)
         sign = -1.0 if len(self.classes_) == 2 else 1.0  # sklearn flips libsvm's signs for two classes
         self.support_vectors_ = svc.support_vectors_.astype(np.float64)
         self.dual_coef_ = sign * svc.dual_coef_.astype(np.float64)
@@ -232,11 +238,10 @@ class SVMClassifier(_Head):
         self.prob_a_, self.prob_b_ = self._calibrate(X, yi)
         return self
 
-    def _svc(self, X):
+    def _svc(self, gamma):
         from sklearn.svm import SVC
 
-        return SVC(C=self.C, kernel="rbf", gamma=self.gamma if not hasattr(self, "gamma_") else self.gamma_,
-                   decision_function_shape="ovo", random_state=self.seed)
+        return SVC(C=self.C, kernel="rbf", gamma=gamma, decision_function_shape="ovo", random_state=self.seed)
 
     def _calibrate(self, X: np.ndarray, yi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Platt sigmoids per class pair, fitted on cross-validated decision values
@@ -250,7 +255,7 @@ class SVMClassifier(_Head):
         for train, held in folds.split(X, yi):
             if len(np.unique(yi[train])) < len(self.classes_):
                 continue
-            fold = self._svc(X).fit(X[train], yi[train])
+            fold = self._svc(self.gamma_).fit(X[train], yi[train])  # the full fit's gamma
             dec[held] = sign * fold.decision_function(X[held]).reshape(len(held), -1)
         a, b = np.zeros(len(self._pair_i)), np.zeros(len(self._pair_i))
         for p, (i, j) in enumerate(zip(self._pair_i, self._pair_j)):
@@ -421,7 +426,7 @@ def make_head(kind: str, params: ClassifierParams = ClassifierParams(), seed: in
     raise ValueError(f"unknown classifier kind {kind!r}; expected one of {sorted(HEAD_TYPES)}")
 
 
-class ADRClassifier:
+class ADRClassifier(ClassifierMixin, BaseEstimator):
     """One named model: optional embedding, then a classification head, on ADRs.
 
     Args:
@@ -440,8 +445,14 @@ class ADRClassifier:
 
     After :func:`perception.training.calibrate_decisions`, ``temperatures``
     (``{method: T}``) calibrate each decision method's confidence and
-    ``method`` names the one chosen by cross-session accuracy.
+    ``method`` names the one chosen by cross-session accuracy (both are
+    learned state, not parameters: :meth:`fit` resets them, ``clone`` does
+    not copy them).
     """
+
+    #: Until calibrated: no temperatures (read-only, so no model shares a mutable default).
+    temperatures: Mapping[str, float] = MappingProxyType({})
+    method: str | None = None
 
     def __init__(self, head: _Head, embedding: EmbeddingModel | None = None, name: str = "",
                  novelty: WindowNovelty | None = None, window_head: _Head | None = None,
@@ -454,8 +465,6 @@ class ADRClassifier:
         self.window_frames = window_frames
         self.window_samples = window_samples
         self.seed = seed
-        self.temperatures: dict[str, float] = {}
-        self.method: str | None = None
 
     @property
     def classes_(self) -> np.ndarray:
@@ -479,6 +488,7 @@ class ADRClassifier:
         sessions = np.zeros(len(X), dtype=int) if sessions is None else np.asarray(sessions).astype(str)
         if sessions.shape != (len(X),):
             raise ValueError(f"sessions must have shape ({len(X)},), got {sessions.shape}")
+        self.temperatures, self.method = {}, None  # a refit model is uncalibrated again
         Z = self.features(X)
         self.head.fit(Z, y)
         if self.window_head is not None:
