@@ -161,6 +161,11 @@ def prediction_accuracy(totals: dict[str, int]) -> float | None:
     return (totals["TP"] + totals["TN"]) / n if n else None
 
 
+def _a(word: str) -> str:
+    """``word`` with its indefinite article: "an offline", "an online"."""
+    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
+
+
 def default_mission(framework: str) -> Path:
     return MISSIONS_DIR / f"{framework}.yaml"
 
@@ -253,7 +258,7 @@ def run_trials(n: int, seed: int = 0, framework: str = "offline", mission: Path 
     path = Path(mission) if mission is not None else default_mission(framework)
     spec = load_mission(path, overrides)
     if spec.framework != framework:
-        raise InputError(f"found a {spec.framework} mission, expected a {framework} one "
+        raise InputError(f"found {_a(spec.framework)} mission, expected {_a(framework)} one "
                          "(--framework)", str(path))
     if spec.perception.backend != "sim":
         raise InputError(f"found {spec.perception.backend!r}, expected sim: trials are scored "
@@ -300,6 +305,9 @@ def trial_line(trial: TrialResult | dict) -> str:
     cells = "".join(f"{t[k] or '·':>4}" for k in INSTANCE_KINDS)
     scene = " ".join(t["divers"])
     target = t["target"] or "-"
+    truth = t.get("target_truth")
+    if truth and truth != t["target"]:  # online: the robot's name and who that diver really was
+        target += f" = {truth}"
     if not t["target_present"]:
         target += " (absent)"
     strangers = t.get("instances") or ()
@@ -307,20 +315,37 @@ def trial_line(trial: TrialResult | dict) -> str:
     extra = f"  strangers: {', '.join(fates)}" if fates else ""
     if t.get("given_up"):
         extra += f"  given up on {t['given_up']}"
-    return (f"{t['trial']:>5}  {scene:<44} {target:<20}{cells}   {t['outcome']:<8}"
+    return (f"{t['trial']:>5}  {scene:<44} {target:<{TARGET_WIDTH}}{cells}   {t['outcome']:<8}"
             f"{t['duration']:6.0f} s{extra}")
 
 
-def format_table(report: dict) -> str:
-    """The trials as the paper's Table 4, with the sums and the prediction accuracy."""
-    header = f"{'trial':>5}  {'divers in the water':<44} {'target':<20}" + "".join(
+#: Width of the target column: an online target reads ``diver_A = <ANSUR id>``.
+TARGET_WIDTH = 26
+
+
+def _header() -> str:
+    return f"{'trial':>5}  {'divers in the water':<44} {'target':<{TARGET_WIDTH}}" + "".join(
         f"{k:>4}" for k in INSTANCE_KINDS) + "   mission"
-    lines = [header, "-" * len(header)]
-    lines += [trial_line(t) for t in report["trials"]]
+
+
+def table_head() -> str:
+    """The table's column names and rule, printed above the rows (:func:`trial_line`)."""
+    return f"{_header()}\n{'-' * len(_header())}"
+
+
+def format_table(report: dict, *, head: bool = True, rows: bool = True) -> str:
+    """The trials as the paper's Table 4, with the sums and the prediction accuracy.
+
+    ``head=False, rows=False``: only what follows the rows (the sums and figures),
+    for a terminal that already shows the head and each row as its trial ended."""
+    width = len(_header())
+    lines = [table_head()] if head else []
+    if rows:
+        lines += [trial_line(t) for t in report["trials"]]
     totals = report["totals"]
-    lines.append("-" * len(header))
-    lines.append(f"{'sum':>5}  {'':<44} {'':<20}" + "".join(f"{totals[k]:>4}"
-                                                          for k in INSTANCE_KINDS))
+    lines.append("-" * width)
+    lines.append(f"{'sum':>5}  {'':<44} {'':<{TARGET_WIDTH}}" + "".join(f"{totals[k]:>4}"
+                                                                    for k in INSTANCE_KINDS))
     acc = report["prediction_accuracy"]
     n = sum(totals.values())
     lines.append("prediction accuracy (TP+TN)/(TP+TN+FP+FN) = "

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
+from typing import IO
 
 NAME = "trials"
 HELP = ("Run N simulated robot trials (random divers and target per trial, seeded) and print "
@@ -41,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from perception.errors import InputError
 
-    from ..trials import format_table, run_trials, trial_line, write_json
+    from ..trials import format_table, run_trials, table_head, trial_line, write_json
 
     if args.n < 1:
         raise InputError(f"is {args.n} (expected at least 1 trial)", "--n")
@@ -51,18 +53,35 @@ def run(args: argparse.Namespace) -> int:
     if args.seeds is not None:
         return run_seeds(args, parse_seeds(args.seeds), to_stdout)
 
+    # Each row goes to stderr as its trial ends (progress), under the table's head; the
+    # whole table then goes to stdout -- but when stdout is that same terminal, only what
+    # follows the rows, so a terminal shows every row once.
+    shown = not to_stdout and same_terminal(sys.stdout, sys.stderr)
+
     def progress(trial) -> None:
-        print(trial_line(trial), file=sys.stderr, flush=True)
+        head = table_head() + "\n" if trial.trial == 1 else ""
+        print(head + trial_line(trial), file=sys.stderr, flush=True)
 
     report = run_trials(args.n, args.seed, args.framework, args.mission, args.overrides,
                         args.logs, on_trial=progress, preset=args.preset)
     if args.json is not None:
         write_json(report, args.json)
     if not to_stdout:
-        print(format_table(report))
+        print(format_table(report, head=not shown, rows=not shown))
         if args.json is not None:
             print(f"json: {args.json}")
     return 0
+
+
+def same_terminal(out: IO[str], err: IO[str]) -> bool:
+    """Whether ``out`` and ``err`` write to one terminal (the same device)."""
+    try:
+        if not (out.isatty() and err.isatty()):
+            return False
+        a, b = os.fstat(out.fileno()), os.fstat(err.fileno())
+    except (OSError, ValueError, AttributeError):  # closed, or a stream without a file descriptor
+        return False
+    return (a.st_dev, a.st_ino, a.st_rdev) == (b.st_dev, b.st_ino, b.st_rdev)
 
 
 def parse_seeds(text: str) -> list[int]:
