@@ -6,7 +6,7 @@ here re-implements them)::
     import diverid
 
     models = diverid.load_models("models")                    # the shipped, pre-trained set
-    result = diverid.identify("frames.csv", models, subject="diver_03")
+    result = diverid.identify("frames.csv", models, subject="diver_2")
     print(result.label, f"{result.confidence:.2f}")            # None: nobody the models know
     run = diverid.run_mission("mission/missions/offline_scripted.yaml", log="run.jsonl")
     print(run.outcome, run.reason)
