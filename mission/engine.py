@@ -430,7 +430,13 @@ class Engine:
         except KeyboardInterrupt:
             self._abort("interrupted by the user", interrupted=True)
         except LinkLostError as exc:
-            self._abort(f"vehicle link lost: {exc}" if str(exc) else "vehicle link lost")
+            if self._started and not self._connected:  # there never was a link to lose
+                self.ctx.now = self.clock.now()  # the mission's time includes the wait for it
+                timeout = self.spec.vehicle.connect_timeout
+                self._abort(f"no vehicle answered within vehicle.connect_timeout ({timeout:g} s)"
+                            + (f": {exc}" if str(exc) else ""))
+            else:
+                self._abort(f"vehicle link lost: {exc}" if str(exc) else "vehicle link lost")
         except Exception as exc:  # the failsafe: any failure of a state or port
             self._abort(f"{type(exc).__name__} in state {self.state}: {exc}", exc=exc)
         finally:

@@ -182,6 +182,9 @@ def test_link_lost_before_connecting_aborts_without_moving(run_mission):
     run = run_mission("offline", "world.link_lost_at=0")
     assert run.states == ["INIT"]
     assert run.result.outcome == "aborted"
+    # there never was a link: the reason says no vehicle answered, not that a link was lost
+    assert run.result.reason.startswith("no vehicle answered within vehicle.connect_timeout (")
+    assert "link lost" not in run.result.reason.split(":")[0]
     assert [c for _, c in run.parts.vehicle.commands] == ["connect", "neutral"]
 
 
