@@ -17,6 +17,14 @@ capped by what the held-out evidence supports: the mean confidence may not
 exceed Laplace's rule of succession, ``(right + 1) / (windows + 2)`` (999 of
 1,000 right windows allow at most 0.998).
 
+A sequential decision (:attr:`perception.params.IdentifyParams.max_frames`)
+may gather 2F, 4F … frames. One temperature fitted at F does not fit them:
+the frames of a window share the person's posture habits of the day, so
+evidence grows more slowly than the frame count, and a summed likelihood
+over 200 frames would be far more confident than it is right. Training
+therefore fits a temperature per window length (the lengths the open-set
+radius is calibrated at), and :func:`temperature_at` reads between them.
+
 :func:`expected_calibration_error` and :func:`reliability` report the
 outcome (``diverid evaluate``).
 """
@@ -111,6 +119,27 @@ class TemperatureScaling:
 
     def predict_proba(self, logits) -> np.ndarray:
         return softmax(np.asarray(logits, dtype=np.float64) / self.temperature)
+
+
+def temperature_at(lengths, temperatures, frames: int, additive: bool = False) -> float:
+    """The temperature for a window of ``frames`` frames, from temperatures fitted at ``lengths``.
+
+    Linear in log T over log length between calibrated lengths (temperatures
+    grow roughly as a power of the length). Shorter than the first length:
+    its temperature. Longer than the last: its temperature, times
+    ``frames / lengths[-1]`` when the logits are ``additive`` (a sum over
+    frames, which keeps growing: the confidence then stays where the longest
+    calibrated window put it instead of rising unchecked).
+    """
+    lengths = np.asarray(lengths, dtype=np.float64)
+    temperatures = np.asarray(temperatures, dtype=np.float64)
+    if lengths.ndim != 1 or lengths.shape != temperatures.shape or not len(lengths):
+        raise ValueError(f"lengths and temperatures must be equal-length 1-d arrays, got "
+                         f"{lengths.shape} and {temperatures.shape}")
+    log_t = float(np.interp(np.log(max(frames, 1)), np.log(lengths), np.log(temperatures)))
+    if additive and frames > lengths[-1]:
+        log_t += float(np.log(frames / lengths[-1]))
+    return float(np.exp(log_t))
 
 
 def reliability(confidence, correct, bins: int = 10) -> list[dict]:

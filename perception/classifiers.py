@@ -444,7 +444,9 @@ class ADRClassifier(ClassifierMixin, BaseEstimator):
         seed: of the window draw.
 
     After :func:`perception.training.calibrate_decisions`, ``temperatures``
-    (``{method: T}``) calibrate each decision method's confidence and
+    (``{method: T}``, at F frames) and ``length_temperatures``
+    (``{method: (T per length)}`` at the window lengths
+    ``temperature_lengths``) calibrate each decision method's confidence and
     ``method`` names the one chosen by cross-session accuracy (both are
     learned state, not parameters: :meth:`fit` resets them, ``clone`` does
     not copy them).
@@ -452,6 +454,8 @@ class ADRClassifier(ClassifierMixin, BaseEstimator):
 
     #: Until calibrated: no temperatures (read-only, so no model shares a mutable default).
     temperatures: Mapping[str, float] = MappingProxyType({})
+    temperature_lengths: tuple[int, ...] = ()
+    length_temperatures: Mapping[str, tuple[float, ...]] = MappingProxyType({})
     method: str | None = None
 
     def __init__(self, head: _Head, embedding: EmbeddingModel | None = None, name: str = "",
@@ -488,7 +492,8 @@ class ADRClassifier(ClassifierMixin, BaseEstimator):
         sessions = np.zeros(len(X), dtype=int) if sessions is None else np.asarray(sessions).astype(str)
         if sessions.shape != (len(X),):
             raise ValueError(f"sessions must have shape ({len(X)},), got {sessions.shape}")
-        self.temperatures, self.method = {}, None  # a refit model is uncalibrated again
+        # a refit model is uncalibrated again
+        self.temperatures, self.temperature_lengths, self.length_temperatures, self.method = {}, (), {}, None
         Z = self.features(X)
         self.head.fit(Z, y)
         if self.window_head is not None:

@@ -248,7 +248,9 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
                                    "decision_accuracy": float(correct.mean()),
                                    "known_rejection_rate": float(np.mean(~seq["accepted"])),
                                    "accepted_wrong_rate": float(np.mean(seq["accepted"] & ~correct)),
-                                   "mean_frames": float(seq["frames"].mean())}
+                                   "mean_frames": float(seq["frames"].mean()),
+                                   # calibrated per window length, whatever length the decision took
+                                   "ece": expected_calibration_error(seq["confidence"], correct)}
         subj = entry["subject_accuracy"]
         entry["all_subjects_identified"] = bool(subj) and all(v == 1.0 for v in subj.values())
         # open set: people this model was not trained on
@@ -386,11 +388,12 @@ def format_tables(result: dict) -> str:
         lines.append(f"Sequential decision (the mission's): F={result['identify_frames']} frames, F more while "
                      f"undecided, at most {seq_rows[0][1]['max_frames']}; blocks of consecutive frames (%)")
         lines.append(f"  {'model':<13}{'decision':>10}{'known rejected':>16}{'wrong accepted':>16}"
-                     f"{'frames':>8}{'unknown rejected':>18}{'frames':>8}")
+                     f"{'frames':>8}{'ECE':>7}{'unknown rejected':>18}{'frames':>8}")
         for name, q in seq_rows:
             frames_unknown = q.get("unknown_mean_frames")
             lines.append(f"  {name:<13}{_pct(q['decision_accuracy']):>10}{_pct(q['known_rejection_rate']):>16}"
                          f"{_pct(q['accepted_wrong_rate']):>16}{q['mean_frames']:>8.0f}"
+                         f"{q.get('ece', float('nan')):>7.3f}"
                          f"{_pct(q.get('unknown_rejection_rate')):>18}"
                          f"{'' if frames_unknown is None else f'{frames_unknown:.0f}':>8}")
         lines.append("")

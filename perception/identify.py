@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .calibration import log_scores, softmax
+from .calibration import log_scores, softmax, temperature_at
 from .embedding import check_features
 from .features import NUM_ADRS
 from .novelty import calibration_of
@@ -101,7 +101,16 @@ def resolve_method(model, method: str) -> str:
 
 
 def temperature_of(model, method: str, frames: int) -> float:
-    """The temperature of ``method``'s logits for ``model`` (its calibration, or the fallback)."""
+    """The temperature of ``method``'s logits for a window of ``frames`` frames.
+
+    The model's calibration per window length (``temperature_lengths`` and
+    ``length_temperatures``, :func:`perception.calibration.temperature_at`),
+    else its one temperature at F (models trained before the per-length
+    calibration), else the fallback."""
+    lengths = getattr(model, "temperature_lengths", ()) or ()
+    curve = (getattr(model, "length_temperatures", None) or {}).get(method)
+    if curve is not None and len(lengths):
+        return temperature_at(lengths, curve, frames, additive=method == "likelihood")
     temperatures = getattr(model, "temperatures", None) or {}
     if method in temperatures:
         return float(temperatures[method])
@@ -147,6 +156,25 @@ def all_method_logits(model, windows: np.ndarray, methods=METHODS) -> dict[str, 
     proba = features = None
     if any(m != "aggregate" for m in methods):
         proba, features = frame_parts(model, windows, "window" if needs_features else "mean_proba")
+    return {m: method_logits(model, m, windows, proba, features) for m in methods}
+
+
+def indexed_method_logits(model, adrs, idx, methods=METHODS) -> dict[str, np.ndarray]:
+    """:func:`all_method_logits` for windows given as row indices ``idx`` ``(W, n)`` into
+    ``adrs`` ``(N, 45)``: the per-frame work is done once per row, however many
+    windows (and of whatever lengths) draw on it."""
+    adrs = check_features(adrs, NUM_ADRS, "ADRs")
+    idx = np.asarray(idx, dtype=np.int64)
+    if idx.ndim != 2 or idx.shape[1] < 1:
+        raise ValueError(f"idx must have shape (W, n>=1), got {idx.shape}")
+    methods = [m for m in methods if m != "window" or getattr(model, "window_head", None) is not None]
+    proba = features = None
+    if any(m != "aggregate" for m in methods):
+        rows_proba, rows_features = frame_parts(model, adrs[None], "window" if "window" in methods
+                                                else "mean_proba")
+        proba = rows_proba[0][idx]
+        features = None if rows_features is None else rows_features[0][idx]
+    windows = adrs[idx]
     return {m: method_logits(model, m, windows, proba, features) for m in methods}
 
 

@@ -77,6 +77,9 @@ FORMAT_VERSION = 2
 """2: window heads, temperatures, chosen methods and the log-ADR open-set calibration."""
 WINDOW_PREFIX = "window_"
 TEMPERATURES = "temperatures"
+TEMPERATURE_LENGTHS = "temperature_lengths"
+LENGTH_TEMPERATURES = "length_temperatures"
+"""``(L, len(METHODS))`` temperatures at the window lengths ``temperature_lengths`` ``(L,)``."""
 HASH = "sha256"
 """Key of a file's SHA-256 (hex) in its manifest entry."""
 
@@ -103,9 +106,9 @@ HEAD_ARRAYS = {
 }
 MODEL_ARRAYS = {"novelty_centroids": "f", "novelty_precision": "f", "novelty_radius": "f",
                 "novelty_frames": "i", "novelty_cross_session": "b", "novelty_lengths": "i",
-                "novelty_radii": "f", TEMPERATURES: "f"}
+                "novelty_radii": "f", TEMPERATURES: "f", TEMPERATURE_LENGTHS: "i", LENGTH_TEMPERATURES: "f"}
 EMBEDDING_ARRAYS = {"mean": "f", "scale": "f", "centroids": "f", "classes": "U"}
-_NAN_MEANS_UNKNOWN = {"novelty_centroids", TEMPERATURES}
+_NAN_MEANS_UNKNOWN = {"novelty_centroids", TEMPERATURES, LENGTH_TEMPERATURES}
 _KIND_NAMES = {"f": "float32 or float64 numbers", "i": "integers", "b": "booleans", "U": "text"}
 
 
@@ -211,6 +214,11 @@ class ModelSet:
             if model.window_head is not None:
                 arrays.update({WINDOW_PREFIX + k: v for k, v in model.window_head.to_arrays().items()})
             arrays[TEMPERATURES] = np.array([model.temperatures.get(m, np.nan) for m in METHODS])
+            if model.temperature_lengths:
+                arrays[TEMPERATURE_LENGTHS] = np.asarray(model.temperature_lengths, dtype=np.int64)
+                arrays[LENGTH_TEMPERATURES] = np.array(
+                    [model.length_temperatures.get(m, (np.nan,) * len(model.temperature_lengths))
+                     for m in METHODS], dtype=np.float64).T
             digest = _write_npz(directory / file, arrays)
             emb_name = next((k for k, v in self.embeddings.items() if v is model.embedding), None)
             manifest["models"][name] = {"file": file, "head": model.head.kind, "embedding": emb_name,
@@ -291,6 +299,7 @@ class ModelSet:
             model = ADRClassifier(head, embeddings.get(emb_name), name, novelty, window_head,
                                   params.identify.frames, params.identify.window_samples)
             model.temperatures = _temperatures(arrays, name, path)
+            model.temperature_lengths, model.length_temperatures = _length_temperatures(arrays, name, path)
             method = entry.get("method")
             if method is not None and method not in METHODS:
                 raise InputError(f"model {name!r} has decision method {_short(method)} (expected one of "
@@ -337,6 +346,32 @@ def _temperatures(arrays: dict, name: str, path: Path) -> dict[str, float]:
         raise InputError(f"array {TEMPERATURES!r} of {name} must hold positive numbers (NaN: uncalibrated)",
                          str(path))
     return {m: float(v) for m, v, ok in zip(METHODS, values, known) if ok}
+
+
+def _length_temperatures(arrays: dict, name: str, path: Path) -> tuple[tuple[int, ...], dict]:
+    """``(lengths, {method: temperatures})`` of a model calibrated per window length (else empty)."""
+    present = [key in arrays for key in (TEMPERATURE_LENGTHS, LENGTH_TEMPERATURES)]
+    if not any(present):
+        return (), {}
+    if not all(present):
+        raise InputError(f"{name} has only one of the arrays {TEMPERATURE_LENGTHS!r} and "
+                         f"{LENGTH_TEMPERATURES!r} (expected both or neither)", str(path))
+    lengths = np.asarray(arrays[TEMPERATURE_LENGTHS])
+    values = np.asarray(arrays[LENGTH_TEMPERATURES])
+    if (lengths.ndim != 1 or not len(lengths) or lengths.dtype.kind not in "iu" or (lengths < 1).any()
+            or (np.diff(lengths) <= 0).any()):
+        raise InputError(f"array {TEMPERATURE_LENGTHS!r} of {name} is {_short(lengths.tolist())} (expected "
+                         "increasing window lengths of at least 1 frame)", str(path))
+    if values.shape != (len(lengths), len(METHODS)) or values.dtype.kind != "f":
+        raise InputError(f"array {LENGTH_TEMPERATURES!r} of {name} has shape {values.shape} and type "
+                         f"{values.dtype} (expected {len(lengths)} x {len(METHODS)} floats: one row per "
+                         f"window length, one column per method {METHODS})", str(path))
+    known = np.isfinite(values)
+    if (values[known] <= 0).any() or np.isinf(values).any():
+        raise InputError(f"array {LENGTH_TEMPERATURES!r} of {name} must hold positive numbers "
+                         "(NaN: uncalibrated)", str(path))
+    curves = {m: tuple(float(v) for v in values[:, j]) for j, m in enumerate(METHODS) if known[:, j].all()}
+    return tuple(int(n) for n in lengths), curves
 
 
 def _json_default(value):

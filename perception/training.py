@@ -25,8 +25,8 @@ from .features import NUM_ADRS, adr
 from .filtering import FilterReport, PoseFilter
 from .models import ModelSet
 from .calibration import TemperatureScaling, expected_calibration_error, negative_log_likelihood
-from .identify import all_method_logits
-from .novelty import SINGLE_SESSION_MARGIN, WindowNovelty, calibration_of
+from .identify import indexed_method_logits
+from .novelty import SINGLE_SESSION_MARGIN, WindowNovelty, calibration_of, window_lengths
 from .windows import random_windows
 from .params import PaperParams, TrainingSchedule
 
@@ -195,58 +195,83 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
 
     Each fold trains the embeddings and models afresh without its held-out
     rows (on at most ``identify.calibration_frames_per_subject`` frames per
-    person), scores random F-frame windows of the held-out rows with every
-    method, and the pooled scores fit one temperature per model and method
+    person), scores random windows of the held-out rows with every method —
+    F-frame windows, and windows of every longer length a sequential decision
+    may reach (:func:`perception.novelty.window_lengths` up to
+    ``identify.max_frames``) — and the pooled scores fit one temperature per
+    model, method and window length
     (:class:`~perception.calibration.TemperatureScaling`). A model's method is
-    the one most often right on the held-out windows (ties: the lowest
-    negative log-likelihood). Sets ``temperatures`` and ``method`` of every
-    model in ``models``; returns the report stored in the models directory.
+    the one most often right on the held-out F-frame windows (ties: the lowest
+    negative log-likelihood). Sets ``temperatures``, ``temperature_lengths``,
+    ``length_temperatures`` and ``method`` of every model in ``models``;
+    returns the report stored in the models directory.
     """
     ident = params.identify
     basis, folds = calibration_folds(feats, params)
-    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
-    pooled: dict[str, dict[str, list]] = {name: {} for name in models}
-    truths: dict[str, list] = {name: [] for name in models}
+    lengths = window_lengths(ident.frames, ident.max_frames)
+    # Longer windows draw from their own stream, so the F-frame calibration is
+    # the same whatever max_frames is.
+    streams = np.random.SeedSequence(seed).spawn(3)
+    rng, long_rng = np.random.default_rng(streams[1]), np.random.default_rng(streams[2])
+    pooled: dict[str, dict[str, dict[int, list]]] = {name: {} for name in models}
+    truths: dict[str, dict[int, list]] = {name: {n: [] for n in lengths} for name in models}
     for k, (train_rows, held_rows) in enumerate(folds):
         train_rows = _subsample(feats, train_rows, ident.calibration_frames_per_subject, rng)
         fold = feats.select(train_rows)
         _, fold_models, _ = _fit_models(fold, params, schedule, seed, epochs, progress, lambda _line: None,
                                         novelty=False, desc=f"calibration fold {k + 1}/{len(folds)}")
         held = feats.select(held_rows)
-        idx, owner = random_windows(held.subject, ident.frames, ident.calibration_windows_per_subject, rng)
+        draws = {n: random_windows(held.subject, n, ident.calibration_windows_per_subject,
+                                   rng if n == ident.frames else long_rng) for n in lengths}
         for name, model in fold_models.items():
-            known = np.isin(owner, model.classes_)
-            if not known.any():
-                continue
-            logits = all_method_logits(model, held.adrs[idx[known]])
-            truths[name].append(np.searchsorted(model.classes_, owner[known]))
-            for method, values in logits.items():
-                pooled[name].setdefault(method, []).append(values)
+            for n, (idx, owner) in draws.items():
+                known = np.isin(owner, model.classes_)
+                if not known.any():
+                    continue
+                logits = indexed_method_logits(model, held.adrs, idx[known])
+                truths[name][n].append(np.searchsorted(model.classes_, owner[known]))
+                for method, values in logits.items():
+                    pooled[name].setdefault(method, {}).setdefault(n, []).append(values)
         say(f"calibration fold {k + 1}/{len(folds)} ({basis}): held out {len(held_rows)} frames"
             + (f" of session {held.session[0]}" if basis == "cross-session" else ""))
-    report = {"basis": basis, "folds": len(folds), "frames": ident.frames, "models": {}}
+    report = {"basis": basis, "folds": len(folds), "frames": ident.frames, "lengths": list(lengths),
+              "models": {}}
     for name, model in models.items():
-        if not truths[name]:
+        if not truths[name][ident.frames]:
             continue
-        truth = np.concatenate(truths[name])
         table = {}
-        for method, parts in pooled[name].items():
-            logits = np.concatenate(parts)
-            scaling = TemperatureScaling().fit(logits, truth)
-            posterior = scaling.predict_proba(logits)
-            correct = np.argmax(posterior, axis=1) == truth
-            per_fold = [TemperatureScaling().fit(part, fold_truth).temperature_
-                        for part, fold_truth in zip(parts, truths[name])]
-            table[method] = {"accuracy": float(correct.mean()), "temperature": scaling.temperature_,
-                             "fold_temperatures": per_fold,
-                             "nll": negative_log_likelihood(logits, truth, scaling.temperature_),
-                             "ece": expected_calibration_error(posterior.max(axis=1), correct)}
+        for method, by_length in pooled[name].items():
+            row = {}
+            for n in lengths:
+                parts, fold_truths = by_length[n], truths[name][n]
+                logits, truth = np.concatenate(parts), np.concatenate(fold_truths)
+                scaling = TemperatureScaling().fit(logits, truth)
+                posterior = scaling.predict_proba(logits)
+                correct = np.argmax(posterior, axis=1) == truth
+                row[n] = {"accuracy": float(correct.mean()), "temperature": scaling.temperature_,
+                          "nll": negative_log_likelihood(logits, truth, scaling.temperature_),
+                          "ece": expected_calibration_error(posterior.max(axis=1), correct),
+                          "windows": int(len(truth)),
+                          "fold_temperatures": [TemperatureScaling().fit(part, t).temperature_
+                                                for part, t in zip(parts, fold_truths)]}
+            at_f = row[ident.frames]
+            table[method] = {**{key: at_f[key] for key in ("accuracy", "temperature", "fold_temperatures",
+                                                           "nll", "ece")},
+                             "by_length": {str(n): {key: v[key] for key in ("accuracy", "temperature", "ece")}
+                                           for n, v in row.items()}}
         chosen = min(table, key=lambda m: (-table[m]["accuracy"], table[m]["nll"]))
         model.temperatures = {m: v["temperature"] for m, v in table.items()}
+        model.temperature_lengths = tuple(lengths)
+        model.length_temperatures = {m: tuple(v["by_length"][str(n)]["temperature"] for n in lengths)
+                                     for m, v in table.items()}
         model.method = chosen
-        report["models"][name] = {"method": chosen, "windows": int(len(truth)), "methods": table}
+        windows = int(sum(len(t) for t in truths[name][ident.frames]))
+        report["models"][name] = {"method": chosen, "windows": windows, "methods": table}
+        longest = table[chosen]["by_length"][str(lengths[-1])]
         say(f"{name}: decision method {chosen} ({100 * table[chosen]['accuracy']:.1f} % of "
-            f"{len(truth)} held-out windows, temperature {table[chosen]['temperature']:.2f})")
+            f"{windows} held-out windows, temperature {table[chosen]['temperature']:.2f}"
+            + (f"; {100 * longest['accuracy']:.1f} % at {lengths[-1]} frames, temperature "
+               f"{longest['temperature']:.2f})" if len(lengths) > 1 else ")"))
     return report
 
 
@@ -305,7 +330,7 @@ def train_online_models(adrs, labels, pretrained: ModelSet, params: PaperParams 
 
     Every model gets its window head too. One session of a few dozen frames
     per diver cannot calibrate anything, so each model takes from the
-    pre-trained model of the same name its decision method, its temperatures
+    pre-trained model of the same name its decision method, its temperatures (per window length)
     and its open-set covariance and radius (:meth:`WindowNovelty.with_centroids`),
     with centroids from the divers in the water.
 
@@ -343,6 +368,8 @@ def train_online_models(adrs, labels, pretrained: ModelSet, params: PaperParams 
             model.novelty = prior.with_centroids(X, yi, len(model.classes_))
         if source is not None:
             model.temperatures = dict(source.temperatures)
+            model.temperature_lengths = tuple(source.temperature_lengths)
+            model.length_temperatures = dict(source.length_temperatures)
             model.method = source.method
         models[name] = model
     info = {"online": True, "subjects": {s: "diver" for s in np.unique(y).tolist()},

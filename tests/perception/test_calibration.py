@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from perception.calibration import (TemperatureScaling, expected_calibration_error, negative_log_likelihood,
-                                    reliability, softmax)
+                                    reliability, softmax, temperature_at)
 from perception.windows import random_windows, window_statistics
 
 
@@ -46,6 +46,54 @@ def test_all_right_windows_cannot_certify_confidence_one():
     scaling = TemperatureScaling().fit(logits, truth)
     mean_confidence = scaling.predict_proba(logits).max(axis=1).mean()
     assert mean_confidence == pytest.approx(99 / 100, abs=1e-6)  # Laplace: (98 + 1) / (98 + 2)
+
+
+def shared_offset_windows(n_windows: int, frames: int, rng, classes: int = 4, offset_sd: float = 0.6):
+    """Summed per-frame Gaussian log-likelihoods of windows whose frames share one offset.
+
+    Class means 1 apart on a line, unit frame noise, and per window an offset
+    common to all its frames (a person's posture of the day): the naive sum
+    treats the frames as independent, so its confidence outgrows its accuracy
+    as the window lengthens."""
+    means = np.arange(classes, dtype=float)
+    truth = rng.integers(0, classes, n_windows)
+    x = (means[truth] + rng.normal(0, offset_sd, n_windows))[:, None] + rng.normal(0, 1, (n_windows, frames))
+    logits = -0.5 * ((x[:, :, None] - means) ** 2).sum(axis=1)
+    return logits, truth
+
+
+def test_temperatures_fitted_per_window_length_keep_long_windows_calibrated():
+    rng = np.random.default_rng(5)
+    fitted, held = {}, {}
+    for n in (50, 100, 200):
+        fitted[n] = TemperatureScaling().fit(*shared_offset_windows(4000, n, rng)).temperature_
+        held[n] = shared_offset_windows(4000, n, rng)
+    # shared offsets: the evidence of n frames grows more slowly than n, so the temperature grows
+    assert fitted[50] < fitted[100] < fitted[200]
+
+    def ece(n, temperature):
+        logits, truth = held[n]
+        posterior = softmax(logits / temperature)
+        return expected_calibration_error(posterior.max(axis=1), posterior.argmax(axis=1) == truth)
+
+    assert ece(200, fitted[50]) > 0.05  # F's temperature on 4F frames: over-confident
+    assert ece(200, fitted[200]) < 0.03
+    # between calibrated lengths, the interpolated temperature is calibrated too
+    lengths, temps = (50, 200), (fitted[50], fitted[200])
+    assert ece(100, temperature_at(lengths, temps, 100)) < 0.03
+
+
+def test_temperature_at_interpolates_in_log_and_extrapolates_sums():
+    lengths, temps = (50, 100, 200), (2.0, 4.0, 16.0)
+    assert temperature_at(lengths, temps, 100) == pytest.approx(4.0)
+    assert temperature_at(lengths, temps, 50 * 2 ** 0.5) == pytest.approx(2.0 * 2 ** 0.5)  # log-log line
+    assert temperature_at(lengths, temps, 150) == pytest.approx(4.0 * 4 ** (np.log(1.5) / np.log(2)))
+    assert temperature_at(lengths, temps, 10) == pytest.approx(2.0)  # shorter: the first length's
+    assert temperature_at(lengths, temps, 400) == pytest.approx(16.0)  # longer: the last length's ...
+    assert temperature_at(lengths, temps, 400, additive=True) == pytest.approx(32.0)  # ... grown for a sum
+    assert temperature_at((50,), (3.0,), 120) == pytest.approx(3.0)
+    with pytest.raises(ValueError, match="equal-length"):
+        temperature_at((50, 100), (1.0,), 60)
 
 
 def test_reliability_bins_and_ece_of_known_cases():

@@ -8,7 +8,7 @@ import pytest
 
 from perception.classifiers import MODEL_NAMES, ONLINE_MODEL_NAMES
 from perception.errors import InputError
-from perception.identify import Identification
+from perception.identify import Identification, temperature_of
 from perception.models import MANIFEST, ModelSet
 from perception.training import extract_features, train_all, train_online_models
 
@@ -223,3 +223,42 @@ def test_missing_keypoints_are_filtered_before_any_model():
     models = train_all(data, TINY, epochs=1, progress=False)
     assert models.info["filter"]["rejected_by_rule"]["missing_keypoint"] == 30
     assert len(models["All_KNN"].head.X_) == len(feats)
+
+
+def test_temperatures_per_window_length_are_calibrated_saved_and_carried_online(trained, tmp_path):
+    models, directory, test = trained
+    ident = models.params.identify
+    model = models["All_NN_SVM"]
+    assert model.temperature_lengths == (ident.frames, 2 * ident.frames, ident.max_frames)  # 50, 100, 200
+    likelihood = model.length_temperatures["likelihood"]
+    assert likelihood[0] == pytest.approx(model.temperatures["likelihood"])
+    assert likelihood[0] < likelihood[1] < likelihood[2]  # frames of one session are not independent
+    assert temperature_of(model, "likelihood", 200) == pytest.approx(likelihood[2])
+    assert temperature_of(model, "likelihood", 400) == pytest.approx(2 * likelihood[2])
+    table = models.info["calibration"]["models"]["All_NN_SVM"]["methods"]["likelihood"]["by_length"]
+    assert sorted(table, key=int) == ["50", "100", "200"]
+    loaded = ModelSet.load(directory)["All_NN_SVM"]
+    assert loaded.temperature_lengths == model.temperature_lengths
+    assert loaded.length_temperatures == pytest.approx(dict(model.length_temperatures))
+    divers = np.isin(test.subject, ["D0", "D1", "D2"])
+    online = train_online_models(test.adrs[divers], test.subject[divers], models)
+    assert online["All_NN_SVM"].length_temperatures == model.length_temperatures
+    back = ModelSet.load(online.save(tmp_path / "online"))["All_NN_SVM"]
+    assert back.temperature_lengths == model.temperature_lengths
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda a: a.pop("temperature_lengths"), "only one of the arrays"),
+    (lambda a: a.update(temperature_lengths=np.array([100, 50, 200])), "increasing window lengths"),
+    (lambda a: a.update(length_temperatures=np.ones((2, 5))), "expected 3 x 5 floats"),
+    (lambda a: a.update(length_temperatures=-np.ones((3, 5))), "positive numbers"),
+])
+def test_bad_temperatures_per_length_are_named(copy, change, message):
+    with np.load(copy / "Diver_SVM.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    change(arrays)
+    np.savez(copy / "Diver_SVM.npz", **arrays)
+    edit_manifest(copy, lambda m: m["models"]["Diver_SVM"].pop("sha256", None))
+    with pytest.raises(InputError, match=message) as err:
+        ModelSet.load(copy)
+    assert "Diver_SVM" in str(err.value)
