@@ -48,3 +48,26 @@ def test_each_block_stops_at_its_first_decisive_length():
     for b, n in enumerate(out["frames"]):  # each decision is the one on that prefix
         single = ident.identify(adrs[blocks[b, :n]])
         assert np.isclose(single.confidence, out["confidence"][b])
+
+
+def test_longer_windows_use_their_own_temperature():
+    """A model calibrated per window length: each extension is judged with the temperature of
+    its length, so a long window is not taken as surer than held-out windows of that length were."""
+    ambiguous, sure = [0.36, 0.34, 0.30], [0.9, 0.05, 0.05]
+    adrs = np.concatenate([rows(ambiguous, 10), rows(sure, 20)])
+    blocks = np.arange(30)[None]
+    params = IdentifyParams(frames=10, max_frames=30, reject_threshold=0.5, reject_novelty=None)
+    one_temperature = TableModel()
+    one_temperature.temperatures = {"mean_proba": 1.0}
+    per_length = TableModel()
+    per_length.temperatures = {"mean_proba": 1.0}
+    per_length.temperature_lengths, per_length.length_temperatures = (10, 30), {"mean_proba": (1.0, 3.0)}
+    outcomes = {}
+    for name, model in (("one", one_temperature), ("per_length", per_length)):
+        ident = Identifier(model, params, method="mean_proba")
+        proba, features = model.predict_proba_and_features(adrs)
+        outcomes[name] = sequential_decisions(ident, adrs, proba, features, blocks)
+    # mean of 10 ambiguous + 10 sure frames is [0.63, 0.195, 0.175]: 0.63 at T = 1, 0.48 at T = 2 (20 frames)
+    assert outcomes["one"]["frames"][0] == 20 and outcomes["one"]["accepted"][0]
+    assert outcomes["per_length"]["frames"][0] == 30 and not outcomes["per_length"]["accepted"][0]
+    assert outcomes["per_length"]["confidence"][0] < 0.5 < outcomes["one"]["confidence"][0]
