@@ -19,7 +19,6 @@ where and what was expected; nothing here prints a traceback of its own.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -207,24 +206,6 @@ def read_log(path: PathLike) -> list[dict]:
     Raises:
         InputError: a missing file, or a line that is not a JSON object (names the line).
     """
-    path = Path(path)
-    records = []
-    try:
-        with path.open(encoding="utf-8") as f:
-            for number, line in enumerate(f, 1):
-                if not line.strip():
-                    continue
-                try:
-                    record = json.loads(line)
-                except json.JSONDecodeError as exc:
-                    raise InputError(f"is not JSON ({exc.msg}; expected one log record per line)",
-                                     f"{path}:{number}") from None
-                if not isinstance(record, dict) or "event" not in record:
-                    raise InputError("is not a log record (expected a JSON object with an 'event')",
-                                     f"{path}:{number}")
-                records.append(record)
-    except OSError as exc:
-        raise InputError(f"cannot be read ({exc.strerror or exc}; expected a mission log file)", str(path)) from None
-    except UnicodeDecodeError:
-        raise InputError("is not UTF-8 text (expected a mission log file)", str(path)) from None
-    return records
+    from mission.log import read_log as read
+
+    return read(path)

@@ -33,6 +33,8 @@ from typing import IO, Any
 
 import numpy as np
 
+from perception.errors import InputError
+
 
 def _clean(value: Any) -> Any:
     """JSON-ready: finite floats rounded to 6 decimals, NaN/inf → null, numpy → Python."""
@@ -111,9 +113,33 @@ class MissionLog:
 
 
 def read_log(path: str | Path) -> list[dict]:
-    """The records of a mission log file."""
-    with Path(path).open(encoding="utf-8") as f:
-        return [json.loads(line) for line in f if line.strip()]
+    """The records of a mission's JSON Lines log, in order.
+
+    Raises:
+        InputError: a missing or unreadable file, or a line that is not a log
+            record (names the file and line).
+    """
+    path = Path(path)
+    records = []
+    try:
+        with path.open(encoding="utf-8") as f:
+            for number, line in enumerate(f, 1):
+                if not line.strip():
+                    continue
+                try:
+                    record = json.loads(line)
+                except json.JSONDecodeError as exc:
+                    raise InputError(f"is not JSON ({exc.msg}; expected one log record per line)",
+                                     f"{path}:{number}") from None
+                if not isinstance(record, dict) or "event" not in record:
+                    raise InputError("is not a log record (expected a JSON object with an 'event')",
+                                     f"{path}:{number}")
+                records.append(record)
+    except OSError as exc:
+        raise InputError(f"cannot be read ({exc.strerror or exc}; expected a mission log file)", str(path)) from None
+    except UnicodeDecodeError:
+        raise InputError("is not UTF-8 text (expected a mission log file)", str(path)) from None
+    return records
 
 
 def format_summary(summary: dict) -> str:

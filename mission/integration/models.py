@@ -182,7 +182,9 @@ def load_model_set(models_dir: Path):
 
     path = Path(models_dir).resolve()
     manifest = path / MANIFEST
-    key = (str(path), manifest.stat().st_mtime_ns if manifest.is_file() else -1)
+    # the manifest is replaced atomically when a directory is rewritten: a new inode
+    stat = manifest.stat() if manifest.is_file() else None
+    key = (str(path), (stat.st_ino, stat.st_mtime_ns, stat.st_size) if stat else None)
     with _LOCK:
         if key not in _CACHE:
             _CACHE[key] = ModelSet.load(path)

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from perception.errors import InputError
 
 from mission.cli import main
 from mission.collected import ADR_COLUMNS, SampleStore, load_resume, samples_path
@@ -238,3 +239,13 @@ def test_a_crash_or_a_lost_link_mid_collection_loses_no_sample(tmp_path, monkeyp
     numbers = data.extra["collection"].astype(int)
     (done,) = [r["collection"] for r in records if r["event"] == "collected"]
     assert 0 < (numbers != done).sum() < 50  # the partial collection, kept
+
+
+def test_read_log_names_a_damaged_line(tmp_path):
+    log = tmp_path / "damaged.jsonl"
+    log.write_text('{"event": "start", "t": 0}\n{"event": "transition"\n')
+    with pytest.raises(InputError, match="is not JSON") as err:
+        read_log(log)
+    assert f"{log}:2" in str(err.value)
+    with pytest.raises(InputError, match="cannot be read"):
+        read_log(tmp_path / "absent.jsonl")
