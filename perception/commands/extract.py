@@ -12,8 +12,8 @@ checked before anything is processed, so one file can collect many
 recordings safely; rows are appended in chunks, so an interrupted run keeps
 what it had done.
 
-Frame sources come from :mod:`drivers.camera` (imported inside ``run``: the
-command line is the one place where perception and drivers meet).
+Frame sources come from :mod:`perception.sources` (the mission runtime reads
+the same ones through :mod:`drivers.camera`).
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ def parse_box(text: str | None):
 
 def open_source_from_args(args):
     """The frame source ``--input`` names (InputError when it cannot be read)."""
-    from drivers.camera import ImageFolderSource, VideoFileSource, open_source, parse_device
+    from perception.sources import ImageFolderSource, VideoFileSource, open_source, parse_device
     from perception.errors import InputError
 
     if args.max_frames is not None and args.max_frames < 1:
@@ -114,7 +114,7 @@ def open_source_from_args(args):
 
 def make_backend_from_args(args, source):
     """The pose backend ``--backend`` names, set up for ``source``."""
-    from drivers.camera import ImageFolderSource
+    from perception.sources import ImageFolderSource
     from perception.errors import InputError
     from perception.pose.color import ColorCorrection
     from perception.pose.registry import backend_takes_images, make_backend
