@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 #: Balancing methods :class:`ColorCorrection` knows.
-METHODS = ("gray_world", "stretch", "none")
+METHODS = ("equalize", "gray_world", "stretch", "none")
 
 #: When to correct: ``auto`` (only frames with a cast), ``on`` (always), ``off``.
 MODES = ("auto", "on", "off")
@@ -56,12 +56,23 @@ class ColorCorrection:
             every frame. (``"off"`` is no :class:`ColorCorrection` at all:
             see :func:`resolve_color_correction`.)
         cast_threshold: the imbalance from which ``auto`` corrects.
-        method: ``"gray_world"`` scales each channel so that its mean equals
+        method: how the frame the landmark network reads is balanced:
+            ``"gray_world"`` scales each channel so that its mean equals
             the mean over channels (the scene is assumed gray on average);
             ``"stretch"`` maps each channel's ``[low, high]`` percentiles onto
             0–255, which removes an additive haze as well as the cast;
-            ``"none"`` leaves colours alone (useful with ``clahe`` only).
-        max_gain: largest factor a channel may be amplified by. Red can be
+            ``"none"`` leaves colours alone (useful with ``clahe`` only);
+            ``"equalize"`` equalises each channel's histogram.
+        detector_method: how the copy the person detector sees is balanced
+            (one of the same methods). ``"equalize"`` by default: besides
+            balancing the channels it spreads the range that haze and
+            absorption squeezed, and the detector looks for a body's outline
+            — a dark diver against dark water. (bus.jpg under the simulated
+            cast: the man in a dark coat at the right edge is found with it
+            and missed with gray world; but the landmark network, reading
+            limbs, invents a leg for zidane.jpg's bent man on an equalised
+            frame and not on a gray-world one — hence two methods.)
+        max_gain: largest factor gray world or stretch may amplify a channel by. Red can be
             almost gone at depth; unbounded gains would turn sensor noise
             into the image.
         stretch_percentiles: the ``(low, high)`` percentiles of ``stretch``.
@@ -76,6 +87,7 @@ class ColorCorrection:
     mode: str = "auto"
     cast_threshold: float = CAST_THRESHOLD
     method: str = "gray_world"
+    detector_method: str = "equalize"
     max_gain: float = 4.0
     stretch_percentiles: tuple[float, float] = (1.0, 99.0)
     clahe: bool = False
@@ -89,8 +101,9 @@ class ColorCorrection:
                              "('off' is no correction)")
         if not self.cast_threshold >= 1.0:
             raise ValueError(f"cast_threshold must be >= 1, got {self.cast_threshold}")
-        if self.method not in METHODS:
-            raise ValueError(f"unknown colour-correction method {self.method!r}; expected one of {METHODS}")
+        for method in (self.method, self.detector_method):
+            if method not in METHODS:
+                raise ValueError(f"unknown colour-correction method {method!r}; expected one of {METHODS}")
         if self.max_gain < 1.0:
             raise ValueError(f"max_gain must be >= 1, got {self.max_gain}")
         low, high = self.stretch_percentiles
@@ -110,13 +123,16 @@ class ColorCorrection:
             return None
         return self._table(image)
 
-    def _table(self, image: np.ndarray) -> np.ndarray | None:
-        if self.method == "none":
+    def _table(self, image: np.ndarray, method: str | None = None) -> np.ndarray | None:
+        method = method or self.method
+        if method == "none":
             return None
         s = self.statistics_stride
         sample = image[::s, ::s].reshape(-1, 3)
         levels = np.arange(256, dtype=np.float32)[:, None]
-        if self.method == "gray_world":
+        if method == "equalize":
+            table = self._equalized(sample)
+        elif method == "gray_world":
             means = sample.mean(axis=0, dtype=np.float64)
             gains = means.mean() / np.maximum(means, 1e-3)
             gains = np.clip(gains, 1.0 / self.max_gain, self.max_gain)
@@ -127,13 +143,27 @@ class ColorCorrection:
             table = (levels - low[None, :]) * (255.0 / span[None, :])
         return np.clip(table + 0.5, 0, 255).astype(np.uint8).reshape(256, 1, 3)
 
-    def apply(self, image: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    @staticmethod
+    def _equalized(sample: np.ndarray) -> np.ndarray:
+        """``(256, 3)`` float tables: each channel's cumulative histogram
+        (histogram equalisation). Unclipped: limiting the slope to
+        ``max_gain`` (tried: 4 and 8) left the dark-coated man of bus.jpg
+        under the deep cast unfound; a channel that water nearly removed
+        needs a gain above 10 to carry the body's outline."""
+        counts = np.stack([np.bincount(sample[:, c], minlength=256) for c in range(3)], axis=1)
+        cdf = np.cumsum(counts, axis=0, dtype=np.float64)
+        low = cdf[np.argmax(cdf > 0, axis=0), np.arange(3)]   # the darkest level present maps to 0
+        return ((cdf - low) / np.maximum(cdf[-1] - low, 1.0) * 255.0).clip(0.0, 255.0).astype(np.float32)
+
+    def apply(self, image: np.ndarray, out: np.ndarray | None = None, *,
+              for_detector: bool = False) -> np.ndarray:
         """Correct a BGR uint8 ``(H, W, 3)`` image.
 
         Args:
             image: the input; not modified unless it is also ``out``.
             out: optional preallocated result buffer of the same shape (lets a
                 video loop avoid an allocation per frame).
+            for_detector: balance with ``detector_method`` instead of ``method``.
         """
         if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
             raise ValueError(f"expected a BGR uint8 (H, W, 3) image, got {image.dtype} {image.shape}")
@@ -143,7 +173,7 @@ class ColorCorrection:
             if out is not image:
                 np.copyto(out, image)
             return out
-        table = self._table(image)
+        table = self._table(image, self.detector_method if for_detector else None)
         if table is None:
             if out is None:
                 out = image.copy()

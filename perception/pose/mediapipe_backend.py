@@ -64,8 +64,8 @@ SMOOTHING_DERIVATIVE_CUTOFF = 1.0
 VISIBILITY_ALPHA = 0.1
 #: A box showing only head and torso is about this share of the body's height, inverted.
 UPPER_BODY_EXTENT = 2.2
-#: A detector box overlapping a tracked person's box by more than this (IoU,
-#: or share of the detector box inside it) is that person.
+#: A detector box overlapping a tracked person's box by more than this (IoU),
+#: or lying inside it by more than DUPLICATE_INSIDE, is that person.
 SAME_PERSON_IOU = 0.3
 #: Two poses whose keypoint boxes overlap more than this (IoU), or one box
 #: lying inside the other by more than DUPLICATE_INSIDE of its area, are one
@@ -76,17 +76,34 @@ DUPLICATE_INSIDE = 0.7
 #: the smaller pose's size of each other.
 DUPLICATE_LANDMARKS = 4
 DUPLICATE_LANDMARK_DISTANCE = 0.08
+#: A box that gave someone already found is read again with the people found
+#: hidden: their pose boxes, this share of their size larger on each side.
+HIDE_MARGIN = 0.1
+#: ...and its new pose is taken when at least this share of its seen
+#: landmarks lie on pixels left in view.
+REREAD_IN_VIEW = 0.8
+#: BlazePose's own alignment of a box is taken when its pose's presence times
+#: the share of its seen landmarks inside the box reaches this; else the box's
+#: own regions are tried. (At 0.3, zidane.jpg's left man took a pose half
+#: outside his box, reaching into the other man.)
+ALIGNED_FIT = 0.6
 
 
 class _Resizer:
     """Downscale BGR frames to at most ``max_side`` pixels, colour-correct and
-    convert to RGB, reusing the same buffers frame after frame."""
+    convert to RGB, reusing the same buffers frame after frame.
+
+    A frame that gets corrected is corrected twice: once for the landmark
+    network and once for the person detector (``ColorCorrection.detector_method``);
+    :attr:`detector_rgb` is the latter (the same array when uncorrected)."""
 
     def __init__(self, max_side: int | None, color: ColorCorrection | None):
         self.max_side = max_side
         self.color = color
         self._small: np.ndarray | None = None
         self._rgb: np.ndarray | None = None
+        self._detector_rgb: np.ndarray | None = None
+        self.detector_rgb: np.ndarray | None = None
 
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, float]:
         """The RGB model input and the factor from input to original pixels."""
@@ -99,7 +116,12 @@ class _Resizer:
             image = cv2.resize(image, size, dst=self._small, interpolation=cv2.INTER_AREA)
         if self._rgb is None or self._rgb.shape != image.shape:
             self._rgb = np.empty(image.shape, np.uint8)
-        if self.color is not None:
+            self._detector_rgb = np.empty(image.shape, np.uint8)
+        self.detector_rgb = self._rgb
+        if self.color is not None and self.color.needed(image):
+            if self.color.detector_method != self.color.method:
+                corrected = self.color.apply(image, out=self._detector_rgb, for_detector=True)
+                self.detector_rgb = cv2.cvtColor(corrected, cv2.COLOR_BGR2RGB, dst=self._detector_rgb)
             image = self.color.apply(image, out=self._rgb)
         rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB, dst=self._rgb)
         return rgb, w / rgb.shape[1]
@@ -261,7 +283,7 @@ class MediaPipePoseBackend:
         image = _frame_image(frame)
         rgb, factor = self._resize(image)
         if self.static_image_mode:
-            poses = self._from_boxes(rgb, self._boxes(rgb))
+            poses = self._from_boxes(rgb, self._boxes(self._resize.detector_rgb))
         else:
             poses = self._track(rgb, float(frame.timestamp))
         return self._detections(poses, frame, factor)
@@ -301,7 +323,8 @@ class MediaPipePoseBackend:
 
     def _boxes(self, rgb: np.ndarray) -> np.ndarray:
         self.detector_runs += 1
-        return self._detector.detect(rgb)
+        # Unclipped: regions of people cut by the frame's edge centre on the whole body.
+        return self._detector.detect(rgb, clip=False)
 
     def _refine(self, rgb: np.ndarray, roi: Roi, passes: int) -> tuple[np.ndarray, float, Roi]:
         """Landmarks on ``roi``, re-run ``passes - 1`` times on the region
@@ -364,7 +387,7 @@ class MediaPipePoseBackend:
 
         for roi in self._aligned_rois(rgb, box):
             pose = self._refine(rgb, roi, 1)
-            if fit(*pose[:2]) >= self.min_tracking_confidence:
+            if fit(*pose[:2]) >= ALIGNED_FIT:
                 return pose
         best, best_value = None, -1.0
         for roi in (box_roi(box), upper_body_roi(box)):
@@ -388,8 +411,43 @@ class MediaPipePoseBackend:
     def _from_boxes(self, rgb: np.ndarray, boxes: np.ndarray, *, dedupe: bool = True):
         boxes = np.asarray(boxes, dtype=float)
         boxes = self._largest(boxes.reshape(-1, boxes.shape[-1]) if boxes.size else np.empty((0, 4)))
-        poses = [p for p in self._poses_in_boxes(rgb, boxes) if p[1] >= self.min_presence]
-        return self._unique(poses, rgb.shape) if dedupe else poses
+        if not dedupe:  # boxes the caller gave: one pose each
+            return [p for p in self._poses_in_boxes(rgb, boxes) if p[1] >= self.min_presence]
+        return self._people(rgb, boxes, [])
+
+    def _people(self, rgb: np.ndarray, boxes: np.ndarray, known: list) -> list:
+        """The people in detector ``boxes`` who are not among ``known`` (poses
+        already found).
+
+        A box around two people (or one beside another) gives the landmark
+        network both, and it reads the more salient one — often someone
+        already found. Such a box is read again with the people found so far
+        hidden (their pose boxes, :data:`HIDE_MARGIN` larger, blacked out as
+        the crop's border is): the detector is sure someone is there, and
+        what is left is that someone (zidane.jpg under a water cast: the box
+        around both men gives the right one twice, then the left one)."""
+        poses = self._poses_in_boxes(rgb, boxes)
+        people = self._unique(list(known) + self._unique([p for p in poses if p[1] >= self.min_presence],
+                                                         rgb.shape), rgb.shape, ordered=True)
+        for box, pose in zip(boxes, poses):
+            if any(pose is p for p in people) or not people:
+                continue
+            hidden = np.zeros(rgb.shape[:2], bool)
+            for person in people:
+                x0, y0, x1, y1 = self._pose_box(person[0], rgb.shape)
+                mx, my = HIDE_MARGIN * (x1 - x0), HIDE_MARGIN * (y1 - y0)
+                hidden[max(0, int(y0 - my)):max(0, int(y1 + my) + 1), max(0, int(x0 - mx)):max(0, int(x1 + mx) + 1)] = True
+            again = self._in_box(np.where(hidden[:, :, None], np.uint8(0), rgb), box)
+            # A pose drawn on the blacked-out pixels is the network's guess, not a person.
+            seen = self._seen(again[0][:33], rgb.shape)
+            xy = again[0][:33][seen, :2].astype(int)
+            on_view = (~hidden[xy[:, 1].clip(0, rgb.shape[0] - 1), xy[:, 0].clip(0, rgb.shape[1] - 1)]).mean() \
+                if len(xy) else 0.0
+            if again[1] >= self.min_presence and on_view >= REREAD_IN_VIEW:
+                grown = self._unique(people + [again], rgb.shape, ordered=True)
+                if len(grown) > len(people):
+                    people = grown
+        return people[len(known):]
 
     def _largest(self, boxes: np.ndarray) -> np.ndarray:
         if self.max_persons is None or len(boxes) <= self.max_persons:
@@ -412,22 +470,24 @@ class MediaPipePoseBackend:
         if boxes is None and due and self._pending is None:
             self._last_detect = now
             if kept and self.pipelined:
-                self._pending = self._detector_thread.submit(self._boxes, rgb.copy())
+                self._pending = self._detector_thread.submit(self._boxes, self._resize.detector_rgb.copy())
             else:
-                boxes = self._boxes(rgb)
+                boxes = self._boxes(self._resize.detector_rgb)
         if boxes is not None and len(boxes):
             known = np.array([self._pose_box(p[0], rgb.shape) for p in kept]).reshape(-1, 4)
             if len(known):
-                overlap = np.maximum(box_iou(boxes[:, :4], known), box_inside(known, boxes[:, :4]).T)
-                fresh = boxes[overlap.max(axis=1) <= SAME_PERSON_IOU]
+                # A box mostly inside a tracked person's is that person; one
+                # only partly inside may be someone beside or behind them
+                # (their poses decide: _unique drops the same person twice).
+                same = ((box_iou(boxes[:, :4], known) > SAME_PERSON_IOU)
+                        | (box_inside(known, boxes[:, :4]).T > DUPLICATE_INSIDE))
+                fresh = boxes[~same.any(axis=1)]
             else:
                 fresh = boxes
             if self.max_persons is not None:
                 fresh = self._largest(fresh)[:max(0, self.max_persons - len(kept))]
             if len(fresh):
-                new = [(lm, p, roi, LandmarkFilter(lm, now)) for lm, p, roi in self._poses_in_boxes(rgb, fresh)
-                       if p >= self.min_presence]
-                kept = self._unique(kept + new, rgb.shape)
+                kept = kept + [(lm, p, roi, LandmarkFilter(lm, now)) for lm, p, roi, *_ in self._people(rgb, fresh, kept)]
         self._tracked = [(p[2], p[3] or LandmarkFilter(p[0], now)) for p in kept]
         return kept
 
@@ -451,11 +511,13 @@ class MediaPipePoseBackend:
         (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
         return float(x0), float(y0), float(x1), float(y1)
 
-    def _unique(self, poses, shape):
-        """Drop poses of a person already found (keypoint boxes overlapping)."""
+    def _unique(self, poses, shape, *, ordered: bool = False):
+        """Drop poses of a person already found (keypoint boxes overlapping):
+        of two, the more present stays (``ordered``: the earlier)."""
         if len(poses) <= 1:
             return poses
-        poses = sorted(poses, key=lambda p: -p[1])
+        if not ordered:
+            poses = sorted(poses, key=lambda p: -p[1])
         boxes = np.array([self._pose_box(p[0], shape) for p in poses])
         iou = box_iou(boxes, boxes)
         inside = box_inside(boxes, boxes)

@@ -58,6 +58,24 @@ def test_gain_is_capped_so_a_missing_channel_is_not_blown_up():
     assert table.shape == (256, 1, 3) and table.dtype == np.uint8
 
 
+def test_the_detector_copy_is_equalized_spreading_what_haze_squeezed():
+    img = scene(3)
+    cast = underwater_cast(img)
+    correction = ColorCorrection(mode="on")
+    assert (correction.method, correction.detector_method) == ("gray_world", "equalize")
+    for_detector = correction.apply(cast, for_detector=True)
+    assert not np.array_equal(for_detector, correction.apply(cast))
+    means = channel_means(for_detector)
+    assert np.ptp(means) < 0.08 * means.mean() < np.ptp(channel_means(cast))
+    for c in range(3):
+        # Each channel spans the whole range again (red came in at a tenth of it),
+        # its levels in their order, so the scene is still the scene.
+        assert for_detector[..., c].min() == 0 and for_detector[..., c].max() >= 250
+        assert np.corrcoef(for_detector[..., c].ravel().astype(float), img[..., c].ravel().astype(float))[0, 1] > 0.9
+    with pytest.raises(ValueError, match="retinex"):
+        ColorCorrection(detector_method="retinex")
+
+
 def test_stretch_removes_haze_offset():
     img = scene(3)
     hazy = underwater_cast(img, red=0.6, green=0.8, blue=0.9, haze=0.4)

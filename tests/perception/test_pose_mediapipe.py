@@ -157,17 +157,35 @@ def test_every_person_of_zidane_is_found_at_several_scales_with_and_without_a_ca
 
 @needs_models
 @pytest.mark.parametrize("factor", [0.5, 1.0, 1.5])
-def test_the_people_of_bus_are_found_at_several_scales(bus, static_backend, factor):
-    image = scaled(bus, factor)
-    dets = static_backend.detect(frame_of(image))
-    # Three of the four: the fourth is a sliver at the left edge (an arm and
-    # a coat, no head), which the shipped detector does not find.
-    assert len(dets) == 3 == photos.PEOPLE_COUNT["bus.jpg"] - 1
-    men = front_men([d for d in dets])
-    assert set(men) == set(photos.BUS_PEOPLE) if factor == 1.0 else len(men) <= 2
-    edge = max(dets, key=lambda d: d.box[0])  # the man cut by the right edge
-    assert edge.box[0] > 0.8 * image.shape[1]
-    assert np.isfinite(edge.keypoints[:, 0]).sum() >= 5
+def test_all_four_people_of_bus_are_found_at_several_scales_with_and_without_a_cast(bus, static_backend, factor):
+    for image in (scaled(bus, factor), underwater_cast(scaled(bus, factor))):
+        dets = static_backend.detect(frame_of(image))
+        assert len(dets) == photos.PEOPLE_COUNT["bus.jpg"]
+        width = image.shape[1]
+        men = front_men([scaled_back(d, factor) for d in dets])
+        assert set(men) == set(photos.BUS_PEOPLE)
+        by_x = sorted(dets, key=lambda d: d.box[0])
+        # The man cut by the right edge, and the woman cut by the left one (an
+        # arm, a coat and legs): reported, with the joints that are in view.
+        right, left = by_x[-1], by_x[0]
+        assert right.box[0] > 0.75 * width and right.box[2] >= 0.97 * width
+        assert left.box[0] < 0.04 * width and left.box[2] < 0.15 * width
+        for det in (left, right):
+            seen = np.isfinite(det.keypoints[:, 0])
+            assert seen.sum() >= 5
+            x0, y0, x1, y1 = det.box
+            assert (det.keypoints[seen, 0] >= x0).all() and (det.keypoints[seen, 0] <= x1).all()
+        # Nobody found twice: the four boxes are four places.
+        centres = np.array([0.5 * (d.box[0] + d.box[2]) for d in by_x])
+        assert (np.diff(centres) > 0.05 * width).all()
+
+
+def scaled_back(det, factor):
+    """A detection of a scaled photo, in the original photo's pixels."""
+    kps = det.keypoints.copy()
+    kps[:, :2] /= factor
+    return type(det)(box=tuple(v / factor for v in det.box), score=det.score, keypoints=kps,
+                     timestamp=det.timestamp, image_size=det.image_size, extras=det.extras)
 
 
 @needs_models
