@@ -155,14 +155,47 @@ def draw_skeleton(image: np.ndarray, keypoints: np.ndarray, color=KEPT_COLOR, *,
     return image
 
 
+#: Written for a tracked person the mission has not identified yet.
+UNDECIDED = "?"
+
+
+def person_label(detection: PersonDetection, verdict: PoseVerdict | None = None,
+                 identity: str | None = None) -> str:
+    """The text drawn beside a person: track number, identity, then the
+    verdict (``#2 diver_a: kept``, ``#1 ?: rejected: missing keypoint
+    (left_ankle)``) or, without a verdict, the score or ``box only``."""
+    text = verdict.label if verdict is not None else (
+        "box only" if detection.keypoints is None else f"score {detection.score:.2f}")
+    who = " ".join(part for part in (f"#{detection.track}" if detection.track is not None else None,
+                                     identity) if part)
+    return f"{who}: {text}" if who else text
+
+
+def track_identities(decisions) -> dict[int, str]:
+    """Each track's identity from a mission's identification decisions
+    (:class:`mission.context.IdentityDecision`: ``track`` and ``label``),
+    the latest per track: the diver's name, or ``"unknown"`` when the
+    identification named nobody known. Decisions without a track number are
+    left out."""
+    out: dict[int, str] = {}
+    for decision in decisions:
+        track = getattr(decision, "track", None)
+        try:
+            number = int(track)
+        except (TypeError, ValueError):
+            continue
+        out[number] = decision.label if decision.label is not None else "unknown"
+    return out
+
+
 def draw_person(image: np.ndarray, detection: PersonDetection, verdict: PoseVerdict | None = None,
                 *, label: str | None = None, identity: str | None = None) -> np.ndarray:
     """Box, skeleton and verdict of one detection.
 
     Green: kept by the filter; red: rejected (the first failed rule is
     written, and for a missing keypoint which ones); gray: no verdict (box
-    only, or no filter run). The label starts with the track number and the
-    identity when known (``#2 diver_a: kept``).
+    only, or no filter run). The label (:func:`person_label`) starts with
+    the track number and the identity when known (``#2 diver_a: kept``).
     """
     if verdict is None:
         color = BOX_ONLY_COLOR
@@ -172,12 +205,7 @@ def draw_person(image: np.ndarray, detection: PersonDetection, verdict: PoseVerd
     cv2.rectangle(image, (x0, y0), (x1, y1), color, max(1, round(2 * _scale(image))))
     if detection.keypoints is not None:
         draw_skeleton(image, detection.keypoints, color)
-    text = label or (verdict.label if verdict is not None else
-                     ("box only" if detection.keypoints is None else f"score {detection.score:.2f}"))
-    if label is None:
-        who = " ".join(part for part in (f"#{detection.track}" if detection.track is not None else None,
-                                         identity) if part)
-        text = f"{who}: {text}" if who else text
+    text = label if label is not None else person_label(detection, verdict, identity)
     _text(image, text, (x0, y0), color=TEXT_COLOR, background=color)
     return image
 
@@ -246,6 +274,8 @@ class FrameAnnotator:
         self.horizontal_fov_deg = horizontal_fov_deg
         self._drp_size: tuple[int, int] | None = None
         self.last_verdicts: list[PoseVerdict | None] = []
+        self.last_labels: list[str] = []
+        """The text written beside each person of the last frame (:func:`person_label`)."""
         self.last_drp = None
 
     def _estimator_for(self, frame: Frame):
@@ -269,7 +299,8 @@ class FrameAnnotator:
             verdicts: precomputed filter verdicts (else the filter is run).
             mission: optional ``(state, identity, confidence)`` to overlay.
             identities: optional identity by track number, written beside
-                each tracked person's number.
+                each tracked person's number (a tracked person without one
+                is :data:`UNDECIDED`; None: no identities written).
             out: optional buffer for the result (same shape as the image).
         """
         if frame.image is None:
@@ -282,9 +313,13 @@ class FrameAnnotator:
             verdicts = (filter_verdicts(detections, self.pose_filter) if self.pose_filter is not None
                         else [None] * len(detections))
         self.last_verdicts = list(verdicts)
+        self.last_labels = []
         for detection, verdict in zip(detections, verdicts):
-            identity = identities.get(detection.track) if identities and detection.track is not None else None
+            identity = None
+            if identities is not None and detection.track is not None:
+                identity = identities.get(detection.track, UNDECIDED)
             draw_person(out, detection, verdict, identity=identity)
+            self.last_labels.append(person_label(detection, verdict, identity))
         estimator = self._estimator_for(frame)
         if estimator is not None:
             self.last_drp = estimator.update(list(detections), frame.timestamp)

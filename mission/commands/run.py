@@ -85,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
     carried = load_resume(args.resume, spec, log_path) if args.resume else None
     store = SampleStore(log_path)  # where the poses collected and the on-line models go
     parts = build_parts(spec)
-    overlay_state: dict = {"state": None, "identity": None, "confidence": None}
+    overlay_state: dict = {"state": None, "identity": None, "confidence": None, "identities": {}}
+    identities_of = None  # each track's identity, for annotated camera frames
     try:
         models = resumed_models(carried, parts.trainer) if carried is not None else None
         live = LiveOutputs(args, spec, log_path)
@@ -93,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         parts.close()
         raise
     if hasattr(parts.perception, "annotate_to"):  # camera frames: to the recording (and --annotate)
+        from perception.annotate import track_identities as identities_of
         frames = FrameSinks(live)
         if args.annotate:
             from perception.annotate import AnnotatedWriter
@@ -104,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
                 raise
         parts.perception.annotate_to(frames, lambda: (overlay_state["state"],
                                                       overlay_state["identity"],
-                                                      overlay_state["confidence"]))
+                                                      overlay_state["confidence"]),
+                                     identities=lambda: overlay_state["identities"])
     status = StatusLine(enabled=False if args.quiet else None)
     progress = None if args.quiet else ProgressLines(status=status)
 
@@ -113,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
         decision = ctx.decisions[-1] if ctx.decisions else None
         overlay_state.update(state=ctx.state,
                              identity=(decision.label or "unknown") if decision else None,
-                             confidence=decision.confidence if decision else None)
+                             confidence=decision.confidence if decision else None,
+                             identities=identities_of(ctx.decisions) if identities_of else {})
         status.update(ctx)
         live.on_tick(ctx)
 

@@ -151,13 +151,15 @@ class CameraPerception(TrackedPosesFeatures):
         self._annotate: tuple | None = None
 
     # -- annotated output
-    def annotate_to(self, writer, overlay: MissionOverlay | None = None) -> None:
+    def annotate_to(self, writer, overlay: MissionOverlay | None = None,
+                    identities: Callable[[], dict[int, str]] | None = None) -> None:
         """Draw every processed frame (skeletons, filter verdicts, DRP, mission
-        state and identity from ``overlay()``) into ``writer``
-        (:class:`perception.annotate.AnnotatedWriter`)."""
+        state and identity from ``overlay()``, and beside each person its
+        track number and the identity ``identities()`` gives that track, "?"
+        until decided) into ``writer`` (:class:`perception.annotate.AnnotatedWriter`)."""
         from perception.annotate import FrameAnnotator
 
-        self._annotate = (FrameAnnotator(self.pose_filter, None), writer, overlay)
+        self._annotate = (FrameAnnotator(self.pose_filter, None), writer, overlay, identities)
 
     @property
     def frames_unreadable(self) -> int:
@@ -266,9 +268,10 @@ class CameraPerception(TrackedPosesFeatures):
         if self._annotate is not None:
             from perception.annotate import draw_drp
 
-            annotator, writer, overlay = self._annotate
+            annotator, writer, overlay, identities = self._annotate
             image = annotator.annotate(frame, detections,
-                                       mission=overlay() if overlay is not None else None)
+                                       mission=overlay() if overlay is not None else None,
+                                       identities=identities() if identities is not None else None)
             draw_drp(image, estimate)
             writer.write(image, frame.index)
 

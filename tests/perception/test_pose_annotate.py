@@ -222,3 +222,62 @@ def test_mp4_is_h264_that_browsers_play(tmp_path):
     data = out.read_bytes()
     # "faststart": the index (moov) before the media (mdat), so playback starts while loading.
     assert data.index(b"moov") < data.index(b"mdat")
+
+
+def test_a_rendered_clip_labels_each_track_with_its_id_identity_and_verdict(tmp_path):
+    """A short H.264 clip of two tracked people: the one the mission
+    identified carries its name, the other "?" until decided, then
+    "unknown" once identified as nobody known; each beside the verdict
+    naming the failed rule and the missing joint."""
+    av = pytest.importorskip("av")
+    from mission.context import IdentityDecision
+    from perception.annotate import UNDECIDED, person_label, track_identities
+    from perception.tracking import PersonTracker
+
+    tracker, annotator = PersonTracker(), FrameAnnotator()
+    decisions = []
+    labels = []
+    out = tmp_path / "mission.mp4"
+    with AnnotatedWriter(out, fps=10) as writer:
+        for i in range(12):
+            shift = 2.0 * i
+            left, right = pose(), pose(drop=("left_knee",))
+            left[:, 0] += shift - 60
+            right[:, 0] += 100 - shift
+            people = tracker.update([detection(left, i / 10, (480, 360)), detection(right, i / 10, (480, 360))],
+                                    i / 10)
+            if i == 4:  # the mission identified the left person's track as diver_a
+                decisions.append(IdentityDecision(0.4, "#1", "diver_a", 0.9, "diver_a", True,
+                                                  track=str(min(people, key=lambda d: d.box[0]).track)))
+            if i == 8:  # ...and the right one's as nobody known
+                decisions.append(IdentityDecision(0.8, "#2", None, 0.3, "diver_a", False,
+                                                  track=str(max(people, key=lambda d: d.box[0]).track)))
+            frame = Frame(i / 10, 480, 360, blank((480, 360)), index=i)
+            writer.write(annotator.annotate(frame, people, identities=track_identities(decisions)), i)
+            labels.append(sorted(annotator.last_labels))
+    left_track, right_track = 1, 2
+    assert labels[0] == [f"#{left_track} {UNDECIDED}: kept",
+                         f"#{right_track} {UNDECIDED}: rejected: missing_keypoint (left_knee)"]
+    assert labels[5] == [f"#{left_track} diver_a: kept",
+                         f"#{right_track} {UNDECIDED}: rejected: missing_keypoint (left_knee)"]
+    assert labels[-1] == [f"#{left_track} diver_a: kept",
+                          f"#{right_track} unknown: rejected: missing_keypoint (left_knee)"]
+    # Without identities (not a mission): the track number and the verdict only.
+    plain = detection(pose())
+    plain.track = 7
+    assert person_label(plain, PoseVerdict(True)) == "#7: kept"
+    with av.open(str(out)) as container:
+        stream = container.streams.video[0]
+        assert stream.codec_context.name == "h264" and stream.codec_context.format.name == "yuv420p"
+        assert sum(1 for _ in container.decode(stream)) == 12
+
+
+def test_track_identities_takes_each_tracks_latest_decision():
+    from mission.context import IdentityDecision
+    from perception.annotate import track_identities
+
+    decisions = [IdentityDecision(1.0, "#1", "diver_b", 0.6, "diver_a", False, track="3"),
+                 IdentityDecision(2.0, "#2", None, 0.2, "diver_a", False, track="5"),
+                 IdentityDecision(3.0, "#3", "diver_a", 0.9, "diver_a", True, track="3"),
+                 IdentityDecision(4.0, "#4", "diver_c", 0.9, "diver_a", False, track=None)]
+    assert track_identities(decisions) == {3: "diver_a", 5: "unknown"}
