@@ -11,12 +11,13 @@ the real implementations is a matter of copying attributes.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
 from drivers.vehicle import Vehicle
+from perception.identify import Identification as _PerceptionIdentification
 
 __all__ = ["DRP", "Identification", "PerceptionPort", "IdentityModels", "ModelTrainer",
            "Vehicle", "ADR_DIM", "GROUND_TRUTH_RECORD"]
@@ -62,30 +63,10 @@ class DRP:
     track_id: int | None = None
 
 
-@dataclass(frozen=True)
-class Identification:
-    """The models' answer for one batch of F × 45 ADRs.
-
-    Attributes:
-        label: the diver recognised, or None when the models reject the batch
-            (open set: none of the known divers).
-        confidence: in [0, 1], the models' confidence in ``label`` (or in
-            their best guess when rejected).
-        probabilities: label → probability over the known divers.
-        novelty: how far the batch lies from every known diver, in the models'
-            calibration radii (None when the models have no calibration);
-            above ``parameters.reject_novelty`` the batch is rejected.
-        decisive: False while the models would rather see more frames before
-            deciding (a sequential decision, see
-            :attr:`perception.params.IdentifyParams.max_frames`): DATA_COLLECTION
-            then keeps collecting.
-    """
-
-    label: str | None
-    confidence: float
-    probabilities: dict[str, float] = field(default_factory=dict)
-    novelty: float | None = None
-    decisive: bool = True
+#: The models' answer for one batch of frames: the perception one, so the
+#: mission sees the same decision (label, calibrated confidence, novelty,
+#: ``decisive`` for the sequential decision) as ``diverid evaluate``.
+Identification = _PerceptionIdentification
 
 
 class PerceptionPort(Protocol):

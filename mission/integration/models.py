@@ -86,7 +86,7 @@ class ModelSetIdentity:
         adrs = np.asarray(adrs, dtype=float)
         if len(adrs) == 0:
             return Identification(None, 0.0, {})
-        return _as_mission_identification(self.identifier.identify(adrs))
+        return self.identifier.identify(adrs)
 
     def evidence(self) -> "StreamingEvidence":
         """An accumulator DATA_COLLECTION feeds as frames arrive (see mission.ports)."""
@@ -94,7 +94,8 @@ class ModelSetIdentity:
 
 
 class StreamingEvidence:
-    """:class:`perception.identify.Evidence` answering with mission identifications."""
+    """:class:`perception.identify.Evidence` as the mission uses it: adding no frames is a
+    no-op, and a decision before any frame is "nobody known" (the mission's port contract)."""
 
     def __init__(self, evidence):
         self._evidence = evidence
@@ -109,13 +110,7 @@ class StreamingEvidence:
     def identify(self) -> Identification:
         if not len(self._evidence):
             return Identification(None, 0.0, {})
-        return _as_mission_identification(self._evidence.identify())
-
-
-def _as_mission_identification(result) -> Identification:
-    return Identification(result.label, float(result.confidence),
-                          {str(k): float(v) for k, v in result.probabilities.items()},
-                          None if result.novelty is None else float(result.novelty), bool(result.decisive))
+        return self._evidence.identify()
 
 
 class OnlineTrainer:
