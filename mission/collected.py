@@ -297,7 +297,7 @@ def load_resume(log_path: str | os.PathLike, spec, new_log: Path) -> Carried:
             mission or framework, already concluded, the new log itself, or
             its samples do not match what it records.
     """
-    from .spec import online_diver_names
+    from .declarations import online_diver_names
 
     path = Path(log_path)
     where = str(path)

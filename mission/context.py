@@ -20,7 +20,7 @@ from .collected import (CHECKED_RECORD, COLLECTED_RECORD, IDENTIFICATION, MODELS
 from .control import angle_difference, wrap_angle
 from .log import MissionLog
 from .ports import ADR_DIM, DRP, IdentityModels, ModelTrainer, PerceptionPort
-from .spec import MissionSpec, Parameters, online_diver_names
+from .declarations import MissionSpec, Parameters, online_diver_names
 
 
 @dataclass

@@ -15,7 +15,7 @@ from simple_pid import PID
 from drivers.vehicle import Setpoint
 
 from .ports import DRP
-from .spec import ControlSpec, PidGains
+from .declarations import ControlSpec, PidGains
 
 
 def wrap_angle(angle: float) -> float:

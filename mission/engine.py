@@ -56,7 +56,7 @@ from .context import (SAME_DIVER_WITHIN_DEG, SAME_DIVER_WITHIN_M, MissionContext
 from .log import MissionLog
 from .ports import GROUND_TRUTH_RECORD, IdentityModels, ModelTrainer, PerceptionPort
 from .guards import NO_READING_NOTE_AFTER, GuardSpec
-from .spec import MachineSpec, MissionSpec, StateSpec
+from .declarations import MachineSpec, MissionSpec, StateSpec
 from .states.base import State
 
 

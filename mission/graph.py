@@ -15,7 +15,7 @@ from pathlib import Path
 
 from perception.errors import InputError
 
-from .spec import MachineSpec, MissionSpec, StateSpec
+from .declarations import MachineSpec, MissionSpec, StateSpec
 
 
 def _node_ids(spec: MissionSpec) -> dict[str, str]:

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 
 from drivers.mavlink import mavlink, open_connection, read_messages
 
-from .spec import online_diver_names
+from .declarations import online_diver_names
 
 #: Mission-Hz of the NAMED_VALUE_FLOAT status values.
 STATUS_RATE_HZ = 2.0

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from .fields import Section
 from .guards import GUARD_KINDS
-from .spec import DOCUMENT, resolve_state_class
+from .catalog import Catalog, using
+from .declarations import DOCUMENT
+from .loader import resolve_state_class
 
 
 def guards_schema() -> dict:
@@ -21,20 +23,27 @@ def guards_schema() -> dict:
 SCHEMA_ID = "https://github.com/diverid/diverid/mission.schema.json"
 
 
-def mission_schema() -> dict:
-    """The schema editors use to complete and check mission YAML files.
+def mission_schema(catalog: Catalog | None = None) -> dict:
+    """The schema editors use to complete and check mission YAML files, for
+    the parts ``catalog`` has (default: the installation's).
 
-    The built-in state classes' parameters are checked through
+    The registered state classes' parameters are checked through
     ``if class == X then params`` clauses; custom classes (import paths)
     accept any params mapping here (``diverid validate`` checks them).
     """
-    from .states import BUILTIN_STATES
+    if catalog is None:
+        from .builtins import default_catalog
+        catalog = default_catalog()
+    with using(catalog):
+        return _mission_schema(catalog)
 
+
+def _mission_schema(catalog: Catalog) -> dict:
     schema = DOCUMENT.json_schema()
     state_schema = schema["properties"]["states"]["additionalProperties"]
     clauses = []
-    for short in BUILTIN_STATES:
-        cls, _ = resolve_state_class(short)
+    for short in catalog.states:
+        cls, _ = resolve_state_class(short, catalog=catalog)
         params = Section(cls.Params, what=f"the parameters of {short}").json_schema()
         then: dict = {"properties": {"params": {"anyOf": [params, {"type": "null"}]}}}
         if getattr(cls, "terminal", False):

@@ -27,7 +27,7 @@ from drivers.vehicle import NEUTRAL, LinkLostError, Setpoint, Telemetry
 
 from .control import wrap_angle
 from .ports import ADR_DIM, DRP, Identification
-from .spec import DiverSpec, MissionSpec, WorldSpec, online_diver_names
+from .declarations import DiverSpec, MissionSpec, WorldSpec, online_diver_names
 
 #: Range of the synthetic ADR centroids (ratios of body segment lengths).
 CENTROID_RANGE = (0.3, 1.5)
@@ -352,3 +352,30 @@ def offline_models(world: ScriptedWorld, reject_threshold: float) -> CentroidMod
     """The "pre-trained" models of a scripted world: they know ``world.known``."""
     return CentroidModels(world.known, np.stack([world.centroids[k] for k in world.known]),
                           reject_threshold)
+
+
+# --------------------------------------------------------------------------- builders
+# ``vehicle.driver: scripted`` and ``perception.backend: scripted``
+# (registered by mission.builtins): one world per mission, shared by both.
+
+def _world_of(spec: MissionSpec, clock: Clock, shared: dict) -> "ScriptedWorld":
+    if "scripted_world" not in shared:
+        shared["scripted_world"] = ScriptedWorld.from_spec(spec, start_time=clock.now())
+    return shared["scripted_world"]
+
+
+def build_vehicle(spec: MissionSpec, clock: Clock, shared: dict) -> "ScriptedVehicle":
+    return ScriptedVehicle(_world_of(spec, clock, shared), clock)
+
+
+def build_perception(spec: MissionSpec, clock: Clock, shared: dict) -> "ScriptedPerception":
+    return ScriptedPerception(_world_of(spec, clock, shared), clock,
+                              spec.perception.camera_rate, spec.perception.drp_stale_after)
+
+
+def build_models(spec: MissionSpec, clock: Clock, shared: dict):
+    return offline_models(_world_of(spec, clock, shared), spec.parameters.reject_threshold)
+
+
+def build_trainer(spec: MissionSpec, clock: Clock, shared: dict) -> "CentroidTrainer":
+    return CentroidTrainer(spec.parameters.reject_threshold)

@@ -250,7 +250,7 @@ def run_trials(n: int, seed: int = 0, framework: str = "offline", mission: Path 
         InputError: a bad mission file or override.
     """
     from .integration.models import load_subjects
-    from .integration.world import water_conditions
+    from .integration.world import preset_name, water_conditions
     from .spec import load_mission
 
     if preset is not None:
@@ -285,7 +285,7 @@ def run_trials(n: int, seed: int = 0, framework: str = "offline", mission: Path 
     open_set = {k: sum(t.open_set(k) for t in results) for k in OPEN_SET_FATES}
     concluded = [t.duration for t in results if not t.aborted]
     return {"framework": framework, "mission": str(path), "seed": seed, "n": n,
-            "preset": spec.simulator.preset, "model": spec.parameters.model,
+            "preset": preset_name(spec), "model": spec.parameters.model,
             "F": spec.parameters.F,
             "trials": [t.to_dict() for t in results], "totals": totals,
             "prediction_accuracy": prediction_accuracy(totals),

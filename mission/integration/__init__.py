@@ -12,15 +12,7 @@
   ANSUR II bodies (the models' people or strangers), placed and turning to
   face the vehicle.
 
-:func:`register` adds them to :mod:`mission.wiring`'s registries; wiring calls
-it when it is imported. Heavy libraries are imported only by the builders.
+:func:`mission.builtins.register_builtins` names their builders in the
+catalog; they are imported only when a mission's parts are built. Heavy
+libraries are imported only by the builders.
 """
-
-from __future__ import annotations
-
-
-def register() -> None:
-    """Register the ``mavlink`` vehicle driver and the ``sim`` perception backend."""
-    from .sim import register as register_sim
-
-    register_sim()

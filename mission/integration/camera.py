@@ -53,7 +53,7 @@ from perception.errors import InputError
 from perception.tracking import PersonTracker
 
 from ..ports import DRP
-from ..spec import MissionSpec
+from ..declarations import MissionSpec
 from .poses import TrackedPoses, TrackedPosesFeatures, mission_pose_filter
 
 #: Overlay of the annotated output: returns ``(state, identity, confidence)`` now.
@@ -354,16 +354,3 @@ def build_onnx_perception(spec: MissionSpec, clock: Clock, shared: dict) -> Came
                          "pose model", spec.where("perception.pose_model"))
     return build_camera_perception(spec, clock, shared, backend_name="onnx",
                                    backend_options={"model": str(path)})
-
-
-def register() -> None:
-    """Add ``mediapipe`` and ``onnx`` to :mod:`mission.wiring`, with the
-    simulator's pre-trained models and online trainer."""
-    from .. import wiring
-    from .models import model_check
-    from .sim import build_online_trainer, build_pretrained_models
-
-    for name, builder in (("mediapipe", build_mediapipe_perception),
-                          ("onnx", build_onnx_perception)):
-        wiring.register_perception(name, builder, models=build_pretrained_models,
-                                   trainer=build_online_trainer, model_check=model_check)

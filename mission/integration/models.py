@@ -23,7 +23,6 @@ import json
 import os
 import sys
 import tempfile
-import threading
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -31,19 +30,13 @@ import numpy as np
 
 from perception.errors import InputError
 
+from ..model_files import (SUBJECT_COLUMN, SUBJECTS_FILE, SUBJECTS_FORMAT,  # noqa: F401 (re-exported)
+                           SUBJECTS_VERSION, load_model_set, load_subjects, model_check)
 from ..ports import Identification
 
-#: Name of the label → ANSUR II subject file in a models directory.
-SUBJECTS_FILE = "subjects.json"
-SUBJECTS_FORMAT = "diverid-subjects"
-SUBJECTS_VERSION = 1
-#: The column of a synthetic keypoint dataset naming each row's ANSUR II person.
-SUBJECT_COLUMN = "ansur_subject_id"
-
-_CACHE: dict[tuple[str, int], object] = {}
 FROM_MODELS = object()
 """Default of ``reject_novelty``: whatever the model set's parameters say."""
-_LOCK = threading.Lock()
+
 
 
 # --------------------------------------------------------------------------- adapters
@@ -170,38 +163,6 @@ class OnlineTrainer:
 
 # --------------------------------------------------------------------------- loading
 
-def load_model_set(models_dir: Path):
-    """The :class:`~perception.models.ModelSet` of a directory, loaded once per
-    process (reloaded when its manifest changes)."""
-    from perception.models import MANIFEST, ModelSet
-
-    path = Path(models_dir).resolve()
-    manifest = path / MANIFEST
-    # the manifest is replaced atomically when a directory is rewritten: a new inode
-    stat = manifest.stat() if manifest.is_file() else None
-    key = (str(path), (stat.st_ino, stat.st_mtime_ns, stat.st_size) if stat else None)
-    with _LOCK:
-        if key not in _CACHE:
-            _CACHE[key] = ModelSet.load(path)
-        return _CACHE[key]
-
-
-def model_check(models_dir: Path, model: str, framework: str) -> tuple[str, str] | None:
-    """Models-directory check of the ``sim`` backend (see :data:`mission.spec.ModelCheck`).
-
-    A directory that does not exist is left to the loader's preflight, which
-    refuses it (:mod:`mission.wiring`). One that exists must be a models
-    directory (``manifest.json``), for the online framework too (its models
-    are trained on the pre-trained embeddings); the files themselves are
-    checked when they are loaded, before anything moves.
-    """
-    from ..spec import manifest_model_check
-
-    if not models_dir.exists():
-        return None
-    return manifest_model_check(models_dir, model, "offline")
-
-
 # --------------------------------------------------------------------------- subjects
 
 def subjects_from_dataset(data) -> dict[str, dict]:
@@ -237,36 +198,6 @@ def write_subjects(train_csv: str | Path, models_dir: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
     return path
-
-
-def load_subjects(models_dir: str | Path) -> dict[str, dict]:
-    """``{label: {"role", "ansur_subject_id"}}`` of a models directory.
-
-    Raises:
-        InputError: the file is missing or malformed (named with what was expected).
-    """
-    path = Path(models_dir) / SUBJECTS_FILE
-    how = ("expected the label → ANSUR II subject file of the models; write it with "
-           "`python -m mission.integration.models subjects TRAIN.csv MODELS_DIR`")
-    if not path.is_file():
-        raise InputError(f"is missing ({how})", str(path))
-    try:
-        document = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise InputError(f"is not valid JSON ({exc}; {how})", str(path)) from None
-    if not isinstance(document, dict) or document.get("format") != SUBJECTS_FORMAT \
-            or document.get("version") != SUBJECTS_VERSION:
-        raise InputError(f"is not a {SUBJECTS_FORMAT} file of version {SUBJECTS_VERSION} ({how})",
-                         str(path))
-    subjects = document.get("subjects")
-    if not isinstance(subjects, dict) or not subjects:
-        raise InputError("has no 'subjects' (expected label: {role, ansur_subject_id})", str(path))
-    for label, entry in subjects.items():
-        if not (isinstance(entry, dict) and isinstance(entry.get("ansur_subject_id"), int)
-                and isinstance(entry.get("role"), str)):
-            raise InputError(f"subjects.{label}: found {entry!r}, expected "
-                             "{\"role\": str, \"ansur_subject_id\": int}", str(path))
-    return subjects
 
 
 # --------------------------------------------------------------------------- first run

@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 
 from ..ports import ADR_DIM
-from ..spec import MissionSpec
+from ..declarations import MissionSpec
 
 
 def mission_pose_filter(spec: MissionSpec):

@@ -40,7 +40,7 @@ from perception.errors import InputError
 from ..ports import DRP
 from drivers.sim.water import PRESETS as WATER_PRESETS
 
-from ..spec import MissionSpec
+from ..declarations import MissionSpec
 from .poses import TrackedPoses, TrackedPosesFeatures, mission_pose_filter
 
 _EPS = 1e-9
@@ -366,7 +366,7 @@ def build_sim_perception(spec: MissionSpec, clock: Clock, shared: dict) -> SimPe
     """``perception.backend: sim``: the simulated divers seen by the vehicle's camera."""
     from drivers.sim.camera import CameraMount, SimCamera, SimPoseBackend
     from perception.camera import CAMERA_PRESETS
-    from .world import body_source, build_world, role_of, water_conditions
+    from .world import body_source, build_world, preset_name, role_of, water_conditions
 
     pose = shared.get("vehicle_pose")
     if pose is None:
@@ -388,12 +388,12 @@ def build_sim_perception(spec: MissionSpec, clock: Clock, shared: dict) -> SimPe
     estimator = camera.drp_estimator(stale_after_s=spec.perception.drp_stale_after)
     pose_filter = mission_pose_filter(spec)
     hidden = {d.label: [(s.start, s.end) for s in d.hidden] for d in spec.world.divers or ()}
-    calm = sim.preset == "calm" and water == WATER_PRESETS["calm"]
+    calm = preset_name(spec) == "calm" and water == WATER_PRESETS["calm"]
     perception = SimPerception(world, camera, backend, estimator, pose_filter, pose,
                                subjects=subjects, hidden=hidden, start_time=clock.now(),
                                bodies=body_source(spec), latency=water.latency_s,
                                frame_drop_rate=water.frame_drop_rate, seed=spec.parameters.seed,
-                               water=water, preset=None if calm else sim.preset,
+                               water=water, preset=None if calm else preset_name(spec),
                                roles=None if calm else {label: role_of(label) for label in subjects})
     perception.current = shared.get("water_current")
     return perception
@@ -419,13 +419,3 @@ def build_online_trainer(spec: MissionSpec, clock: Clock, shared: dict):
     return OnlineTrainer(load_model_set(spec.models_path), spec.parameters.model,
                          spec.parameters.reject_threshold, seed=spec.parameters.seed,
                          reject_novelty=spec.parameters.reject_novelty)
-
-
-def register() -> None:
-    """Add ``mavlink`` and ``sim`` to :mod:`mission.wiring`."""
-    from .. import wiring
-    from .models import model_check
-
-    wiring.register_vehicle("mavlink", build_mavlink_vehicle)
-    wiring.register_perception("sim", build_sim_perception, models=build_pretrained_models,
-                               trainer=build_online_trainer, model_check=model_check)

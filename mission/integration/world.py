@@ -25,12 +25,13 @@ import math
 
 import numpy as np
 
-from drivers.sim.water import WaterConditions, preset
+from drivers.sim.water import DEFAULT_PRESET, WaterConditions, preset
 from drivers.sim.world import Diver, DiverMotion, World
 from perception.body import PostureParams
 from perception.errors import InputError
 
-from ..spec import MissionSpec
+from ..preflight import body_source  # noqa: F401 (re-exported)
+from ..declarations import MissionSpec
 from .models import SUBJECTS_FILE, load_subjects
 
 #: Offset of the random stream that draws ANSUR II people (placement and
@@ -66,15 +67,15 @@ def draw_people(count: int, rng: np.random.Generator, exclude: set[int]) -> list
     return [int(i) for i in rng.choice(pool, size=count, replace=False)]
 
 
-def body_source(spec: MissionSpec) -> str:
-    """``'models'`` or ``'ansur'``: who the simulated divers are."""
-    return spec.simulator.bodies or ("models" if spec.framework == "offline" else "ansur")
-
-
 #: The ``simulator:`` knobs named as :class:`WaterConditions` fields, where the names differ.
 _KNOB_FIELDS = {"visibility": "visibility_m", "pose_max_range": "pose_max_range_m"}
 #: Offset of the random stream that draws the strangers and swimmers and mixes them in.
 STRANGER_STREAM = 4
+
+
+def preset_name(spec: MissionSpec) -> str:
+    """``simulator.preset``, or the simulator's default preset when the mission names none."""
+    return spec.simulator.preset or DEFAULT_PRESET
 
 
 def water_conditions(spec: MissionSpec) -> WaterConditions:
@@ -85,7 +86,7 @@ def water_conditions(spec: MissionSpec) -> WaterConditions:
         key = next((k for k, v in _KNOB_FIELDS.items() if v == f.name), f.name)
         knobs[f.name] = getattr(sim, key)
     try:
-        return preset(sim.preset).replace(**knobs)
+        return preset(preset_name(spec)).replace(**knobs)
     except InputError as exc:
         raise InputError(str(exc.args[0]) if exc.args else str(exc),
                          spec.where("simulator")) from None

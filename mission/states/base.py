@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 if TYPE_CHECKING:
     from ..context import MissionContext
-    from ..spec import StateSpec
+    from ..declarations import StateSpec
 
 
 class State(abc.ABC):

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..fields import Bool, Nullable, Str, param
-from ..spec import ARDUSUB_MODES
+from ..declarations import ARDUSUB_MODES
 from .base import State
 
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from drivers.vehicle import Setpoint
 
 from ..fields import Float, Nullable, Str, param
-from ..spec import ARDUSUB_MODES
+from ..declarations import ARDUSUB_MODES
 from .base import State
 
 

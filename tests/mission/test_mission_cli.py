@@ -117,12 +117,12 @@ def test_run_target_unknown_to_the_models_exit_2(mission_files, tmp_path, capsys
 
 
 def test_run_unavailable_driver_exit_2(mission_files, capsys, monkeypatch):
-    from mission import wiring
-    monkeypatch.delitem(wiring.VEHICLES, "mavlink")  # as in an installation without it
+    from mission.builtins import default_catalog
+    # as in an installation whose catalog has no MAVLink driver
+    monkeypatch.delitem(default_catalog().vehicles, "mavlink")
     code = main(["run", str(mission_files["offline"]), "--set", "vehicle.driver=mavlink"])
     assert code == 2
-    assert "vehicle.driver: found 'mavlink', which is not available in this installation" \
-        in capsys.readouterr().err
+    assert "vehicle.driver: found 'mavlink', expected one of scripted" in capsys.readouterr().err
 
 
 def test_run_default_log_goes_to_runs(mission_files, tmp_path, monkeypatch):

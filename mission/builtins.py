@@ -1,0 +1,81 @@
+"""The built-in parts of the mission runtime, registered by one explicit call.
+
+:func:`register_builtins` adds to a :class:`~mission.catalog.Catalog`:
+
+* the states of the paper's framework (§III-B) and SURFACE (:mod:`mission.states`);
+* the vehicle drivers ``scripted`` (the kinematic test world of
+  :mod:`mission.scripted`) and ``mavlink`` (ArduSub over MAVLink; with the
+  simulated clock, the in-process simulator in lock-step:
+  :mod:`mission.integration.sim`);
+* the perception backends ``scripted``, ``sim`` (the simulated divers and
+  camera) and ``mediapipe`` / ``onnx`` (real images:
+  :mod:`mission.integration.camera`), each with its offline models, online
+  trainer and models-directory check;
+* the checks loading runs before anything is built (:mod:`mission.preflight`).
+
+Every part is named by its import path, so registering imports none of them:
+loading a mission imports only the states it names, and no driver or
+integration module until the mission's parts are built. Adding a part is one
+module plus one line here (or one ``catalog.add_*`` call in your own code).
+"""
+
+from __future__ import annotations
+
+import functools
+
+from .catalog import Catalog
+
+#: ``class: NAME`` → the state class (one module per state).
+BUILTIN_STATES = {
+    "Init": "mission.states.init:InitState",
+    "Search": "mission.states.search:SearchState",
+    "Approach": "mission.states.approach:ApproachState",
+    "DataCollection": "mission.states.data_collection:DataCollectionState",
+    "AngleYaw": "mission.states.angle_yaw:AngleYawState",
+    "ModelTraining": "mission.states.model_training:ModelTrainingState",
+    "Identification": "mission.states.identification:IdentificationState",
+    "Surface": "mission.states.surface:SurfaceState",
+    "Conclusion": "mission.states.conclusion:ConclusionState",
+}
+
+_SIM = "mission.integration.sim"
+_CAMERA = "mission.integration.camera"
+
+
+def register_builtins(catalog: Catalog) -> Catalog:
+    """Add the built-in states, drivers, backends and checks to ``catalog`` (returned)."""
+    for name, cls in BUILTIN_STATES.items():
+        catalog.add_state(name, cls)
+
+    catalog.add_vehicle("mavlink", f"{_SIM}:build_mavlink_vehicle",
+                        doc="ArduSub over MAVLink (a BlueROV2, or with the simulated clock the "
+                            "in-process simulator in lock-step)")
+    catalog.add_vehicle("scripted", "mission.scripted:build_vehicle", clock="simulated",
+                        doc="the kinematic test world")
+
+    pretrained, online = f"{_SIM}:build_pretrained_models", f"{_SIM}:build_online_trainer"
+    existing = "mission.model_files:model_check"
+    catalog.add_perception("sim", f"{_SIM}:build_sim_perception", models=pretrained,
+                           trainer=online, model_check=existing,
+                           doc="the simulated divers, camera and pose estimator")
+    catalog.add_perception("mediapipe", f"{_CAMERA}:build_mediapipe_perception",
+                           models=pretrained, trainer=online, model_check=existing,
+                           doc="BlazePose on a video, a folder of images or a camera")
+    catalog.add_perception("onnx", f"{_CAMERA}:build_onnx_perception", models=pretrained,
+                           trainer=online, model_check=existing,
+                           doc="your ONNX top-down pose model on a frame source")
+    catalog.add_perception("scripted", "mission.scripted:build_perception",
+                           models="mission.scripted:build_models",
+                           trainer="mission.scripted:build_trainer", model_check=None,
+                           doc="the scripted test world's ADRs")
+
+    for check in ("available", "models", "camera", "simulator_divers", "subjects"):
+        catalog.add_check(f"mission.preflight:check_{check}")
+    return catalog
+
+
+@functools.cache
+def default_catalog() -> Catalog:
+    """The catalog of this installation: the built-in parts (one per process;
+    :meth:`~mission.catalog.Catalog.copy` it to add your own)."""
+    return register_builtins(Catalog())

@@ -1,0 +1,159 @@
+"""What a mission may name: states, vehicle drivers, perception backends and checks.
+
+The loader (:mod:`mission.loader`) takes a :class:`Catalog` as an argument
+and asks it whether a ``class:``, ``vehicle.driver`` or ``perception.backend``
+exists; :mod:`mission.wiring` asks it for the builders. Nothing registers
+itself when imported: :func:`mission.builtins.register_builtins` adds the
+built-in parts to a catalog, and a user adds their own the same way::
+
+    from mission.builtins import default_catalog
+    catalog = default_catalog().copy()
+    catalog.add_state("Hover", "mypkg.states:HoverState")
+    catalog.add_vehicle("myrov", "mypkg.rov:build_vehicle")
+    spec = load_mission("dive.yaml", catalog=catalog)
+
+Each part is given as the object itself or as ``"package.module:attribute"``
+(the form of Python entry points), imported only when the part is used: a
+catalog naming the MAVLink driver or the simulator imports neither until a
+mission is built with them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import importlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+#: A part: the object, or ``"package.module:attribute"`` imported when first used.
+Ref = Any
+
+#: The models-directory check a perception backend gets unless it names its own.
+MANIFEST_MODEL_CHECK = "mission.declarations:manifest_model_check"
+
+#: The kinds of names a catalog holds, as the loader's messages say them.
+KINDS = ("states", "vehicle drivers", "perception backends")
+
+
+def resolve(ref: Ref) -> Any:
+    """The object a reference stands for (imports its module the first time)."""
+    if not isinstance(ref, str):
+        return ref
+    module, _, attribute = ref.partition(":")
+    return getattr(importlib.import_module(module), attribute)
+
+
+@dataclass(frozen=True)
+class VehicleDriver:
+    """``vehicle.driver: NAME``: ``build(spec, clock, shared) -> Vehicle``.
+
+    ``clock`` is the clock ``parameters.clock: auto`` gives with this driver
+    (``simulated`` for a world that runs as fast as the CPU allows).
+    """
+
+    name: str
+    build: Ref
+    clock: str = "real"
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class PerceptionBackend:
+    """``perception.backend: NAME``: ``build(spec, clock, shared) -> PerceptionPort``,
+    with the offline identity models and the online trainer that go with it
+    (None: the framework is not available with this backend) and its
+    models-directory check (None: it needs no models files)."""
+
+    name: str
+    build: Ref
+    models: Ref | None = None
+    trainer: Ref | None = None
+    model_check: Ref | None = MANIFEST_MODEL_CHECK
+    doc: str = ""
+
+
+class Catalog:
+    """The states, vehicle drivers and perception backends a mission may name,
+    and the checks loading runs on a valid mission (``check(spec, catalog) ->
+    [InputError, ...]``: what building the parts would refuse, said before
+    anything is built)."""
+
+    def __init__(self) -> None:
+        self.states: dict[str, Ref] = {}
+        self.vehicles: dict[str, VehicleDriver] = {}
+        self.backends: dict[str, PerceptionBackend] = {}
+        self.checks: list[Ref] = []
+
+    def add_state(self, name: str, cls: Ref) -> None:
+        """``class: NAME`` in a mission file is the state class ``cls``."""
+        self.states[name] = cls
+
+    def add_vehicle(self, name: str, build: Ref, *, clock: str = "real", doc: str = "") -> None:
+        self.vehicles[name] = VehicleDriver(name, build, clock, doc)
+
+    def add_perception(self, name: str, build: Ref, *, models: Ref | None = None,
+                       trainer: Ref | None = None, model_check: Ref | None = MANIFEST_MODEL_CHECK,
+                       doc: str = "") -> None:
+        self.backends[name] = PerceptionBackend(name, build, models, trainer, model_check, doc)
+
+    def add_check(self, check: Ref) -> None:
+        self.checks.append(check)
+
+    def names(self, kind: str) -> tuple[str, ...]:
+        """The names of one of :data:`KINDS`, in registration order."""
+        table = {"states": self.states, "vehicle drivers": self.vehicles,
+                 "perception backends": self.backends}[kind]
+        return tuple(table)
+
+    def state_class(self, name: str) -> Any:
+        """The class registered as ``name`` (KeyError when there is none)."""
+        return resolve(self.states[name])
+
+    def copy(self) -> "Catalog":
+        """Another catalog with the same parts (to add or remove some without
+        changing this one)."""
+        other = Catalog()
+        other.states = dict(self.states)
+        other.vehicles = dict(self.vehicles)
+        other.backends = dict(self.backends)
+        other.checks = list(self.checks)
+        return other
+
+
+_ACTIVE: contextvars.ContextVar[Catalog | None] = contextvars.ContextVar("mission_catalog",
+                                                                        default=None)
+
+
+@contextlib.contextmanager
+def using(catalog: Catalog) -> Iterator[Catalog]:
+    """Make ``catalog`` the one the mission format's fields ask while loading
+    (or writing the JSON Schema)."""
+    token = _ACTIVE.set(catalog)
+    try:
+        yield catalog
+    finally:
+        _ACTIVE.reset(token)
+
+
+def active() -> Catalog:
+    """The catalog of the load in progress.
+
+    Raises:
+        RuntimeError: nothing is being loaded (a programming error: load with
+            :func:`mission.spec.load_mission` or :func:`mission.loader.load_mission`).
+    """
+    catalog = _ACTIVE.get()
+    if catalog is None:
+        raise RuntimeError("no mission catalog in use: load missions with mission.spec."
+                           "load_mission, or wrap the call in mission.catalog.using(catalog)")
+    return catalog
+
+
+def registered_names(kind: str) -> Callable[[], tuple[str, ...]]:
+    """The choices of a field that names a registered part (``vehicle.driver``):
+    asked of the catalog in use when a value is checked."""
+    if kind not in KINDS:
+        raise ValueError(f"unknown kind {kind!r}, expected one of {KINDS}")
+    return lambda: active().names(kind)

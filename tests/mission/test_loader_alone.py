@@ -1,0 +1,96 @@
+"""Loading a mission stands alone: the catalog names the drivers and the
+integrations, and reading a mission file imports none of them."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mission.builtins import BUILTIN_STATES, default_catalog, register_builtins
+from mission.catalog import Catalog
+from mission.spec import load_mission, load_mission_text
+from perception.errors import InputErrors
+
+ROOT = Path(__file__).resolve().parents[2]
+MISSIONS = ROOT / "mission" / "missions"
+#: The vehicle port's value types (Setpoint, Telemetry, the Clock protocol) the
+#: state classes use: standard library only, no I/O, no MAVLink.
+PORT_MODULES = {"drivers", "drivers.vehicle", "drivers.clock"}
+
+PROBE = """
+import json, sys
+from mission.spec import load_mission
+names = []
+for path in sys.argv[1:]:
+    spec = load_mission(path)
+    names.append([spec.name, spec.vehicle.driver, spec.perception.backend])
+print(json.dumps({"missions": names, "modules": sorted(sys.modules)}))
+"""
+
+
+def test_loading_the_shipped_missions_imports_no_driver_or_integration():
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-c", PROBE, str(MISSIONS / "offline.yaml"),
+                           str(MISSIONS / "online.yaml")], env=env, cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert [m[1:] for m in report["missions"]] == [["mavlink", "sim"], ["mavlink", "sim"]]
+    modules = set(report["modules"])
+    assert "mission.spec" in modules and "mission.states.search" in modules  # it did load
+    assert not {m for m in modules if m.startswith("mission.integration")}
+    assert {m for m in modules if m.split(".")[0] == "drivers"} <= PORT_MODULES
+    assert "pymavlink" not in modules  # no MAVLink stack, no simulator
+
+
+MINIMAL = """\
+mission: m
+framework: offline
+parameters: {target: diver_A}
+vehicle: {driver: scripted}
+perception: {backend: scripted}
+states:
+  INIT: {class: Init, transitions: {ready: DONE}}
+  DONE: {class: Conclusion}
+"""
+
+
+def test_the_loader_knows_only_what_its_catalog_has():
+    catalog = Catalog()
+    catalog.add_state("Conclusion", BUILTIN_STATES["Conclusion"])
+    catalog.add_vehicle("scripted", "mission.scripted:build_vehicle", clock="simulated")
+    with pytest.raises(InputErrors) as raised:
+        load_mission_text(MINIMAL, catalog=catalog, model_check=None)
+    text = str(raised.value)
+    assert "states.INIT.class: found 'Init', expected a built-in state class (Conclusion)" in text
+    assert "perception.backend: found 'scripted', expected one of" in text
+    spec = load_mission_text(MINIMAL, catalog=register_builtins(Catalog()), model_check=None)
+    assert spec.catalog is not default_catalog() and spec.states["INIT"].cls.__name__ == "InitState"
+
+
+def test_a_state_registered_once_is_named_in_yaml(tmp_path):
+    """Adding a state: one module, one registration."""
+    (tmp_path / "hover.py").write_text(
+        "from mission.states.base import State\n"
+        "class HoverState(State):\n"
+        "    outcomes = ('held',)\n"
+        "    def step(self, ctx):\n"
+        "        return 'held'\n")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        catalog = default_catalog().copy()
+        catalog.add_state("Hover", "hover:HoverState")
+        text = MINIMAL.replace("{class: Init, transitions: {ready: DONE}}",
+                               "{class: Hover, transitions: {held: DONE}}")
+        spec = load_mission_text(text, catalog=catalog, model_check=None)
+        assert spec.states["INIT"].cls.__name__ == "HoverState"
+        with pytest.raises(InputErrors, match="expected a built-in state class"):
+            load_mission_text(text, model_check=None)  # the installation's catalog has no Hover
+    finally:
+        sys.path.remove(str(tmp_path))
+        sys.modules.pop("hover", None)
