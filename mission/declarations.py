@@ -15,8 +15,11 @@ numbers come from :mod:`perception.params`, the model names from
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import inspect
 import os
+import textwrap
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,7 +30,7 @@ from yaml.nodes import Node, ScalarNode
 
 from perception.camera import CAMERA_PRESETS
 from perception.classifiers import MODEL_NAMES, MODEL_SPECS, ONLINE_MODEL_NAMES  # noqa: F401
-from perception.params import FilterParams, IdentifyParams
+from perception.params import FilterParams, IdentifyParams, InvalidParameter
 
 from .catalog import registered_names
 from .fields import (INVALID, Bool, Float, Int, ListOf, MapOf, Nullable, PathStr, RawNode, Section,
@@ -36,9 +39,12 @@ from .guards import GuardSpec
 
 FRAMEWORKS = ("offline", "online")
 
-#: ArduSub flight modes by name.
-ARDUSUB_MODES = ("STABILIZE", "ACRO", "ALT_HOLD", "AUTO", "GUIDED", "CIRCLE", "SURFACE",
-                 "POSHOLD", "MANUAL", "MOTOR_DETECT", "SURFTRAK")
+def ardusub_modes() -> tuple[str, ...]:
+    """ArduSub's flight modes by name, as the MAVLink driver declares them
+    (:data:`drivers.mavlink.ARDUSUB_MODES`; imported only when a mission names a mode)."""
+    from drivers.mavlink import ARDUSUB_MODES
+
+    return tuple(ARDUSUB_MODES)
 
 LABEL_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]*"
 STATE_NAME_PATTERN = r"[A-Za-z][A-Za-z0-9_]*"
@@ -147,20 +153,60 @@ class VehicleSpec:
         "signed packets too, as ArduSub does once signing is set up. null (default): unsigned.")
 
 
-_FILTER = FilterParams()
+class PaperParameter(Float):
+    """A number for one field of a :mod:`perception.params` dataclass: the
+    dataclass's own rule decides what it accepts (and says what fits)."""
+
+    def __init__(self, owner: type, name: str, unit: str = ""):
+        super().__init__(unit=unit)
+        self.owner, self.name = owner, name
+
+    def check_value(self, value, node, path, ck):
+        value = super().check_value(value, node, path, ck)
+        if value is INVALID:
+            return value
+        try:
+            self.owner(**{self.name: value})
+        except InvalidParameter as exc:
+            unit = f" ({self.unit})" if self.unit else ""
+            ck.error(node, path, describe_node(node), exc.expected + unit)
+            return INVALID
+        return value
 
 
-@dataclass(frozen=True)
-class PoseFilterSpec:
-    """The paper's pixel thresholds of the anthropometric pose filter used in
-    the water (defaults: :class:`perception.params.FilterParams`). The
-    tolerances of its "similar"/"slightly" rules come from the models'
-    manifest (what they were trained with)."""
+def _attribute_docs(cls: type) -> dict[str, str]:
+    """The docstrings under a dataclass's fields (``x: float = 1.0`` then ``\"\"\"...\"\"\"``)."""
+    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+    return {a.target.id: " ".join(b.value.value.split()) for a, b in zip(body, body[1:])
+            if isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name)
+            and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant)
+            and isinstance(b.value.value, str)}
 
-    hw_min: float = param(Float(minimum=0, unit="px"), _FILTER.hw_min, "Minimum hip width.")
-    k_th: float = param(Float(minimum=0, unit="px"), _FILTER.k_th,
-                        "Minimum distance between the knees.")
-    sw_min: float = param(Float(minimum=0, unit="px"), _FILTER.sw_min, "Minimum shoulder width.")
+
+#: The fields of :class:`perception.params.FilterParams` a mission sets (the
+#: paper's pixel thresholds); the tolerances of the "similar"/"slightly" rules
+#: come from the models' manifest (what they were trained with).
+POSE_FILTER_FIELDS = ("hw_min", "k_th", "sw_min")
+
+
+def _pose_filter_spec() -> type:
+    defaults, docs = FilterParams(), _attribute_docs(FilterParams)
+    cls = dataclasses.make_dataclass(
+        "PoseFilterSpec",
+        [(name, float, param(PaperParameter(FilterParams, name, unit="px"),
+                             getattr(defaults, name), docs.get(name, "")))
+         for name in POSE_FILTER_FIELDS],
+        frozen=True, namespace={"__doc__": (
+            "The paper's pixel thresholds of the anthropometric pose filter used in the "
+            "water: the fields, defaults, rules and documentation of "
+            ":class:`perception.params.FilterParams` (" + ", ".join(POSE_FILTER_FIELDS) + "). "
+            "The tolerances of its \"similar\"/\"slightly\" rules come from the models' "
+            "manifest (what they were trained with).")})
+    cls.__module__ = __name__
+    return cls
+
+
+PoseFilterSpec = _pose_filter_spec()
 
 
 @dataclass(frozen=True)

@@ -188,6 +188,7 @@ class Engine:
         self._region_ends: dict[str, dict[str, str]] = {}
         self._exits: dict[str, str] = {}
         self._errors: list[tuple[str, str]] = []  # (path with on_error, outcome) to raise
+        self._exited: set[str] = set()  # states whose exit ran before their outcome's move
         self._raised_by = ""  # the state whose outcome the machine is processing
         self.safe_stop: dict | None = None
         """How the last abort stopped the vehicle: ``neutral`` (``confirmed``: written
@@ -648,6 +649,7 @@ class Engine:
     # --- the machine's callbacks (the library calls them during a transition)
     def _enter_leaf(self, path: str, *_: Any) -> None:
         ctx = self.ctx
+        self._exited.discard(path)
         self._active[path] = ctx.now
         self._bind(path)
         ctx.setpoint = NEUTRAL
@@ -658,15 +660,42 @@ class Engine:
         except Exception as exc:
             self._error(path, "enter", exc)
 
-    def _exit_leaf(self, path: str, *_: Any) -> None:
+    def _leave(self, path: str, outcome: str) -> str | None:
+        """The state's ``exit``, run before the move its outcome makes, so that an
+        exception there is routed like one in its body: with the state's own
+        ``on_error`` that outcome is raised instead; with an enclosing
+        sub-mission's, nothing is raised here (the sub-mission raises its
+        on_error next, None); with none, the failsafe abort."""
         self._bind(path)
+        self._exited.add(path)
         try:
             self._instances[path].exit(self.ctx)
         except (LinkLostError, InputError):
             raise
         except Exception as exc:
+            handler = self._handler(path)
+            self._error(path, "exit", exc)
+            if handler != path:
+                return None
+            self._errors.pop()  # raised now, instead of the outcome
+            return self._specs[path].on_error
+        return outcome
+
+    def _exit_leaf(self, path: str, *_: Any) -> None:
+        """A state is left: its ``exit`` unless it ran already (:meth:`_leave`).
+        Left because something else ended it (a guard, a sub-mission's or
+        parallel state's outcome), an exception in ``exit`` is logged only:
+        what preempted it decides where the mission goes."""
+        self._bind(path)
+        try:
+            if path not in self._exited:
+                self._instances[path].exit(self.ctx)
+        except (LinkLostError, InputError):
+            raise
+        except Exception as exc:
             self._error(path, "exit", exc, leaving=True)
         finally:
+            self._exited.discard(path)
             self._active.pop(path, None)
 
     def _enter_machine(self, path: str, *_: Any) -> None:
@@ -762,6 +791,10 @@ class Engine:
             raise RuntimeError(f"state {name} raised the outcome {outcome!r}, which its class "
                                f"{spec.class_name} does not declare "
                                f"({', '.join(spec.cls.outcomes)})")
+        if not spec.terminal:
+            outcome = self._leave(path, outcome)
+            if outcome is None:
+                return
         ctx = self.ctx
         outcome = self._retried_outcome(path, outcome)
         # The identity decided in this visit of the state, if any.

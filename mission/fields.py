@@ -327,6 +327,10 @@ def compose(text: str, ck: Checker, path: str = "") -> tuple[Node | None, bool]:
                                else child_path())
                 if is_key and is_reported(node):
                     node.tag = _STR_TAG  # reported; the key still names its value
+                if node.tag == _MERGE_TAG and not is_key:
+                    ck.error(node, child_path(), "<< as a value", "<< only as a key (a merge "
+                             "key: <<: *anchor)")
+                    node.tag = REPORTED_TAG
                 count(node)
                 if event.anchor is not None:
                     anchors[event.anchor] = node
@@ -352,8 +356,10 @@ def compose(text: str, ck: Checker, path: str = "") -> tuple[Node | None, bool]:
                 attach(node)
                 stack.append([node, node_path, None, event.anchor])
             elif isinstance(event, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
-                node, _, _, anchor = stack.pop()
+                node, node_path, _, anchor = stack.pop()
                 node.end_mark = event.end_mark
+                if isinstance(node, MappingNode):
+                    _merge(node, node_path, ck)
                 if anchor is not None:
                     open_anchors.discard(anchor)
                     anchors[anchor] = node
@@ -381,9 +387,8 @@ def _scalar(event: yaml.ScalarEvent, ck: Checker, path: str) -> ScalarNode:
     if len(value) > MAX_SCALAR_CHARS:
         return reported(f"a value of {len(value):,} characters",
                         f"at most {MAX_SCALAR_CHARS:,} characters")
-    if tag == "tag:yaml.org,2002:merge" and not explicit:
-        return reported("the merge key <<", "plain keys (merge keys are not supported: write "
-                        "the keys out)")
+    if tag == _MERGE_TAG and not explicit:
+        return node  # a mapping's merge key (<<): merged when the mapping ends
     if tag not in _SCALAR_TAGS:
         return reported(f"the tag {_short_tag(tag)} on {abbreviate(value)!r}",
                         "a plain value (no tags; quote text)")
@@ -415,6 +420,34 @@ def _scalar(event: yaml.ScalarEvent, ck: Checker, path: str) -> ScalarNode:
         return reported(f"{abbreviate(value)}, beyond 64 bits",
                         "an integer between -2^63 and 2^63 - 1")
     return node
+
+
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+def _merge(node: MappingNode, path: str, ck: Checker) -> None:
+    """YAML's merge key: ``<<: *anchor`` (or ``<<: [*a, *b]``) puts the keys of
+    the mapping(s) named into this one, as PyYAML's ``flatten_mapping`` does:
+    the mapping's own keys win, then the first mapping listed."""
+    merges = [v for k, v in node.value if isinstance(k, ScalarNode) and k.tag == _MERGE_TAG]
+    if not merges:
+        return
+    own = [(k, v) for k, v in node.value
+           if not (isinstance(k, ScalarNode) and k.tag == _MERGE_TAG)]
+    taken = {k.value for k, _ in own if isinstance(k, ScalarNode)}
+    merged: list[tuple[Node, Node]] = []
+    for value in merges:
+        sources = value.value if isinstance(value, SequenceNode) else [value]
+        for source in sources:
+            if not isinstance(source, MappingNode):
+                ck.error(source, join_path(path, "<<"), describe_node(source, True),
+                         "a mapping (or a list of mappings) to merge: <<: *anchor")
+                continue
+            for k, v in source.value:
+                if isinstance(k, ScalarNode) and k.value not in taken:
+                    taken.add(k.value)
+                    merged.append((k, v))
+    node.value = own + merged
 
 
 def join_path(path: str, key: str | int) -> str:

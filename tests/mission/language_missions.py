@@ -106,6 +106,14 @@ class Boom(State):
 
     def exit(self, ctx):
         self._maybe(ctx, "exit")
+
+
+class Lingers(Boom):
+    """Boom that never raises an outcome of its own (left only when preempted)."""
+
+    def step(self, ctx, dt):
+        self._maybe(ctx, "step")
+        return None
 '''
 
 

@@ -134,7 +134,9 @@ def test_without_on_error_an_exception_still_aborts(tmp_path):
     assert ran.engine.safe_stop["disarm"] == "disarmed"
 
 
-def test_an_error_in_exit_is_logged_and_the_state_is_left(tmp_path):
+def test_an_error_in_exit_goes_to_the_states_on_error(tmp_path):
+    """An exception while a state is left after its own outcome is routed like
+    one in its body: its on_error outcome is raised instead of that outcome."""
     ran = run(write(tmp_path, block("""\
         INIT: {class: Init, transitions: {ready: WORK}}
         WORK:
@@ -143,8 +145,73 @@ def test_an_error_in_exit_is_logged_and_the_state_is_left(tmp_path):
           on_error: broke
           transitions: {done: DONE, broke: GAVE_UP}
         """)))
+    assert ran.states == ["INIT", "WORK", "GAVE_UP"]
+    assert ran.outcomes == ["ready", "broke", "failure"]
+    error, = ran.log.of("error")
+    assert (error["during"], error["state"], error["outcome"]) == ("exit", "WORK", "broke")
+    assert "WORK broke in exit" in error["traceback"]
+
+
+def test_an_error_in_exit_retried_then_left(tmp_path):
+    # exit fails once: on_error leads back to WORK (a retry), whose next exit succeeds
+    ran = run(write(tmp_path, block("""\
+        INIT: {class: Init, transitions: {ready: WORK}}
+        WORK:
+          class: lang_states.py:Boom
+          params: {during: exit, times: 1}
+          on_error: broke
+          retries: {max: 2, then: give_up}
+          transitions: {done: DONE, broke: WORK, give_up: GAVE_UP}
+        """)))
+    assert ran.states == ["INIT", "WORK", "WORK", "DONE"]
+    assert ran.outcomes == ["ready", "broke", "done", "success"]
+
+
+def test_an_error_in_exit_goes_to_the_sub_missions_on_error(tmp_path):
+    ran = run(write(tmp_path, block("""\
+        INIT: {class: Init, transitions: {ready: JOB}}
+        JOB:
+          outcomes: [finished]
+          on_error: failed
+          states:
+            WORK: {class: lang_states.py:Boom, params: {during: exit},
+                   transitions: {done: NEXT}}
+            NEXT: {class: lang_states.py:Wait, params: {seconds: 0.2}, transitions: {done: finished}}
+          transitions: {finished: DONE, failed: GAVE_UP}
+        """)))
+    assert ran.states == ["INIT", "WORK", "GAVE_UP"]  # NEXT never entered
+    error, = ran.log.of("error")
+    assert (error["during"], error["handled_by"], error["outcome"]) == ("exit", "JOB", "failed")
+
+
+def test_an_error_in_exit_without_on_error_aborts(tmp_path):
+    ran = run(write(tmp_path, block("""\
+        INIT: {class: Init, transitions: {ready: WORK}}
+        WORK: {class: lang_states.py:Boom, params: {during: exit}, transitions: {done: SPARE}}
+        SPARE: {class: lang_states.py:Fails, transitions: {failed: GAVE_UP, ok: DONE}}
+        """)))
+    assert ran.result.outcome == "aborted"
+    assert ran.states == ["INIT", "WORK"]
+    abort, = ran.log.of("abort")
+    assert "WORK broke in exit" in abort["reason"]
+
+
+def test_an_error_in_exit_of_a_preempted_state_is_logged_only(tmp_path):
+    """Left because its sub-mission's guard fired, the state's exit error is
+    logged; the guard's outcome decides where the mission goes."""
+    ran = run(write(tmp_path, block("""\
+        INIT: {class: Init, transitions: {ready: JOB}}
+        JOB:
+          outcomes: [finished, late]
+          on_error: failed
+          guards: {mission_time: {after: 1.0, outcome: late}}
+          states:
+            WORK: {class: lang_states.py:Lingers, params: {during: exit},
+                   transitions: {done: finished}}
+          transitions: {finished: DONE, late: DONE, failed: GAVE_UP}
+        """)))
     assert ran.states == ["INIT", "WORK", "DONE"]
-    assert [e["during"] for e in ran.log.of("error")] == ["exit"]
+    assert [(e["during"], e["outcome"]) for e in ran.log.of("error")] == [("exit", "failed")]
 
 
 def test_run_prints_one_line_per_error_and_transition(tmp_path, capsys):
