@@ -85,22 +85,7 @@ from pymavlink import mavutil  # noqa: E402
 from .signing import sign_connection  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-#: ArduSub flight modes (``custom_mode`` numbers), from ArduSub/mode.h
-#: ``Mode::Number``.
-ARDUSUB_MODES: dict[str, int] = {
-    "STABILIZE": 0,
-    "ACRO": 1,
-    "ALT_HOLD": 2,
-    "AUTO": 3,
-    "GUIDED": 4,
-    "CIRCLE": 7,
-    "SURFACE": 9,
-    "POSHOLD": 16,
-    "MANUAL": 19,
-    "MOTOR_DETECT": 20,
-    "SURFTRAK": 21,
-}
-ARDUSUB_MODE_NAMES: dict[int, str] = {number: name for name, number in ARDUSUB_MODES.items()}
+from .ardusub import ARDUSUB_MODE_NAMES, ARDUSUB_MODES  # noqa: E402,F401 (re-exported)
 
 #: Telemetry the driver asks for on connect (Hz; 0 or less disables a stream).
 DEFAULT_TELEMETRY_RATES_HZ: dict[str, float] = {

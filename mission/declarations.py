@@ -28,6 +28,7 @@ from typing import Any
 import yaml
 from yaml.nodes import Node, ScalarNode
 
+from drivers.ardusub import ARDUSUB_MODES as _ARDUSUB_MODE_NUMBERS
 from perception.camera import CAMERA_PRESETS
 from perception.classifiers import MODEL_NAMES, MODEL_SPECS, ONLINE_MODEL_NAMES  # noqa: F401
 from perception.params import FilterParams, IdentifyParams, InvalidParameter
@@ -39,12 +40,8 @@ from .guards import GuardSpec
 
 FRAMEWORKS = ("offline", "online")
 
-def ardusub_modes() -> tuple[str, ...]:
-    """ArduSub's flight modes by name, as the MAVLink driver declares them
-    (:data:`drivers.mavlink.ARDUSUB_MODES`; imported only when a mission names a mode)."""
-    from drivers.mavlink import ARDUSUB_MODES
-
-    return tuple(ARDUSUB_MODES)
+#: ArduSub flight modes by name (:data:`drivers.ardusub.ARDUSUB_MODES`).
+ARDUSUB_MODES: tuple[str, ...] = tuple(_ARDUSUB_MODE_NUMBERS)
 
 LABEL_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]*"
 STATE_NAME_PATTERN = r"[A-Za-z][A-Za-z0-9_]*"

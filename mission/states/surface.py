@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from drivers.vehicle import Setpoint
 
 from ..fields import Float, Nullable, Str, param
-from ..declarations import ardusub_modes
+from ..declarations import ARDUSUB_MODES
 from .base import State
 
 
@@ -28,7 +28,7 @@ class SurfaceState(State):
                              "Normalised upward thrust demand while rising.")
         surfaced_depth: float = param(Float(minimum=0, maximum=100, unit="m"), 0.3,
                                       "Surfaced once the depth is at most this.")
-        mode: str | None = param(Nullable(Str(choices=ardusub_modes)), None,
+        mode: str | None = param(Nullable(Str(choices=ARDUSUB_MODES)), None,
                                  "Flight mode to set on entry (SURFACE: ArduSub rises by "
                                  "itself); null keeps the current one.")
 

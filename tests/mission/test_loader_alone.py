@@ -19,8 +19,9 @@ from perception.errors import InputErrors
 ROOT = Path(__file__).resolve().parents[2]
 MISSIONS = ROOT / "mission" / "missions"
 #: The vehicle port's value types (Setpoint, Telemetry, the Clock protocol) the
-#: state classes use: standard library only, no I/O, no MAVLink.
-PORT_MODULES = {"drivers", "drivers.vehicle", "drivers.clock"}
+#: state classes use, and ArduSub's mode table a state's ``mode:`` is checked
+#: against: standard library only, no I/O, no MAVLink.
+PORT_MODULES = {"drivers", "drivers.vehicle", "drivers.clock", "drivers.ardusub"}
 
 PROBE = """
 import json, sys
