@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import functools
 
-from .catalog import Catalog
+from .catalog import IMAGE_MODEL_CHECK, IMAGE_MODELS, IMAGE_TRAINER, Catalog
 
 #: ``class: NAME`` → the state class (one module per state).
 BUILTIN_STATES = {
@@ -53,17 +53,15 @@ def register_builtins(catalog: Catalog) -> Catalog:
     catalog.add_vehicle("scripted", "mission.scripted:build_vehicle", clock="simulated",
                         doc="the kinematic test world")
 
-    pretrained, online = f"{_SIM}:build_pretrained_models", f"{_SIM}:build_online_trainer"
-    existing = "mission.model_files:model_check"
-    catalog.add_perception("sim", f"{_SIM}:build_sim_perception", models=pretrained,
-                           trainer=online, model_check=existing,
+    catalog.add_perception("sim", f"{_SIM}:build_sim_perception", models=IMAGE_MODELS,
+                           trainer=IMAGE_TRAINER, model_check=IMAGE_MODEL_CHECK,
                            doc="the simulated divers, camera and pose estimator")
-    catalog.add_perception("mediapipe", f"{_CAMERA}:build_mediapipe_perception",
-                           models=pretrained, trainer=online, model_check=existing,
-                           doc="BlazePose on a video, a folder of images or a camera")
-    catalog.add_perception("onnx", f"{_CAMERA}:build_onnx_perception", models=pretrained,
-                           trainer=online, model_check=existing,
-                           doc="your ONNX top-down pose model on a frame source")
+    catalog.add_pose_backend("mediapipe", "perception.pose.mediapipe_backend:MediaPipePoseBackend",
+                             library="mediapipe", options=f"{_CAMERA}:mediapipe_options",
+                             doc="BlazePose on a video, a folder of images or a camera")
+    catalog.add_pose_backend("onnx", "perception.pose.onnx_backend:OnnxPoseBackend",
+                             library="onnxruntime", options=f"{_CAMERA}:onnx_options",
+                             doc="your ONNX top-down pose model (perception.pose_model)")
     catalog.add_perception("scripted", "mission.scripted:build_perception",
                            models="mission.scripted:build_models",
                            trainer="mission.scripted:build_trainer", model_check=None,

@@ -32,6 +32,13 @@ Ref = Any
 
 #: The models-directory check a perception backend gets unless it names its own.
 MANIFEST_MODEL_CHECK = "mission.declarations:manifest_model_check"
+#: What goes with a backend that finds people in images: the pre-trained models
+#: (offline), the online trainer on their embeddings, the models-directory check.
+IMAGE_MODELS = "mission.integration.sim:build_pretrained_models"
+IMAGE_TRAINER = "mission.integration.sim:build_online_trainer"
+IMAGE_MODEL_CHECK = "mission.model_files:model_check"
+#: The builder of a backend that runs a pose backend on ``perception.camera``.
+POSE_PERCEPTION = "mission.integration.camera:build_pose_perception"
 
 #: The kinds of names a catalog holds, as the loader's messages say them.
 KINDS = ("states", "vehicle drivers", "perception backends")
@@ -72,6 +79,13 @@ class PerceptionBackend:
     trainer: Ref | None = None
     model_check: Ref | None = MANIFEST_MODEL_CHECK
     doc: str = ""
+    #: A pose backend (:class:`perception.pose.PoseBackend`) the builder runs on
+    #: ``perception.camera`` (:meth:`Catalog.add_pose_backend`).
+    pose: Ref | None = None
+    #: The Python package the pose backend needs (checked before anything is built).
+    library: str | None = None
+    #: ``options(spec) -> dict``: the pose backend's options from the mission.
+    pose_options: Ref | None = None
 
 
 class Catalog:
@@ -97,6 +111,19 @@ class Catalog:
                        trainer: Ref | None = None, model_check: Ref | None = MANIFEST_MODEL_CHECK,
                        doc: str = "") -> None:
         self.backends[name] = PerceptionBackend(name, build, models, trainer, model_check, doc)
+
+    def add_pose_backend(self, name: str, pose: Ref, *, library: str | None = None,
+                         options: Ref | None = None, doc: str = "") -> None:
+        """``perception.backend: NAME``: the frames of ``perception.camera`` (a video,
+        a folder of images or a camera) through the pose backend ``pose`` (a
+        :class:`perception.pose.PoseBackend` class or factory, or its import
+        path), with the DRP, pose filter and ADRs of the image backends and
+        their pre-trained models and online trainer. ``library``: the package
+        it needs, which loading checks is installed; ``options(spec) -> dict``:
+        its options from the mission (none by default)."""
+        self.backends[name] = PerceptionBackend(name, POSE_PERCEPTION, IMAGE_MODELS,
+                                                IMAGE_TRAINER, IMAGE_MODEL_CHECK, doc, pose,
+                                                library, options)
 
     def add_check(self, check: Ref) -> None:
         self.checks.append(check)

@@ -203,10 +203,12 @@ def _mission_path_is(spec: MissionSpec, text: str, test) -> bool:
 
 
 def check_camera(spec: MissionSpec, catalog: Catalog) -> list[InputError]:
-    """mediapipe and onnx (mission.integration.camera): a frame source, a pose
-    model, and the library that runs it."""
+    """A pose backend on images (mediapipe, onnx or one added with
+    :meth:`~mission.catalog.Catalog.add_pose_backend`): a frame source, onnx's
+    pose model, and the library that runs it."""
     backend = spec.perception.backend
-    if backend not in ("mediapipe", "onnx"):
+    entry = catalog.backends.get(backend)
+    if entry is None or entry.pose is None:
         return []
     errors = []
     text = spec.perception.camera.strip()
@@ -232,8 +234,8 @@ def check_camera(spec: MissionSpec, catalog: Catalog) -> list[InputError]:
             errors.append(InputError(f"found {model!r}, which is not a file, expected the "
                                      ".onnx file of your pose model",
                                      spec.where("perception.pose_model")))
-    library = {"mediapipe": "mediapipe", "onnx": "onnxruntime"}[backend]
-    if importlib.util.find_spec(library) is None:
+    library = entry.library
+    if library is not None and importlib.util.find_spec(library) is None:
         errors.append(InputError(f"found perception.backend {backend} without {library} "
                                  "installed, expected the pose extra (see the README: Real "
                                  "cameras and pose estimation)",

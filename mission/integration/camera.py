@@ -335,13 +335,12 @@ def build_camera_perception(spec: MissionSpec, clock: Clock, shared: dict, *,
                             vehicle_yaw=_vehicle_yaw(shared))
 
 
-def build_mediapipe_perception(spec: MissionSpec, clock: Clock, shared: dict) -> CameraPerception:
+def mediapipe_options(spec: MissionSpec) -> dict:
     """BlazePose in tracking (video) mode."""
-    return build_camera_perception(spec, clock, shared, backend_name="mediapipe",
-                                   backend_options={"static_image_mode": False})
+    return {"static_image_mode": False}
 
 
-def build_onnx_perception(spec: MissionSpec, clock: Clock, shared: dict) -> CameraPerception:
+def onnx_options(spec: MissionSpec) -> dict:
     """The user's ONNX model: ``perception.pose_model`` (a ``.onnx`` file)."""
     model = spec.perception.pose_model
     if not model:
@@ -352,5 +351,32 @@ def build_onnx_perception(spec: MissionSpec, clock: Clock, shared: dict) -> Came
     if not path.is_file():
         raise InputError(f"found {model!r}, which is not a file, expected the .onnx file of your "
                          "pose model", spec.where("perception.pose_model"))
+    return {"model": str(path)}
+
+
+def build_pose_perception(spec: MissionSpec, clock: Clock, shared: dict) -> CameraPerception:
+    """``perception.backend``: a pose backend of the mission's catalog
+    (:meth:`mission.catalog.Catalog.add_pose_backend`) on ``perception.camera``."""
+    from perception.pose.registry import available_backends, register_backend
+
+    from ..catalog import resolve
+    from ..wiring import catalog_of
+
+    entry = catalog_of(spec).backends[spec.perception.backend]
+    if entry.name not in available_backends():
+        register_backend(entry.name, entry.pose, description=entry.doc)
+    options = resolve(entry.pose_options)(spec) if entry.pose_options is not None else {}
+    return build_camera_perception(spec, clock, shared, backend_name=entry.name,
+                                   backend_options=options)
+
+
+def build_mediapipe_perception(spec: MissionSpec, clock: Clock, shared: dict) -> CameraPerception:
+    """BlazePose in tracking (video) mode."""
+    return build_camera_perception(spec, clock, shared, backend_name="mediapipe",
+                                   backend_options=mediapipe_options(spec))
+
+
+def build_onnx_perception(spec: MissionSpec, clock: Clock, shared: dict) -> CameraPerception:
+    """The user's ONNX model: ``perception.pose_model`` (a ``.onnx`` file)."""
     return build_camera_perception(spec, clock, shared, backend_name="onnx",
-                                   backend_options={"model": str(path)})
+                                   backend_options=onnx_options(spec))
