@@ -35,6 +35,7 @@ BUILTIN_STATES = {
     "ModelTraining": "mission.states.model_training:ModelTrainingState",
     "Identification": "mission.states.identification:IdentificationState",
     "Surface": "mission.states.surface:SurfaceState",
+    "ReturnToStart": "mission.states.return_to_start:ReturnToStartState",
     "Conclusion": "mission.states.conclusion:ConclusionState",
 }
 

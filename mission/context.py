@@ -144,6 +144,8 @@ class MissionContext:
     state: str = ""
     state_entered: float = 0.0
     telemetry: Telemetry | None = None
+    #: The vehicle's first reported (north, east): where the mission started.
+    start_position: tuple[float, float] | None = None
     drp: DRP | None = None
     setpoint: Setpoint = NEUTRAL
     #: ADR batches of the diver being collected, in arrival order.

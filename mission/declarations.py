@@ -602,8 +602,9 @@ class _StateSection:
     class_: str | None = param(
         Nullable(Str(pattern=CLASS_PATTERN, what="a built-in state class, package.module:Class "
                                                  "or file.py:Class")), None,
-        "Built-in short name (Init, Search, Approach, DataCollection, AngleYaw, ModelTraining, "
-        "Identification, Surface, Conclusion), an installed module's class "
+        "A name the catalog registers (the built-ins: Init, Search, Approach, DataCollection, "
+        "AngleYaw, ModelTraining, Identification, Surface, ReturnToStart, Conclusion), an "
+        "installed module's class "
         "package.module:Class, or a file next to the mission file, file.py:Class. A custom "
         "class is code: its module runs when the mission is loaded (validate too).")
     mission: str | None = param(Nullable(PathStr(what="a sub-mission YAML file")), None,

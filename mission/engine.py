@@ -502,6 +502,8 @@ class Engine:
             ctx.telemetry = ctx.vehicle.update()
         finally:
             self._record_vehicle_notices()
+        if ctx.start_position is None:
+            ctx.start_position = ctx.position
         ctx.perception.update(now)
         ctx.drp = ctx.perception.drp(now)
         if self._check_guards():

@@ -37,7 +37,7 @@ from mission.states.base import State
 
 
 class Wait(State):
-    """Raises its outcome after ``seconds``; meanwhile demands ``yaw`` and ``heave``."""
+    """Raises its outcome after ``seconds``; meanwhile demands ``yaw``, ``heave`` and ``surge``."""
     outcomes = ("done",)
 
     @dataclass(frozen=True)
@@ -45,12 +45,14 @@ class Wait(State):
         seconds: float = param(Float(minimum=0), 1.0)
         yaw: float = param(Float(-1, 1), 0.0)
         heave: float = param(Float(-1, 1), 0.0)
+        surge: float = param(Float(-1, 1), 0.0)
 
     def enter(self, ctx):
         ctx.__dict__.setdefault("entered", []).append(self.name)
 
     def step(self, ctx, dt):
-        ctx.setpoint = Setpoint(yaw=self.params.yaw, heave=self.params.heave)
+        ctx.setpoint = Setpoint(surge=self.params.surge, yaw=self.params.yaw,
+                                heave=self.params.heave)
         return self.outcomes[0] if ctx.time_in_state >= self.params.seconds else None
 
     def exit(self, ctx):
