@@ -181,7 +181,7 @@ def test_unknown_state_class():
     assert one_error(text) == (
         "m.yaml:8:19: states.SEARCH.class: found 'Serch', expected a built-in state class (Init, "
         "Search, Approach, DataCollection, AngleYaw, ModelTraining, Identification, Surface, "
-        "Conclusion) "
+        "ReturnToStart, Conclusion) "
         "or package.module:Class (did you mean Search?)")
 
 
