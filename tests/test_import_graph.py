@@ -1,5 +1,5 @@
 """The project's import graph: no cycle among its modules, lazy imports inside
-functions included (the rule of the house: ``python
+functions included, and no import running back up (the rules of the house: ``python
 /work/shared/tools/import_cycles.py`` checks the same from outside).
 
 Read from the source with :mod:`ast` (nothing is imported), so a cycle that
@@ -119,3 +119,15 @@ def test_no_import_cycle_among_the_projects_modules():
     assert "mission.spec" in graph and graph["mission.spec"]  # the graph was read
     found = cycles(graph)
     assert found == [], "import cycles: " + "; ".join(" <-> ".join(c) for c in found)
+
+
+#: (importer's package, imported package): imports against the flow of data
+#: (perception and drivers never import mission; perception never imports drivers).
+UPWARD = {("perception", "mission"), ("drivers", "mission"), ("perception", "drivers")}
+
+
+def test_no_import_runs_back_up():
+    graph = import_graph()
+    upward = sorted((a, b) for a, targets in graph.items() for b in targets
+                    if (a.split(".")[0], b.split(".")[0]) in UPWARD)
+    assert upward == [], f"imports that run back up: {upward}"
