@@ -49,6 +49,7 @@ def register_builtins(catalog: Catalog) -> Catalog:
         catalog.add_state(name, cls)
 
     catalog.add_vehicle("mavlink", f"{_SIM}:build_mavlink_vehicle",
+                        config="mission.mavlink_settings:MavlinkSettings",
                         doc="ArduSub over MAVLink (a BlueROV2, or with the simulated clock the "
                             "in-process simulator in lock-step)")
     catalog.add_vehicle("scripted", "mission.scripted:build_vehicle", clock="simulated",

@@ -64,6 +64,9 @@ class VehicleDriver:
     build: Ref
     clock: str = "real"
     doc: str = ""
+    #: The driver's own keys under ``vehicle:``: a frozen dataclass of
+    #: :func:`mission.fields.param` fields (None: only the common ones).
+    config: Ref | None = None
 
 
 @dataclass(frozen=True)
@@ -104,8 +107,11 @@ class Catalog:
         """``class: NAME`` in a mission file is the state class ``cls``."""
         self.states[name] = cls
 
-    def add_vehicle(self, name: str, build: Ref, *, clock: str = "real", doc: str = "") -> None:
-        self.vehicles[name] = VehicleDriver(name, build, clock, doc)
+    def add_vehicle(self, name: str, build: Ref, *, clock: str = "real", config: Ref | None = None,
+                    doc: str = "") -> None:
+        """``vehicle.driver: NAME``; ``config``: the driver's own keys under ``vehicle:``
+        (a dataclass of :func:`mission.fields.param` fields)."""
+        self.vehicles[name] = VehicleDriver(name, build, clock, doc, config)
 
     def add_perception(self, name: str, build: Ref, *, models: Ref | None = None,
                        trainer: Ref | None = None, model_check: Ref | None = MANIFEST_MODEL_CHECK,
@@ -133,6 +139,12 @@ class Catalog:
         table = {"states": self.states, "vehicle drivers": self.vehicles,
                  "perception backends": self.backends}[kind]
         return tuple(table)
+
+    def vehicle_configs(self) -> tuple[type, ...]:
+        """The vehicle drivers' own settings, in registration order (the loader
+        accepts their keys under ``vehicle:``)."""
+        return tuple(dict.fromkeys(resolve(d.config) for d in self.vehicles.values()
+                                   if d.config is not None))
 
     def state_class(self, name: str) -> Any:
         """The class registered as ``name`` (KeyError when there is none)."""

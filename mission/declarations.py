@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import functools
 import inspect
 import os
 import textwrap
@@ -118,15 +119,11 @@ class Parameters:
 
 @dataclass(frozen=True)
 class VehicleSpec:
-    """The vehicle driver and its link."""
+    """The vehicle driver and what every driver is held to; each driver adds
+    its own keys (the ``mavlink`` driver: :class:`mission.mavlink_settings.MavlinkSettings`)."""
 
     driver: str = param(Str(choices=registered_names("vehicle drivers")), "mavlink",
                         "mavlink (ArduSub over MAVLink) or scripted (the kinematic test world).")
-    connection: str = param(Str(what="a pymavlink connection string"), "udpin:0.0.0.0:14550",
-                            "Where the vehicle's MAVLink is: udpin:/udpout:/tcp:/serial device.")
-    gcs_system_id: int = param(Int(1, 255), 255,
-                               "Our MAVLink system id; ArduSub accepts pilot input only from "
-                               "its GCS id.")
     control_rate: float = param(Float(1, 400, unit="Hz"), 20.0,
                                 "Rate at which setpoints are streamed to the vehicle (1 to 400 Hz: "
                                 "ArduSub holds a pilot input only 3 s).")
@@ -142,12 +139,32 @@ class VehicleSpec:
                                   "On an abort (failsafe, exception, link loss, Ctrl-C/SIGTERM) "
                                   "request disarm once neutral is on the wire; the outcome is "
                                   "recorded in the log's abort record and summary.")
-    signing_key: str | None = param(
-        Nullable(PathStr(what="a 32-byte MAVLink signing key: 64 hex digits or a key file's path")), None,
-        "MAVLink 2 message signing: the vehicle's 32-byte key, as 64 hex digits or the path of a "
-        "file holding them (or the 32 raw bytes; relative to this file). Every packet is then "
-        "signed and only packets signed with it are read; the simulator signs and accepts only "
-        "signed packets too, as ArduSub does once signing is set up. null (default): unsigned.")
+
+
+def _copied(field: dataclasses.Field) -> tuple[str, Any, dataclasses.Field]:
+    """A dataclass field as ``make_dataclass`` takes it (its default and metadata kept)."""
+    if field.default_factory is not dataclasses.MISSING:
+        made = dataclasses.field(default_factory=field.default_factory, metadata=field.metadata)
+    elif field.default is not dataclasses.MISSING:
+        made = dataclasses.field(default=field.default, metadata=field.metadata)
+    else:
+        made = dataclasses.field(metadata=field.metadata)
+    return field.name, field.type, made
+
+
+@functools.cache
+def vehicle_section(configs: tuple[type, ...] = ()) -> type:
+    """The ``vehicle:`` section: :class:`VehicleSpec`'s keys, then each driver's
+    own (``configs``, in registration order; a key declared twice is the first
+    one's)."""
+    fields = [_copied(f) for f in dataclasses.fields(VehicleSpec)]
+    for config in configs:
+        taken = {name for name, _, _ in fields}
+        fields += [_copied(f) for f in dataclasses.fields(config) if f.name not in taken]
+    cls = dataclasses.make_dataclass("VehicleSpec", fields, frozen=True,
+                                     namespace={"__doc__": VehicleSpec.__doc__})
+    cls.__module__ = __name__
+    return cls
 
 
 class PaperParameter(Float):
@@ -726,6 +743,22 @@ class _Document:
 
 
 DOCUMENT = Section(_Document, what="a mission: a mapping with mission, framework and states")
+
+
+@functools.cache
+def document_section(vehicle_configs: tuple[type, ...] = ()) -> Section:
+    """The mission document with the ``vehicle:`` keys of the drivers whose own
+    settings are ``vehicle_configs`` (what the catalog in use registers)."""
+    if not vehicle_configs:
+        return DOCUMENT
+    vehicle = vehicle_section(vehicle_configs)
+    cls = dataclasses.make_dataclass(
+        "_Document", [("vehicle", vehicle, param(Section(vehicle), vehicle(),
+                                                 VehicleSpec.__doc__))],
+        bases=(_Document,), frozen=True, kw_only=True,
+        namespace={"__doc__": _Document.__doc__})
+    cls.__module__ = __name__
+    return Section(cls, what=DOCUMENT.what)
 
 
 # --------------------------------------------------------------------------- the result

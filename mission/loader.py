@@ -33,14 +33,20 @@ from perception.errors import InputError, InputErrors
 
 from . import catalog as _catalog
 from .catalog import Catalog
-from .declarations import (DOCUMENT, SUBMISSION_DOCUMENT, CHANGEABLE_PARAMETERS, FRAMEWORKS, MachineSpec, MissionSpec, ModelCheck, ONLINE_MODEL_NAMES, OUTCOME_PATTERN, PolicySpec, RESERVED_OUTCOMES, RESERVED_OUTCOME_PREFIXES, STATE_NAME_PATTERN, StateSpec, VehicleSpec, WorldSpec, online_diver_names, _Document, _plain_value, _state_section, _StateSection)
-from .fields import (INVALID, MAX_DEPTH, MAX_FILE_CHARS, REPORTED_TAG, Checker, Section, abbreviate, compose, describe_node, join_path, MapOf, Str, mapping_items)
+from .declarations import (SUBMISSION_DOCUMENT, document_section, CHANGEABLE_PARAMETERS,
+                           FRAMEWORKS, MachineSpec, MissionSpec, ModelCheck, ONLINE_MODEL_NAMES,
+                           OUTCOME_PATTERN, PolicySpec, RESERVED_OUTCOMES,
+                           RESERVED_OUTCOME_PREFIXES, STATE_NAME_PATTERN, StateSpec, VehicleSpec,
+                           WorldSpec, online_diver_names, _Document, _plain_value, _state_section,
+                           _StateSection)
+from .fields import (INVALID, MAX_DEPTH, MAX_FILE_CHARS, REPORTED_TAG, Checker, Section,
+                     abbreviate, compose, describe_node, join_path, MapOf, Str, mapping_items)
 from .guards import GUARD_KINDS, GuardSpec
 from .preflight import model_check_for, preflight
 
 def _check_signing_key(vehicle: VehicleSpec, root: Node, ck: Checker, base_dir: Path) -> None:
     """``vehicle.signing_key`` must give a 32-byte key (a key file must exist and hold one)."""
-    if vehicle.signing_key is None:
+    if getattr(vehicle, "signing_key", None) is None:  # the mavlink driver's key
         return
     from drivers.signing import read_signing_key  # no MAVLink stack: a plain file and hex check
 
@@ -547,7 +553,7 @@ def _load_text(text: str, source: str, base_dir: Path, overrides: Sequence[str],
         ck.error(None, "", "an empty document",
                  "a mission: a mapping with mission, framework and states")
         raise InputErrors(ck.errors)
-    doc = DOCUMENT.check(root, "", ck)
+    doc = document_section(_catalog.active().vehicle_configs()).check(root, "", ck)
     spec = _build(doc, root, ck, source, Path(base_dir), model_check) \
         if doc is not INVALID else _partial_checks(root, ck, Path(base_dir))
     if ck.errors:

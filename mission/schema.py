@@ -5,7 +5,7 @@ from __future__ import annotations
 from .fields import Section
 from .guards import GUARD_KINDS
 from .catalog import Catalog, using
-from .declarations import DOCUMENT
+from .declarations import document_section
 from .loader import resolve_state_class
 
 
@@ -39,7 +39,7 @@ def mission_schema(catalog: Catalog | None = None) -> dict:
 
 
 def _mission_schema(catalog: Catalog) -> dict:
-    schema = DOCUMENT.json_schema()
+    schema = document_section(catalog.vehicle_configs()).json_schema()
     state_schema = schema["properties"]["states"]["additionalProperties"]
     clauses = []
     for short in catalog.states:

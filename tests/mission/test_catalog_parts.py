@@ -175,3 +175,43 @@ def test_the_readmes_first_commands_run_as_written(tmp_path, monkeypatch, capsys
     capsys.readouterr()
     assert main(schema[1:schema.index(">")]) == 0
     assert '"title": "diverid mission"' in capsys.readouterr().out
+
+
+def test_a_driver_declares_its_own_vehicle_keys(user_modules):
+    """The catalog says which keys ``vehicle:`` takes: the common ones and each
+    registered driver's own (the mavlink driver's connection, gcs_system_id,
+    signing_key; a new driver's by its registration)."""
+    from mission.builtins import register_builtins
+    from mission.catalog import Catalog
+
+    (user_modules / "user_tether.py").write_text(textwrap.dedent("""\
+        from dataclasses import dataclass
+        from mission.fields import Float, param
+        from mission.scripted import build_vehicle
+
+        @dataclass(frozen=True)
+        class TetherSettings:
+            tether_length: float = param(Float(exclusive_minimum=0, unit="m"), 50.0,
+                                         "Cable paid out at most.")
+        """))
+    text = SCRIPTED.read_text()
+    mavlink_keys = ("connection", "gcs_system_id", "signing_key")
+    spec = load_mission_text(text, base_dir=SCRIPTED.parent)
+    assert spec.vehicle.connection == "udpin:0.0.0.0:14550"
+    catalog = register_builtins(Catalog())
+    catalog.add_vehicle("tether", "user_tether:build_vehicle", clock="simulated",
+                        config="user_tether:TetherSettings")
+    tethered = text.replace("driver: scripted", "driver: tether\n  tether_length: 12")
+    spec = load_mission_text(tethered, base_dir=SCRIPTED.parent, catalog=catalog)
+    assert (spec.vehicle.driver, spec.vehicle.tether_length) == ("tether", 12.0)
+    with pytest.raises(InputErrors, match="found the unknown key 'tether_length'"):
+        load_mission_text(tethered, base_dir=SCRIPTED.parent)  # no such driver installed
+    without_mavlink = Catalog()
+    register_builtins(without_mavlink)
+    del without_mavlink.vehicles["mavlink"]
+    for key in mavlink_keys:
+        with pytest.raises(InputErrors, match=f"found the unknown key '{key}'"):
+            load_mission_text(f"{text}\n".replace("  gcs_system_id: 255\n", "")
+                              .replace("  connection: udpin:0.0.0.0:14550\n", "")
+                              .replace("vehicle:\n", f"vehicle:\n  {key}: x\n"),
+                              base_dir=SCRIPTED.parent, catalog=without_mavlink)
