@@ -119,3 +119,22 @@ def test_a_parallel_state_needs_a_policy(tmp_path):
     assert any("states.BOTH.policy: found a parallel state without a policy, expected "
                "policy: all, first or {map: ..., default: ...}" in str(e)
                for e in info.value.errors)
+
+
+def test_the_graph_draws_regions_side_by_side(tmp_path):
+    """Mermaid: one box for the parallel state, its regions split by ``--``;
+    DOT: a cluster for the state with one cluster per region inside it."""
+    from mission.graph import to_dot, to_mermaid
+
+    spec = load_mission(write(tmp_path, trimmed(parallel("first"), {"a_done", "b_done"})))
+    mermaid = to_mermaid(spec).splitlines()
+    box = next(i for i, line in enumerate(mermaid) if "BOTH (parallel, first" in line)
+    inside = mermaid[box + 1:]
+    left = next(i for i, line in enumerate(inside) if "LEFT" in line)
+    split = next(i for i, line in enumerate(inside) if line.strip() == "--")
+    right = next(i for i, line in enumerate(inside) if "RIGHT" in line)
+    assert left < split < right  # the two regions, one beside the other
+    dot = to_dot(spec)
+    assert "subgraph cluster_BOTH {" in dot
+    assert dot.index("subgraph cluster_BOTH {") < dot.index("subgraph cluster_BOTH__LEFT") \
+        < dot.index("subgraph cluster_BOTH__RIGHT")
