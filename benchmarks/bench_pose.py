@@ -5,9 +5,9 @@
    bus.jpg, pasted), and 1080p with one: median and best fps over
    interleaved rounds, CPU milliseconds per frame (all threads), people found
    per frame and how often the person detector ran. Target: the camera's
-   30 fps at 720p for one person. Shown for the default (landmarks of
-   several people on 2 threads, detector in the background) and for one
-   thread without pipelining, to see what the second core gives.
+   30 fps at 720p for one person. One core (one thread, detector inline)
+   and two cores (the default: landmarks of several people on two threads,
+   detector in the background) side by side.
 2. People found on the real photos (bus.jpg: 4 people, zidane.jpg: 2) and on
    water-cast copies, at 0.5x / 1x / 1.5x.
 3. Detection rate with colour correction off / auto / on / variants on
@@ -90,15 +90,20 @@ def frames_per_second(backend, frames, n, start_index=0):
 def bench_fps(photo, boxes, n, rounds):
     """Setups are timed in interleaved rounds (the machine is shared: load
     drifts); the median and the best round are printed, and the CPU time per
-    frame, which other processes do not inflate."""
+    frame, which other processes do not inflate. One core (landmarks on one
+    thread, the detector inline) and two cores (the default: landmarks of
+    several people on two threads, the detector in the background) side by
+    side."""
     from perception.pose.mediapipe_backend import MediaPipePoseBackend
 
-    setups = (("2 threads, pipelined (default)", {}),
-              ("1 thread, detector inline", {"num_threads": 1, "pipelined": False}))
+    setups = (("1 core", {"num_threads": 1, "pipelined": False}), ("2 cores", {}))
     per_round = max(1, n // rounds)
-    print(f"== mediapipe backend, video (tracking) mode, {rounds} rounds x {per_round} frames ==")
-    print(f"{'frame':>6} {'people':>6}  {'setup':<32} {'median fps':>10} {'best fps':>9} {'CPU ms/frame':>13}"
-          f" {'found':>6} {'detector runs':>14}")
+    print(f"== mediapipe backend, video (tracking) mode, {rounds} rounds x {per_round} frames; "
+          "1 core: landmarks on one thread, detector inline; 2 cores (default): landmarks on two threads, "
+          "detector in the background ==")
+    head = "".join(f"{f'{name} {what}':>{w}}" for what, w in (("fps", 13), ("best", 13), ("CPU ms", 15))
+                   for name, _ in setups)
+    print(f"{'frame':>6} {'people':>6} {head} {'found':>6} {'detector runs':>14}")
     cases = [("720p", (1280, 720), 1), ("720p", (1280, 720), 2), ("720p", (1280, 720), 4),
              ("1080p", (1920, 1080), 1)]
     for label, size, people in cases:
@@ -111,13 +116,20 @@ def bench_fps(photo, boxes, n, rounds):
         for r in range(rounds):
             for k, backend in enumerate(backends):
                 results[k].append(frames_per_second(backend, frames, per_round, 5 + r * per_round))
-        for (setup, _), backend, res, before in zip(setups, backends, results, runs_before):
-            runs = backend.detector_runs - before
+        columns = {"fps": [], "best": [], "cpu": [], "found": [], "runs": []}
+        for backend, res, before in zip(backends, results, runs_before):
+            columns["runs"].append(backend.detector_runs - before)
             backend.close()
             fps, cpu, found = (np.array(col) for col in zip(*res))
-            print(f"{label:>6} {people:>6}  {setup:<32} {np.median(fps):10.1f} {fps.max():9.1f} "
-                  f"{np.median(cpu):13.1f} {found.mean():6.2f} {runs:>8} / {rounds * per_round}")
-    print("target: 30 fps (camera rate) at 720p for one person")
+            columns["fps"].append(np.median(fps))
+            columns["best"].append(fps.max())
+            columns["cpu"].append(np.median(cpu))
+            columns["found"].append(found.mean())
+        row = "".join(f"{v:13.1f}" for v in columns["fps"]) + "".join(f"{v:13.1f}" for v in columns["best"]) + \
+            "".join(f"{v:15.1f}" for v in columns["cpu"])
+        print(f"{label:>6} {people:>6} {row} {min(columns['found']):6.2f} "
+              f"{'/'.join(str(r) for r in columns['runs']):>8} of {rounds * per_round}")
+    print("target: 30 fps (camera rate) at 720p for one person; CPU ms: CPU time per frame, all threads")
 
 
 def bench_people_found(photos):

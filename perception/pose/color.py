@@ -34,6 +34,14 @@ METHODS = ("equalize", "gray_world", "stretch", "none")
 #: When to correct: ``auto`` (only frames with a cast), ``on`` (always), ``off``.
 MODES = ("auto", "on", "off")
 
+#: ``equalize`` limits each level's share of the histogram to this many
+#: times a flat histogram's (see :meth:`ColorCorrection._equalized`).
+#: Measured: 16-32 find everyone of bus.jpg and zidane.jpg under the test
+#: cast at 0.5x/1x/1.5x and of frames of people on a plain water-coloured
+#: background; 8 and 12 lose zidane's left man, no limit loses people on the
+#: plain background.
+EQUALIZE_CLIP = 24.0
+
 #: ``auto`` corrects a frame whose largest channel mean is at least this many
 #: times its smallest (see the module docstring for the measured values).
 CAST_THRESHOLD = 1.6
@@ -88,6 +96,7 @@ class ColorCorrection:
     cast_threshold: float = CAST_THRESHOLD
     method: str = "gray_world"
     detector_method: str = "equalize"
+    equalize_clip: float = EQUALIZE_CLIP
     max_gain: float = 4.0
     stretch_percentiles: tuple[float, float] = (1.0, 99.0)
     clahe: bool = False
@@ -143,20 +152,24 @@ class ColorCorrection:
             table = (levels - low[None, :]) * (255.0 / span[None, :])
         return np.clip(table + 0.5, 0, 255).astype(np.uint8).reshape(256, 1, 3)
 
-    @staticmethod
-    def _equalized(sample: np.ndarray) -> np.ndarray:
-        """``(256, 3)`` float tables: each channel's cumulative histogram
-        (histogram equalisation). Unclipped: limiting the slope to
-        ``max_gain`` (tried: 4 and 8) left the dark-coated man of bus.jpg
-        under the deep cast unfound; a channel that water nearly removed
-        needs a gain above 10 to carry the body's outline."""
-        counts = np.stack([np.bincount(sample[:, c], minlength=256) for c in range(3)], axis=1)
-        cdf = np.cumsum(counts, axis=0, dtype=np.float64)
-        low = cdf[np.argmax(cdf > 0, axis=0), np.arange(3)]   # the darkest level present maps to 0
-        return ((cdf - low) / np.maximum(cdf[-1] - low, 1.0) * 255.0).clip(0.0, 255.0).astype(np.float32)
+    def _equalized(self, sample: np.ndarray) -> np.ndarray:
+        """``(256, 3)`` float tables: each channel's cumulative histogram,
+        each level's count clipped to ``equalize_clip`` times a flat
+        histogram's and the excess spread over all levels (CLAHE's limit,
+        over the whole frame): the table's slope, the gain, stays below
+        ``equalize_clip``, so a frame mostly of one colour — open water, a
+        plain wall — does not have its few other tones stretched apart."""
+        counts = np.stack([np.bincount(sample[:, c], minlength=256) for c in range(3)], axis=1).astype(np.float64)
+        darkest = np.argmax(counts > 0, axis=0)       # the darkest level present maps to 0
+        limit = self.equalize_clip * counts.sum(axis=0) / 256.0
+        excess = np.clip(counts - limit, 0.0, None).sum(axis=0)
+        counts = np.minimum(counts, limit) + excess / 256.0
+        cdf = np.cumsum(counts, axis=0)
+        low = cdf[darkest, np.arange(3)]
+        return ((cdf - low) / np.maximum(cdf[-1] - low, 1e-9) * 255.0).clip(0.0, 255.0).astype(np.float32)
 
     def apply(self, image: np.ndarray, out: np.ndarray | None = None, *,
-              for_detector: bool = False) -> np.ndarray:
+              for_detector: bool = False, cast: bool | None = None) -> np.ndarray:
         """Correct a BGR uint8 ``(H, W, 3)`` image.
 
         Args:
@@ -164,10 +177,12 @@ class ColorCorrection:
             out: optional preallocated result buffer of the same shape (lets a
                 video loop avoid an allocation per frame).
             for_detector: balance with ``detector_method`` instead of ``method``.
+            cast: whether the image has a cast, when the caller has measured
+                it already (:meth:`needed`); None: measured here.
         """
         if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
             raise ValueError(f"expected a BGR uint8 (H, W, 3) image, got {image.dtype} {image.shape}")
-        if not self.needed(image):
+        if not (self.needed(image) if cast is None else cast):
             if out is None:
                 return image.copy()
             if out is not image:

@@ -89,13 +89,17 @@ REREAD_IN_VIEW = 0.8
 ALIGNED_FIT = 0.6
 
 
+_POOL_PREFIX = "blazepose"
+
+
 class _Resizer:
     """Downscale BGR frames to at most ``max_side`` pixels, colour-correct and
     convert to RGB, reusing the same buffers frame after frame.
 
-    A frame that gets corrected is corrected twice: once for the landmark
-    network and once for the person detector (``ColorCorrection.detector_method``);
-    :attr:`detector_rgb` is the latter (the same array when uncorrected)."""
+    A frame with a cast is corrected for the landmark network and, when the
+    person detector runs on it (:meth:`detector_rgb`: every frame in static
+    mode, about once a second in video), once more for the detector
+    (``ColorCorrection.detector_method``)."""
 
     def __init__(self, max_side: int | None, color: ColorCorrection | None):
         self.max_side = max_side
@@ -103,7 +107,9 @@ class _Resizer:
         self._small: np.ndarray | None = None
         self._rgb: np.ndarray | None = None
         self._detector_rgb: np.ndarray | None = None
-        self.detector_rgb: np.ndarray | None = None
+        self._bgr: np.ndarray | None = None   # this frame, downscaled, before correction
+        self._cast = False
+        self._detector_ready = False
 
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, float]:
         """The RGB model input and the factor from input to original pixels."""
@@ -117,14 +123,23 @@ class _Resizer:
         if self._rgb is None or self._rgb.shape != image.shape:
             self._rgb = np.empty(image.shape, np.uint8)
             self._detector_rgb = np.empty(image.shape, np.uint8)
-        self.detector_rgb = self._rgb
-        if self.color is not None and self.color.needed(image):
-            if self.color.detector_method != self.color.method:
-                corrected = self.color.apply(image, out=self._detector_rgb, for_detector=True)
-                self.detector_rgb = cv2.cvtColor(corrected, cv2.COLOR_BGR2RGB, dst=self._detector_rgb)
-            image = self.color.apply(image, out=self._rgb)
+        self._bgr, self._detector_ready = image, False
+        self._cast = self.color is not None and self.color.needed(image)
+        if self._cast:
+            image = self.color.apply(image, out=self._rgb, cast=True)
         rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB, dst=self._rgb)
         return rgb, w / rgb.shape[1]
+
+    def detector_rgb(self) -> np.ndarray:
+        """This frame as the person detector sees it (the landmark network's
+        image when the frame has no cast or both use one method)."""
+        if not self._cast or self.color.detector_method == self.color.method:
+            return self._rgb
+        if not self._detector_ready:
+            corrected = self.color.apply(self._bgr, out=self._detector_rgb, for_detector=True, cast=True)
+            cv2.cvtColor(corrected, cv2.COLOR_BGR2RGB, dst=self._detector_rgb)
+            self._detector_ready = True
+        return self._detector_rgb
 
 
 def _frame_image(frame: Frame) -> np.ndarray:
@@ -211,8 +226,9 @@ class MediaPipePoseBackend:
         detect_interval: video: seconds between detector runs while people
             are tracked (new people are found within about this long).
         detector_tiles: also run the detector on tiles (smaller people).
-        num_threads: threads for the landmark network (one per person at a
-            time) — the machine's two cores by default.
+        num_threads: threads for the landmark network — people read in
+            parallel, one thread each, or one person's network on this many
+            threads — the machine's two cores by default.
         pipelined: video: the detector runs in the background and its boxes
             are used when ready (False: wait for it, same frame).
         smooth_landmarks: video: smooth each tracked person's landmarks over
@@ -266,8 +282,9 @@ class MediaPipePoseBackend:
         self._local = threading.local()
         self._landmarkers: list[Landmarker] = []
         self._landmarker_lock = threading.Lock()
+        self.num_threads = int(num_threads)
         self._landmarker()  # the model loads here, where errors are the caller's
-        self._pool = ThreadPoolExecutor(max_workers=num_threads, thread_name_prefix="blazepose")
+        self._pool = ThreadPoolExecutor(max_workers=num_threads, thread_name_prefix=_POOL_PREFIX)
         self._detector_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="person-detector")
         self._resize = _Resizer(max_input_side, self.color_correction)
         # Tracked people: the next frame's region (input pixels) and the landmark filter.
@@ -283,7 +300,7 @@ class MediaPipePoseBackend:
         image = _frame_image(frame)
         rgb, factor = self._resize(image)
         if self.static_image_mode:
-            poses = self._from_boxes(rgb, self._boxes(self._resize.detector_rgb))
+            poses = self._from_boxes(rgb, self._boxes(self._resize.detector_rgb()))
         else:
             poses = self._track(rgb, float(frame.timestamp))
         return self._detections(poses, frame, factor)
@@ -316,7 +333,12 @@ class MediaPipePoseBackend:
     def _landmarker(self) -> Landmarker:
         landmarker = getattr(self._local, "landmarker", None)
         if landmarker is None:
-            landmarker = self._local.landmarker = Landmarker(model_complexity=self.model_complexity)
+            # Several people: one per pool thread, one TFLite thread each. One
+            # person is read in the caller's thread by an interpreter of
+            # num_threads threads, so one person uses both cores too.
+            pooled = threading.current_thread().name.startswith(_POOL_PREFIX)
+            landmarker = self._local.landmarker = Landmarker(model_complexity=self.model_complexity,
+                                                             num_threads=1 if pooled else self.num_threads)
             with self._landmarker_lock:
                 self._landmarkers.append(landmarker)
         return landmarker
@@ -470,9 +492,9 @@ class MediaPipePoseBackend:
         if boxes is None and due and self._pending is None:
             self._last_detect = now
             if kept and self.pipelined:
-                self._pending = self._detector_thread.submit(self._boxes, self._resize.detector_rgb.copy())
+                self._pending = self._detector_thread.submit(self._boxes, self._resize.detector_rgb().copy())
             else:
-                boxes = self._boxes(self._resize.detector_rgb)
+                boxes = self._boxes(self._resize.detector_rgb())
         if boxes is not None and len(boxes):
             known = np.array([self._pose_box(p[0], rgb.shape) for p in kept]).reshape(-1, 4)
             if len(known):

@@ -189,6 +189,22 @@ def scaled_back(det, factor):
 
 
 @needs_models
+def test_people_on_a_plain_water_coloured_background_are_found(bus, static_backend):
+    """Most of the frame one colour (open water): the detector's equalised
+    copy must not stretch the people's few tones apart."""
+    canvas = np.full((720, 1280, 3), (120, 100, 60), np.uint8)   # BGR: blue-green, a cast
+    for k, (x0, y0, x1, y1) in enumerate(photos.BUS_PEOPLE.values()):
+        person = bus[int(y0) - 20:int(y1) + 20, int(x0):int(x1)]
+        person = cv2.resize(person, None, fx=0.6, fy=0.6, interpolation=cv2.INTER_AREA)
+        x = 250 + 550 * k
+        canvas[100:100 + person.shape[0], x:x + person.shape[1]] = person
+    assert static_backend.color_correction.needed(canvas)
+    dets = static_backend.detect(frame_of(canvas))
+    assert len(dets) == 2
+    assert sorted(round(d.box[0] / 550) for d in dets) == [0, 1]
+
+
+@needs_models
 def test_the_front_people_of_bus_keep_all_identification_keypoints_under_a_cast(bus, static_backend):
     for image in (bus, underwater_cast(bus)):
         men = front_men(static_backend.detect(frame_of(image)))
