@@ -40,6 +40,9 @@ BUILTIN_STATES = {
 }
 
 _SIM = "mission.integration.sim"
+#: ArduSub's flight modes (the one table, standard library only), which the
+#: mavlink driver flies and the scripted vehicle stands in for.
+ARDUSUB_MODES = "drivers.ardusub:ARDUSUB_MODES"
 _CAMERA = "mission.integration.camera"
 
 
@@ -49,10 +52,11 @@ def register_builtins(catalog: Catalog) -> Catalog:
         catalog.add_state(name, cls)
 
     catalog.add_vehicle("mavlink", f"{_SIM}:build_mavlink_vehicle",
-                        config="mission.mavlink_settings:MavlinkSettings",
+                        config="mission.mavlink_settings:MavlinkSettings", modes=ARDUSUB_MODES,
                         doc="ArduSub over MAVLink (a BlueROV2, or with the simulated clock the "
                             "in-process simulator in lock-step)")
     catalog.add_vehicle("scripted", "mission.scripted:build_vehicle", clock="simulated",
+                        modes=ARDUSUB_MODES,  # it stands in for an ArduSub vehicle
                         doc="the kinematic test world")
 
     catalog.add_perception("sim", f"{_SIM}:build_sim_perception", models=IMAGE_MODELS,

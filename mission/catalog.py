@@ -67,6 +67,9 @@ class VehicleDriver:
     #: The driver's own keys under ``vehicle:``: a frozen dataclass of
     #: :func:`mission.fields.param` fields (None: only the common ones).
     config: Ref | None = None
+    #: The flight modes the driver flies (their names: a table's keys), which a
+    #: state's ``mode:`` is checked against; None: the driver names none.
+    modes: Ref | None = None
 
 
 @dataclass(frozen=True)
@@ -108,10 +111,12 @@ class Catalog:
         self.states[name] = cls
 
     def add_vehicle(self, name: str, build: Ref, *, clock: str = "real", config: Ref | None = None,
-                    doc: str = "") -> None:
+                    modes: Ref | None = None, doc: str = "") -> None:
         """``vehicle.driver: NAME``; ``config``: the driver's own keys under ``vehicle:``
-        (a dataclass of :func:`mission.fields.param` fields)."""
-        self.vehicles[name] = VehicleDriver(name, build, clock, doc, config)
+        (a dataclass of :func:`mission.fields.param` fields); ``modes``: the flight
+        modes it flies (a table whose keys are their names, e.g.
+        ``"drivers.ardusub:ARDUSUB_MODES"``), imported only when a mission names a mode."""
+        self.vehicles[name] = VehicleDriver(name, build, clock, doc, config, modes)
 
     def add_perception(self, name: str, build: Ref, *, models: Ref | None = None,
                        trainer: Ref | None = None, model_check: Ref | None = MANIFEST_MODEL_CHECK,
@@ -145,6 +150,12 @@ class Catalog:
         accepts their keys under ``vehicle:``)."""
         return tuple(dict.fromkeys(resolve(d.config) for d in self.vehicles.values()
                                    if d.config is not None))
+
+    def vehicle_modes(self) -> tuple[str, ...] | None:
+        """The flight modes the registered vehicle drivers fly, in registration order
+        (None when none names any): what a state's ``mode:`` may be."""
+        tables = [resolve(d.modes) for d in self.vehicles.values() if d.modes is not None]
+        return tuple(dict.fromkeys(m for table in tables for m in table)) if tables else None
 
     def state_class(self, name: str) -> Any:
         """The class registered as ``name`` (KeyError when there is none)."""
@@ -188,6 +199,13 @@ def active() -> Catalog:
         raise RuntimeError("no mission catalog in use: load missions with mission.spec."
                            "load_mission, or wrap the call in mission.catalog.using(catalog)")
     return catalog
+
+
+def registered_modes() -> tuple[str, ...] | None:
+    """The flight modes of the catalog in use's vehicle drivers (for the JSON
+    Schema of a state's ``mode:``; :func:`mission.preflight.check_vehicle_modes`
+    checks a mission's against its own driver's)."""
+    return active().vehicle_modes()
 
 
 def registered_names(kind: str) -> Callable[[], tuple[str, ...]]:

@@ -7,12 +7,10 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from drivers.clock import Clock
-from drivers.vehicle import NEUTRAL, Setpoint, Telemetry, Vehicle
 from perception.errors import InputError
 
 from .collected import (CHECKED_RECORD, COLLECTED_RECORD, IDENTIFICATION, MODELS_RECORD,
@@ -21,6 +19,16 @@ from .control import angle_difference, wrap_angle
 from .log import MissionLog
 from .ports import ADR_DIM, DRP, IdentityModels, ModelTrainer, PerceptionPort
 from .declarations import MissionSpec, Parameters, online_diver_names
+
+if TYPE_CHECKING:  # the vehicle port's types, imported when a mission runs, not when it loads
+    from drivers.clock import Clock
+    from drivers.vehicle import Setpoint, Telemetry, Vehicle
+
+
+def _neutral() -> "Setpoint":
+    from drivers.vehicle import NEUTRAL
+
+    return NEUTRAL
 
 
 @dataclass
@@ -147,7 +155,7 @@ class MissionContext:
     #: The vehicle's first reported (north, east): where the mission started.
     start_position: tuple[float, float] | None = None
     drp: DRP | None = None
-    setpoint: Setpoint = NEUTRAL
+    setpoint: Setpoint = field(default_factory=_neutral)
     #: ADR batches of the diver being collected, in arrival order.
     collecting: list[np.ndarray] = field(default_factory=list)
     #: Frames of the current collection the decision takes (F; more when a

@@ -9,13 +9,15 @@ error, yaw on the bearing, heave on the elevation. Each is fed the tick's
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from simple_pid import PID
 
-from drivers.vehicle import Setpoint
-
 from .ports import DRP
 from .declarations import ControlSpec, PidGains
+
+if TYPE_CHECKING:
+    from drivers.vehicle import Setpoint
 
 
 def wrap_angle(angle: float) -> float:
@@ -68,6 +70,7 @@ class DiverFollower:
 
     def setpoint(self, drp: DRP, distance: float, dt: float) -> Setpoint:
         """The demand that brings the diver to ``distance`` straight ahead."""
+        from drivers.vehicle import Setpoint  # the vehicle port, when the state runs
         return Setpoint(surge=self.surge(drp.distance - distance, dt),
                         yaw=self.yaw(drp.bearing, dt),
                         heave=self.heave(drp.elevation, dt))

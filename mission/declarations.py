@@ -29,7 +29,6 @@ from typing import Any
 import yaml
 from yaml.nodes import Node, ScalarNode
 
-from drivers.ardusub import ARDUSUB_MODES as _ARDUSUB_MODE_NUMBERS
 from perception.camera import CAMERA_PRESETS
 from perception.classifiers import MODEL_NAMES, MODEL_SPECS, ONLINE_MODEL_NAMES  # noqa: F401
 from perception.params import FilterParams, IdentifyParams, InvalidParameter
@@ -40,9 +39,6 @@ from .fields import (INVALID, Bool, Float, Int, ListOf, MapOf, Nullable, PathStr
 from .guards import GuardSpec
 
 FRAMEWORKS = ("offline", "online")
-
-#: ArduSub flight modes by name (:data:`drivers.ardusub.ARDUSUB_MODES`).
-ARDUSUB_MODES: tuple[str, ...] = tuple(_ARDUSUB_MODE_NUMBERS)
 
 LABEL_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]*"
 STATE_NAME_PATTERN = r"[A-Za-z][A-Za-z0-9_]*"
@@ -910,6 +906,11 @@ class MissionSpec:
     transitions: dict[str, str] = dataclasses.field(default_factory=dict)
     #: The :class:`~mission.catalog.Catalog` it was loaded with (its parts are built from it).
     catalog: Any = dataclasses.field(default=None, repr=False, compare=False)
+    #: Every flight mode the file names, with where: ``(mode, "file:line:column: key.path")``
+    #: (checked against the vehicle driver's modes by
+    #: :func:`mission.preflight.check_vehicle_modes`).
+    named_modes: tuple[tuple[str, str], ...] = dataclasses.field(default=(), repr=False,
+                                                                 compare=False)
 
     @property
     def machine(self) -> MachineSpec:

@@ -169,6 +169,8 @@ class Checker:
         self.origins = dict(origins or {})
         self.location = location
         self.errors: list[InputError] = []
+        #: Every :class:`ModeName` value read: ``(mode, "file:line:column: key.path")``.
+        self.named_modes: list[tuple[str, str]] = []
 
     def where(self, node: Node | None) -> str:
         if self.location is not None:  # every node of a ``--set`` value is at the --set
@@ -639,6 +641,34 @@ class Str(_Scalar):
             schema["enum"] = list(self.choices)
         if self.pattern is not None:
             schema["pattern"] = f"^(?:{self.pattern})$"
+        return schema
+
+
+class ModeName(Str):
+    """A vehicle flight mode's name (a state's ``mode:``).
+
+    Which names exist is the vehicle driver's to say (its ``modes`` in the
+    catalog, e.g. ArduSub's table in :mod:`drivers.ardusub`), so reading the
+    file only notes each name and where it is (:attr:`Checker.named_modes`):
+    :func:`mission.preflight.check_vehicle_modes` checks them against the
+    mission's driver when it is validated or run, and loading imports no
+    driver module. The JSON Schema lists the registered drivers' modes.
+    """
+
+    def __init__(self) -> None:
+        super().__init__(what="a flight mode of the vehicle driver (e.g. ALT_HOLD)", max_length=64)
+
+    def check_text(self, value: str, node: Node, path: str, ck: Checker) -> Any:
+        ck.named_modes.append((value, f"{ck.where(node)}: {path}"))
+        return value
+
+    def json_schema(self) -> dict:
+        from .catalog import registered_modes
+
+        schema = super().json_schema()
+        modes = registered_modes()
+        if modes is not None:
+            schema["enum"] = list(modes)
         return schema
 
 

@@ -1274,7 +1274,8 @@ def _build(doc: _Document, root: Node, ck: Checker, source: str, base_dir: Path,
     spec = MissionSpec(doc.mission, doc.framework, doc.description, p, doc.vehicle,
                        doc.perception, doc.control, doc.world, doc.events, initial or "",
                        states, source, base_dir, _locations(root, ck), doc.simulator,
-                       guards, dict(doc.transitions or {}), catalog=catalog)
+                       guards, dict(doc.transitions or {}), catalog=catalog,
+                       named_modes=tuple(dict.fromkeys(ck.named_modes)))
     if model_check is CATALOG_CHECKS:
         # what building the parts would refuse, checked before anything is built
         model_check = model_check_for(spec, catalog)

@@ -2,7 +2,8 @@
 
 Tests hand the engine fakes of these (see :mod:`mission.scripted`), a robot
 hands it hardware; :mod:`mission.wiring` builds the right ones from the
-mission file. The vehicle is :class:`drivers.vehicle.Vehicle`.
+mission file. The vehicle is :class:`drivers.vehicle.Vehicle` (not imported here: reading a
+mission file imports no driver module).
 
 Field names mirror :mod:`perception` (``perception.drp.DRP``) so adapting
 the real implementations is a matter of copying attributes.
@@ -16,11 +17,10 @@ from typing import Protocol
 
 import numpy as np
 
-from drivers.vehicle import Vehicle
 from perception.identify import Identification as _PerceptionIdentification
 
 __all__ = ["DRP", "Identification", "PerceptionPort", "IdentityModels", "ModelTrainer",
-           "Vehicle", "ADR_DIM", "GROUND_TRUTH_RECORD"]
+           "ADR_DIM", "GROUND_TRUTH_RECORD"]
 
 #: Length of one ADR feature vector (paper §III-A-2).
 ADR_DIM = 45

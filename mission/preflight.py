@@ -15,11 +15,12 @@ for a camera backend).
 
 from __future__ import annotations
 
+import difflib
 import importlib.util
 import os
 from pathlib import Path
 
-from perception.errors import InputError
+from perception.errors import InputError, InputErrors
 
 from .catalog import MANIFEST_MODEL_CHECK, Catalog, resolve
 from .declarations import MissionSpec, ModelCheck
@@ -76,6 +77,50 @@ def preflight(spec: MissionSpec, catalog: Catalog) -> list[InputError]:
     for check in catalog.checks:
         errors.extend(resolve(check)(spec, catalog))
     return errors
+
+
+def check_vehicle_modes(spec: MissionSpec, catalog: Catalog) -> list[InputError]:
+    """Each flight mode the mission names (a state's ``mode:``) is one its vehicle
+    driver flies (the driver's ``modes`` in the catalog; a driver that declares
+    none takes any name).
+
+    It reads the driver's mode table (:mod:`drivers.ardusub` for the built-in
+    drivers), so it runs when a mission is validated, run or built
+    (:func:`check_vehicle`), not while the file is read: loading imports no
+    driver module.
+    """
+    driver = catalog.vehicles.get(spec.vehicle.driver)
+    if driver is None or driver.modes is None or not spec.named_modes:
+        return []
+    modes = tuple(resolve(driver.modes))
+    errors = []
+    for mode, where in spec.named_modes:
+        if mode not in modes:
+            close = difflib.get_close_matches(mode, modes, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            errors.append(InputError(f"found {mode!r}, expected one of {', '.join(modes)}{hint}",
+                                     where))
+    return errors
+
+
+def check_vehicle(spec: MissionSpec, catalog: Catalog | None = None) -> None:
+    """What the mission's vehicle driver refuses, said before anything is built
+    or moves (``diverid validate`` and ``run``, and :func:`mission.wiring.build_vehicle`).
+
+    Raises:
+        InputErrors: one error per problem, each naming file:line:column.
+    """
+    errors = check_vehicle_modes(spec, catalog if catalog is not None else _catalog_of(spec))
+    if errors:
+        raise InputErrors(errors)
+
+
+def _catalog_of(spec: MissionSpec) -> Catalog:
+    if spec.catalog is not None:
+        return spec.catalog
+    from .builtins import default_catalog
+
+    return default_catalog()
 
 
 def clock_choice(spec: MissionSpec, catalog: Catalog) -> str:

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from .builtins import default_catalog
 from .catalog import Catalog
-from .declarations import (ALL_DONE_OUTCOME, ARDUSUB_MODES, CHANGEABLE_PARAMETERS,  # noqa: F401
+from .declarations import (ALL_DONE_OUTCOME, CHANGEABLE_PARAMETERS,  # noqa: F401
                            CLASS_PATTERN, DOCUMENT, FRAMEWORKS, LABEL_PATTERN, MODEL_NAMES,
                            ONLINE_MODEL_NAMES, OUTCOME_PATTERN, PARALLEL_POLICIES,
                            RESERVED_OUTCOME_PREFIXES, RESERVED_OUTCOMES, STATE_NAME_PATTERN,

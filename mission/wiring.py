@@ -20,8 +20,9 @@ from typing import TYPE_CHECKING, Any
 
 from .catalog import Catalog, resolve
 from .declarations import MissionSpec
+from .preflight import _catalog_of
 from .preflight import (  # noqa: F401 (re-exported: the loader's checks lived here)
-    clock_choice, load_checked_models, model_check_for, preflight, unavailable)
+    check_vehicle, clock_choice, load_checked_models, model_check_for, preflight, unavailable)
 
 if TYPE_CHECKING:
     from drivers.clock import Clock
@@ -37,11 +38,7 @@ TrainerBuilder = Callable[[MissionSpec, "Clock", dict], "ModelTrainer"]
 
 def catalog_of(spec: MissionSpec) -> Catalog:
     """The catalog the mission was loaded with (the installation's by default)."""
-    if spec.catalog is not None:
-        return spec.catalog
-    from .builtins import default_catalog
-
-    return default_catalog()
+    return _catalog_of(spec)
 
 
 def build_clock(spec: MissionSpec) -> Clock:
@@ -56,6 +53,7 @@ def build_vehicle(spec: MissionSpec, clock: Clock, shared: dict | None = None) -
     driver = vehicles.get(spec.vehicle.driver)
     if driver is None:
         raise unavailable(spec, "vehicle.driver", spec.vehicle.driver, vehicles)
+    check_vehicle(spec, catalog_of(spec))  # a mode it does not fly: refused before it is built
     return resolve(driver.build)(spec, clock, shared if shared is not None else {})
 
 

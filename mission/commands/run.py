@@ -71,7 +71,10 @@ def run(args: argparse.Namespace) -> int:
     from ..status import ProgressLines, StatusLine
     from ..wiring import build_parts
 
+    from ..preflight import check_vehicle
+
     spec = load_mission(args.file, args.overrides)
+    check_vehicle(spec)  # the driver's own checks (its flight modes), before anything is built
     if args.annotate and spec.perception.backend not in ("mediapipe", "onnx"):
         from perception.errors import InputError
         raise InputError(f"--annotate needs camera frames, but perception.backend is "

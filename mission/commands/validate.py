@@ -19,10 +19,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..preflight import check_vehicle
     from ..spec import load_mission
 
     try:
         spec = load_mission(args.file, args.overrides)
+        check_vehicle(spec)  # the driver's own checks (its flight modes)
     except InputErrors as exc:
         for error in exc.errors:
             print(error, file=sys.stderr)

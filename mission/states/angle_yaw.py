@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-from drivers.vehicle import Setpoint
-
 from ..control import HeadingTracker
 from .base import State
 
@@ -27,6 +25,7 @@ class AngleYawState(State):
         self._tracker.reset(ctx.heading)
 
     def step(self, ctx, dt: float) -> str | None:
+        from drivers.vehicle import Setpoint  # the vehicle port, when the state runs
         control = ctx.spec.control.angle_yaw
         angle = math.radians(control.angle_deg)
         turned = self._tracker.update(ctx.heading)

@@ -5,8 +5,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from drivers.vehicle import Setpoint
-
 from ..control import DiverFollower
 from ..fields import Float, param
 from .base import State
@@ -51,6 +49,7 @@ class ApproachState(State):
         ctx.attempt_failed(f"not held within {ctx.time_in_state:g} s in {self.name}")
 
     def step(self, ctx, dt: float) -> str | None:
+        from drivers.vehicle import Setpoint  # the vehicle port, when the state runs
         drp = ctx.drp
         if drp is None:
             ctx.setpoint = Setpoint()

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from drivers.vehicle import Setpoint
-
 from ..fields import Bool, Str, param
 from .base import State
 
@@ -26,6 +24,7 @@ class ConclusionState(State):
         disarm: bool = param(Bool(), True, "Disarm the vehicle at the end.")
 
     def enter(self, ctx) -> None:
+        from drivers.vehicle import Setpoint  # the vehicle port, when the state runs
         ctx.setpoint = Setpoint()
         ctx.vehicle.neutral()
         if self.params.disarm:

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from drivers.vehicle import Setpoint
-
 from ..control import DiverFollower
 from ..fields import Float, param
 from .base import State
@@ -88,6 +86,7 @@ class DataCollectionState(State):
         ctx.reset_collection()
 
     def step(self, ctx, dt: float) -> str | None:
+        from drivers.vehicle import Setpoint  # the vehicle port, when the state runs
         drp = ctx.drp
         if drp is None:
             ctx.setpoint = Setpoint()

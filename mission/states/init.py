@@ -4,8 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..fields import Bool, Nullable, Str, param
-from ..declarations import ARDUSUB_MODES
+from ..fields import Bool, ModeName, Nullable, param
 from .base import State
 
 
@@ -26,7 +25,7 @@ class InitState(State):
     @dataclass(frozen=True)
     class Params:
         arm: bool = param(Bool(), True, "Arm the vehicle if it is not armed.")
-        mode: str | None = param(Nullable(Str(choices=ARDUSUB_MODES)), "ALT_HOLD",
+        mode: str | None = param(Nullable(ModeName()), "ALT_HOLD",
                                  "Flight mode to set (ALT_HOLD keeps depth); null leaves it.")
 
     def enter(self, ctx) -> None:

@@ -5,8 +5,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from drivers.vehicle import Setpoint
-
 from ..control import angle_difference
 from ..fields import Float, param
 from .base import State
@@ -39,6 +37,7 @@ class ReturnToStartState(State):
                                    "The surge demand falls linearly over this last stretch.")
 
     def step(self, ctx, dt: float) -> str | None:
+        from drivers.vehicle import Setpoint  # the vehicle port, when the state runs
         here, start, heading = ctx.position, ctx.start_position, ctx.heading
         if here is None or start is None or not math.isfinite(heading):
             ctx.setpoint = Setpoint()

@@ -5,8 +5,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from drivers.vehicle import Setpoint
-
 from ..context import SAME_DIVER_WITHIN_DEG, SAME_DIVER_WITHIN_M
 from ..control import HeadingTracker
 from ..fields import Float, param
@@ -49,6 +47,7 @@ class SearchState(State):
         self._direction = 1.0
 
     def step(self, ctx, dt: float) -> str | None:
+        from drivers.vehicle import Setpoint  # the vehicle port, when the state runs
         timeout = self.spec.timeout if self.spec is not None else None
         if timeout is not None and len(ctx.divers_checked) >= ctx.params.divers:
             ctx.setpoint = Setpoint()

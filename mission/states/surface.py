@@ -6,10 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from drivers.vehicle import Setpoint
-
-from ..fields import Float, Nullable, Str, param
-from ..declarations import ARDUSUB_MODES
+from ..fields import Float, ModeName, Nullable, param
 from .base import State
 
 
@@ -28,7 +25,7 @@ class SurfaceState(State):
                              "Normalised upward thrust demand while rising.")
         surfaced_depth: float = param(Float(minimum=0, maximum=100, unit="m"), 0.3,
                                       "Surfaced once the depth is at most this.")
-        mode: str | None = param(Nullable(Str(choices=ARDUSUB_MODES)), None,
+        mode: str | None = param(Nullable(ModeName()), None,
                                  "Flight mode to set on entry (SURFACE: ArduSub rises by "
                                  "itself); null keeps the current one.")
 
@@ -38,6 +35,7 @@ class SurfaceState(State):
             ctx.vehicle.set_mode(mode, timeout=ctx.spec.vehicle.ready_timeout)
 
     def step(self, ctx, dt: float) -> str | None:
+        from drivers.vehicle import Setpoint  # the vehicle port, when the state runs
         tel = ctx.telemetry
         depth = tel.depth if tel is not None else math.nan
         if math.isfinite(depth) and depth <= self.params.surfaced_depth:

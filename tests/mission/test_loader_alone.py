@@ -18,10 +18,6 @@ from perception.errors import InputErrors
 
 ROOT = Path(__file__).resolve().parents[2]
 MISSIONS = ROOT / "mission" / "missions"
-#: The vehicle port's value types (Setpoint, Telemetry, the Clock protocol) the
-#: state classes use, and ArduSub's mode table a state's ``mode:`` is checked
-#: against: standard library only, no I/O, no MAVLink.
-PORT_MODULES = {"drivers", "drivers.vehicle", "drivers.clock", "drivers.ardusub"}
 
 PROBE = """
 import json, sys
@@ -29,7 +25,8 @@ from mission.spec import load_mission
 names = []
 for path in sys.argv[1:]:
     spec = load_mission(path)
-    names.append([spec.name, spec.vehicle.driver, spec.perception.backend])
+    names.append([spec.name, spec.vehicle.driver, spec.perception.backend,
+                  [mode for mode, _ in spec.named_modes]])
 print(json.dumps({"missions": names, "modules": sorted(sys.modules)}))
 """
 
@@ -41,12 +38,39 @@ def test_loading_the_shipped_missions_imports_no_driver_or_integration():
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
-    assert [m[1:] for m in report["missions"]] == [["mavlink", "sim"], ["mavlink", "sim"]]
+    assert [m[1:] for m in report["missions"]] == [["mavlink", "sim", ["ALT_HOLD"]]] * 2
     modules = set(report["modules"])
     assert "mission.spec" in modules and "mission.states.search" in modules  # it did load
-    assert not {m for m in modules if m.startswith("mission.integration")}
-    assert {m for m in modules if m.split(".")[0] == "drivers"} <= PORT_MODULES
+    # not even the vehicle port's types (the states import Setpoint when they run) or
+    # ArduSub's mode table (a mode: is checked against the driver's when validated or run)
+    assert not {m for m in modules if m == "drivers" or m.startswith("drivers.")}
+    assert not {m for m in modules if m == "mission.integration"
+                or m.startswith("mission.integration.")}
     assert "pymavlink" not in modules  # no MAVLink stack, no simulator
+
+
+def test_a_bad_mode_is_one_error_at_validate_and_run_before_anything_is_built(tmp_path, capsys):
+    """The mode check left the loader for the vehicle driver: validate and run still
+    give it as one located error (exit 2), and run builds and writes nothing."""
+    import shutil
+
+    from mission.cli import main
+
+    shutil.copytree(MISSIONS, tmp_path / "missions")  # with the sub-mission files it includes
+    text = (MISSIONS / "offline_scripted.yaml").read_text()
+    assert text.count("mode: ALT_HOLD") == 1
+    bad = tmp_path / "missions" / "m.yaml"
+    bad.write_text(text.replace("mode: ALT_HOLD", "mode: ALT_HOLT"))
+    line = next(i for i, t in enumerate(bad.read_text().splitlines(), 1) if "ALT_HOLT" in t)
+    column = bad.read_text().splitlines()[line - 1].index("ALT_HOLT") + 1
+    where = f"{bad}:{line}:{column}: states.INIT.params.mode: found 'ALT_HOLT', expected one of "
+    log = tmp_path / "run.jsonl"
+    models = f"parameters.models_dir={ROOT / 'models'}"
+    for command in (["validate", str(bad)], ["run", str(bad), "--log", str(log)]):
+        assert main(command + ["--set", models]) == 2, command
+        err = capsys.readouterr().err
+        assert where in err and "(did you mean ALT_HOLD?)" in err and "Traceback" not in err
+    assert not log.exists() and not list(tmp_path.glob("run*"))
 
 
 MINIMAL = """\

@@ -230,10 +230,30 @@ def test_empty_params_are_no_params():
 
 
 def test_state_params_are_checked_against_the_class():
-    text = MINIMAL.replace("INIT: {class: Init,", "INIT: {class: Init, params: {mode: HOVER},")
-    message = one_error(text)
-    assert message.startswith("m.yaml:7:38: states.INIT.params.mode: found 'HOVER', expected "
-                              "one of STABILIZE, ACRO, ALT_HOLD")
+    text = MINIMAL.replace("INIT: {class: Init,", "INIT: {class: Init, params: {arm: maybe},")
+    assert one_error(text).startswith("m.yaml:7:37: states.INIT.params.arm: found 'maybe' "
+                                      "(a string), expected true or false")
+
+
+def test_a_mode_is_checked_against_the_vehicle_drivers_modes():
+    """Reading the file notes where each mode is; the driver's table (ArduSub's)
+    checks it before anything is built, at that place, with a hint."""
+    from mission.preflight import check_vehicle
+    from mission.wiring import build_vehicle
+
+    text = MINIMAL.replace("INIT: {class: Init,", "INIT: {class: Init, params: {mode: ALT_HOLT},")
+    spec = load_mission_text(text, source="m.yaml", model_check=None)
+    assert spec.named_modes == (("ALT_HOLT", "m.yaml:7:38: states.INIT.params.mode"),)
+    expected = ("m.yaml:7:38: states.INIT.params.mode: found 'ALT_HOLT', expected one of "
+                "STABILIZE, ACRO, ALT_HOLD, AUTO, GUIDED, CIRCLE, SURFACE, POSHOLD, MANUAL, "
+                "MOTOR_DETECT, SURFTRAK (did you mean ALT_HOLD?)")
+    for refuse in (check_vehicle, lambda s: build_vehicle(s, None)):
+        with pytest.raises(InputErrors) as info:
+            refuse(spec)
+        assert [str(e) for e in info.value.errors] == [expected]
+    good = load_mission_text(text.replace("ALT_HOLT", "POSHOLD"), model_check=None)
+    check_vehicle(good)
+    assert good.states["INIT"].params.mode == "POSHOLD"
 
 
 def test_initial_state_must_exist():
