@@ -239,7 +239,9 @@ def test_temperatures_per_window_length_are_calibrated_saved_and_carried_online(
     assert sorted(table, key=int) == ["50", "100", "200"]
     loaded = ModelSet.load(directory)["All_NN_SVM"]
     assert loaded.temperature_lengths == model.temperature_lengths
-    assert loaded.length_temperatures == pytest.approx(dict(model.length_temperatures))
+    assert set(loaded.length_temperatures) == set(model.length_temperatures)
+    for method, curve in model.length_temperatures.items():
+        assert loaded.length_temperatures[method] == pytest.approx(curve)
     divers = np.isin(test.subject, ["D0", "D1", "D2"])
     online = train_online_models(test.adrs[divers], test.subject[divers], models)
     assert online["All_NN_SVM"].length_temperatures == model.length_temperatures
