@@ -22,6 +22,16 @@ from mission.spec import load_mission
 from mission.wiring import build_parts
 
 
+@pytest.fixture(autouse=True)
+def ctrl_c_raises_keyboard_interrupt():
+    """These tests press Ctrl-C with signal.raise_signal. A test run started in the
+    background by a shell without job control inherits SIGINT ignored (Python then
+    installs no handler), so give SIGINT Python's own handler for each test."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 def abort_record(records: list[dict]) -> dict:
     (abort,) = [r for r in records if r["event"] == "abort"]
     return abort
