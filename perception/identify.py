@@ -159,23 +159,28 @@ def all_method_logits(model, windows: np.ndarray, methods=METHODS) -> dict[str, 
     return {m: method_logits(model, m, windows, proba, features) for m in methods}
 
 
-def indexed_method_logits(model, adrs, idx, methods=METHODS) -> dict[str, np.ndarray]:
-    """:func:`all_method_logits` for windows given as row indices ``idx`` ``(W, n)`` into
-    ``adrs`` ``(N, 45)``: the per-frame work is done once per row, however many
-    windows (and of whatever lengths) draw on it."""
+def indexed_method_logits(model, adrs, windows, methods=METHODS) -> list[dict[str, np.ndarray]]:
+    """:func:`all_method_logits` for several sets of windows given as row indices into
+    ``adrs`` ``(N, 45)`` (each an ``(W, n)`` int array; the lengths ``n`` may differ):
+    the per-frame work is done once per row, however many windows draw on it.
+
+    Returns one ``{method: (W, C) logits}`` per set of windows, in order."""
     adrs = check_features(adrs, NUM_ADRS, "ADRs")
-    idx = np.asarray(idx, dtype=np.int64)
-    if idx.ndim != 2 or idx.shape[1] < 1:
-        raise ValueError(f"idx must have shape (W, n>=1), got {idx.shape}")
+    windows = [np.asarray(idx, dtype=np.int64) for idx in windows]
+    for idx in windows:
+        if idx.ndim != 2 or idx.shape[1] < 1:
+            raise ValueError(f"window indices must have shape (W, n>=1), got {idx.shape}")
     methods = [m for m in methods if m != "window" or getattr(model, "window_head", None) is not None]
-    proba = features = None
+    rows_proba = rows_features = None
     if any(m != "aggregate" for m in methods):
         rows_proba, rows_features = frame_parts(model, adrs[None], "window" if "window" in methods
                                                 else "mean_proba")
-        proba = rows_proba[0][idx]
+    out = []
+    for idx in windows:
+        proba = None if rows_proba is None else rows_proba[0][idx]
         features = None if rows_features is None else rows_features[0][idx]
-    windows = adrs[idx]
-    return {m: method_logits(model, m, windows, proba, features) for m in methods}
+        out.append({m: method_logits(model, m, adrs[idx], proba, features) for m in methods})
+    return out
 
 
 def _check_windows(windows) -> np.ndarray:

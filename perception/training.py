@@ -224,13 +224,12 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
         draws = {n: random_windows(held.subject, n, ident.calibration_windows_per_subject,
                                    rng if n == ident.frames else long_rng) for n in lengths}
         for name, model in fold_models.items():
-            for n, (idx, owner) in draws.items():
-                known = np.isin(owner, model.classes_)
-                if not known.any():
-                    continue
-                logits = indexed_method_logits(model, held.adrs, idx[known])
-                truths[name][n].append(np.searchsorted(model.classes_, owner[known]))
-                for method, values in logits.items():
+            known = {n: np.isin(owner, model.classes_) for n, (_, owner) in draws.items()}
+            scored = [n for n in lengths if known[n].any()]
+            logits = indexed_method_logits(model, held.adrs, [draws[n][0][known[n]] for n in scored])
+            for n, by_method in zip(scored, logits):
+                truths[name][n].append(np.searchsorted(model.classes_, draws[n][1][known[n]]))
+                for method, values in by_method.items():
                     pooled[name].setdefault(method, {}).setdefault(n, []).append(values)
         say(f"calibration fold {k + 1}/{len(folds)} ({basis}): held out {len(held_rows)} frames"
             + (f" of session {held.session[0]}" if basis == "cross-session" else ""))
