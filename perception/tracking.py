@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from .boxes import box_iou
 from .features import adr
 from .keypoints import ID_INDICES
 from .pose.base import PersonDetection
@@ -82,18 +83,6 @@ def log_adrs(detections: Sequence[PersonDetection]) -> np.ndarray:
             values = np.log(adr(np.stack([detections[i].keypoints for i in rows])))
         out[rows] = np.where(np.isfinite(values), values, np.nan)
     return out
-
-
-def _box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    x0 = np.maximum(a[:, None, 0], b[None, :, 0])
-    y0 = np.maximum(a[:, None, 1], b[None, :, 1])
-    x1 = np.minimum(a[:, None, 2], b[None, :, 2])
-    y1 = np.minimum(a[:, None, 3], b[None, :, 3])
-    inter = np.clip(x1 - x0, 0, None) * np.clip(y1 - y0, 0, None)
-    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
-    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.nan_to_num(inter / (area_a[:, None] + area_b[None, :] - inter))
 
 
 class PersonTracker:
@@ -181,7 +170,7 @@ class PersonTracker:
     # -- internals
     def _cost(self, tracks: list[Track], detections, boxes: np.ndarray, now: float) -> np.ndarray:
         predicted = np.stack([t.predicted_box(now) for t in tracks])
-        iou_cost = 1.0 - _box_iou(predicted, boxes)
+        iou_cost = 1.0 - box_iou(predicted, boxes)
         kp_cost = np.ones_like(iou_cost)
         for r, track in enumerate(tracks):  # a few people: tracks x detections keypoint sets
             if track.keypoints is None:

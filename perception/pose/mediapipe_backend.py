@@ -42,8 +42,9 @@ import numpy as np
 
 from ..errors import InputError
 from .base import Frame, PersonDetection
+from ..boxes import box_inside, box_iou
 from .blazepose import (ALIGNMENT_LANDMARKS, BLAZEPOSE_TO_COCO, INSTALL_HINT, LANDMARK_FILES,
-                        SUPPORTED_VERSIONS, Landmarker, Roi, box_inside, box_iou, find_model)
+                        SUPPORTED_VERSIONS, Landmarker, Roi, find_model)
 from .color import ColorCorrection, resolve_color_correction
 
 __all__ = ["BLAZEPOSE_TO_COCO", "INSTALL_HINT", "SUPPORTED_VERSIONS", "MediaPipePoseBackend"]

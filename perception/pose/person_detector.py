@@ -31,7 +31,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from .blazepose import box_inside, box_iou
+from ..boxes import box_inside, box_iou
 from .build_models import BUILD_HINT, PERSON_DETECTOR, built_model
 
 #: The COCO class number of "person" in the detector's output.
