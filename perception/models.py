@@ -341,11 +341,16 @@ def _temperatures(arrays: dict, name: str, path: Path) -> dict[str, float]:
     if values.shape != (len(METHODS),) or values.dtype.kind != "f":
         raise InputError(f"array {TEMPERATURES!r} of {name} has shape {values.shape} and type {values.dtype} "
                          f"(expected {len(METHODS)} floats, one per method {METHODS})", str(path))
+    known = _known_temperatures(values, TEMPERATURES, name, path)
+    return {m: float(v) for m, v, ok in zip(METHODS, values, known) if ok}
+
+
+def _known_temperatures(values: np.ndarray, key: str, name: str, path: Path) -> np.ndarray:
+    """Which temperatures are calibrated (finite); refuses any that is not positive or NaN."""
     known = np.isfinite(values)
     if (values[known] <= 0).any() or np.isinf(values).any():
-        raise InputError(f"array {TEMPERATURES!r} of {name} must hold positive numbers (NaN: uncalibrated)",
-                         str(path))
-    return {m: float(v) for m, v, ok in zip(METHODS, values, known) if ok}
+        raise InputError(f"array {key!r} of {name} must hold positive numbers (NaN: uncalibrated)", str(path))
+    return known
 
 
 def _length_temperatures(arrays: dict, name: str, path: Path) -> tuple[tuple[int, ...], dict]:
@@ -366,10 +371,7 @@ def _length_temperatures(arrays: dict, name: str, path: Path) -> tuple[tuple[int
         raise InputError(f"array {LENGTH_TEMPERATURES!r} of {name} has shape {values.shape} and type "
                          f"{values.dtype} (expected {len(lengths)} x {len(METHODS)} floats: one row per "
                          f"window length, one column per method {METHODS})", str(path))
-    known = np.isfinite(values)
-    if (values[known] <= 0).any() or np.isinf(values).any():
-        raise InputError(f"array {LENGTH_TEMPERATURES!r} of {name} must hold positive numbers "
-                         "(NaN: uncalibrated)", str(path))
+    known = _known_temperatures(values, LENGTH_TEMPERATURES, name, path)
     curves = {m: tuple(float(v) for v in values[:, j]) for j, m in enumerate(METHODS) if known[:, j].all()}
     return tuple(int(n) for n in lengths), curves
 
