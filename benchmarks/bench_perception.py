@@ -24,13 +24,17 @@ Prints, on the default synthetic dataset (``diverid synth`` defaults, or
    its chosen method, known divers' windows rejected, unknown swimmers
    rejected by the Diver models, the calibration error; beside the plain
    scikit-learn references on the same features in the same run: LDA on
-   log-ADRs with summed per-frame log-likelihoods, and an RBF SVC on the
-   median log-ADRs of random training windows. Medians over the seeds.
+   log-ADRs with summed per-frame log-likelihoods, an RBF SVC on the
+   median log-ADRs of random training windows, and for the open set the
+   divers' Mahalanobis distance thresholded across held-out sessions
+   (:func:`open_set_reference`). Medians over the seeds. ``--train-sessions
+   N`` spreads the same training frames over N days.
 
 Usage::
 
     python benchmarks/bench_perception.py [--data DIR] [--models DIR] [--paper-epochs N]
     python benchmarks/bench_perception.py --presets-only [--presets clean,realistic,harsh] [--seeds 0,1,2]
+                                                [--train-sessions 6]
 
 ``--models`` reuses a trained directory (skips section 4's full training);
 ``--paper-epochs`` caps the paper schedule (its full 1,000 epochs take about
@@ -145,6 +149,8 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--presets", default="clean,realistic,harsh", help="section 6's presets")
     parser.add_argument("--seeds", default="0,1,2", help="section 6's seeds (the median is reported)")
+    parser.add_argument("--train-sessions", type=int, default=3, metavar="N",
+                        help="section 6's training sessions (days; diverid synth --train-sessions, default 3)")
     parser.add_argument("--presets-only", action="store_true", help="run section 6 alone")
     parser.add_argument("--skip-presets", action="store_true", help="skip section 6")
     parser.add_argument("--json", help="write section 6's per-seed figures to this JSON file")
@@ -269,7 +275,48 @@ def sklearn_references(train_feats, test_feats, frames: int, seed: int) -> dict:
     svc = SVC().fit(window_location(Xtr[widx]), train_feats.subject[widx[:, 0]])
     return {"lda_frame": float(lda.score(Xte, test_feats.subject)),
             "lda_summed": float(np.mean(lda.classes_[summed.argmax(axis=1)] == owner)),
-            "svc_window_median": float(svc.score(window_location(Xte[idx]), owner))}
+            "svc_window_median": float(svc.score(window_location(Xte[idx]), owner)),
+            **open_set_reference(train_feats, test_feats, frames)}
+
+
+def open_set_reference(train_feats, test_feats, frames: int) -> dict:
+    """The plain open-set reference of the Diver models: the squared Mahalanobis
+    distance of a window's mean log-ADRs to the nearest diver's mean, under the
+    pooled within-person covariance of frames (scikit-learn's Ledoit–Wolf); the
+    threshold is the 95th percentile of the distances of held-out sessions'
+    windows (each training session left out in turn). Reports the known divers'
+    and the unknown swimmers' test windows rejected and the ROC AUC."""
+    from sklearn.covariance import LedoitWolf
+    from sklearn.metrics import roc_auc_score
+
+    from perception.evaluation import window_indices
+
+    divers = train_feats.select(train_feats.role == "diver")
+    X = np.log(divers.adrs)
+
+    def fit(rows):
+        names = np.unique(divers.subject[rows])
+        means = np.array([X[rows & (divers.subject == n)].mean(axis=0) for n in names])
+        residuals = X[rows] - means[np.searchsorted(names, divers.subject[rows])]
+        return means, LedoitWolf().fit(residuals).precision_
+
+    def distance(model, windows):
+        means, precision = model
+        diff = windows.mean(axis=1)[:, None, :] - means[None]
+        return np.einsum("wcd,de,wce->wc", diff, precision, diff).min(axis=1)
+
+    held = []
+    for session in np.unique(divers.session):
+        out = divers.session == session
+        idx, _ = window_indices(divers, np.flatnonzero(out), frames)
+        held.append(distance(fit(~out), X[idx]))
+    threshold = float(np.percentile(np.concatenate(held), 95)) if len(held) > 1 else float("inf")
+    idx, owner = window_indices(test_feats, np.arange(len(test_feats)), frames)
+    scores = distance(fit(np.ones(len(X), dtype=bool)), np.log(test_feats.adrs)[idx])
+    known = np.isin(owner, np.unique(divers.subject))
+    return {"ref_open_known_rejected": float(np.mean(scores[known] > threshold)),
+            "ref_open_unknown_rejected": float(np.mean(scores[~known] > threshold)),
+            "ref_open_auc": float(roc_auc_score(~known, scores))}
 
 
 def bench_presets(args) -> int:
@@ -277,16 +324,18 @@ def bench_presets(args) -> int:
     import json
 
     from perception.evaluation import evaluate
-    from perception.synth import preset_config, generate
+    from perception.synth import generate, preset_config, training_sessions
     from perception.training import extract_features, train_all
 
     presets = [p for p in args.presets.split(",") if p]
     seeds = [int(s) for s in args.seeds.split(",") if s]
-    print(f"\n6. Difficulty presets, seeds {seeds} (median over seeds; each seed: other people, other data)")
+    print(f"\n6. Difficulty presets, seeds {seeds}, {args.train_sessions} training sessions (median over seeds; "
+          "each seed: other people, other data)")
     runs = []
     for preset in presets:
         for seed in seeds:
-            train, test = generate(preset_config(preset, seed=seed))
+            train, test = generate(preset_config(preset, seed=seed,
+                                                 train=training_sessions(args.train_sessions)))
             start = time.perf_counter()
             models = train_all(train, seed=seed, progress=False)
             t_train = time.perf_counter() - start
@@ -322,13 +371,16 @@ def bench_presets(args) -> int:
                   f"{100 * run['unknown_rejected_min']:.0f}-{100 * max(1e-9, run['unknown_rejected_median']):.0f} % "
                   f"(min-median) of swimmers; sklearn LDA summed {100 * run['lda_summed']:.1f} %, window SVC "
                   f"{100 * run['svc_window_median']:.1f} %; trained in {t_train:.0f} s", flush=True)
+            print(f"   {'':<10}         open-set reference (divers' Mahalanobis, held-out sessions' 95th "
+                  f"percentile): known rejected {100 * run['ref_open_known_rejected']:.1f} %, swimmers rejected "
+                  f"{100 * run['ref_open_unknown_rejected']:.1f} %, AUC {run['ref_open_auc']:.3f}", flush=True)
             print(f"   {'':<10}         sequential (F={f}, up to {e['sequential']['max_frames']}): "
                   f"{100 * run['seq_decision']:.1f} %, known rejected {100 * run['seq_known_rejected']:.1f} %, "
                   f"wrong accepted {100 * run['seq_wrong_accepted']:.1f} %, {run['seq_frames']:.0f} frames; "
                   f"Diver models reject >= {100 * run['seq_unknown_rejected_min']:.0f} % of swimmers", flush=True)
     keys = ("frame", "decision", "known_rejected", "wrong_accepted", "ece", "unknown_rejected_min", "diver_known_rejected_max",
             "auc_min", "mean_decision_all_models", "lda_frame", "lda_summed", "svc_window_median",
-            "seq_decision", "seq_known_rejected", "seq_wrong_accepted", "seq_unknown_rejected_min", "train_s")
+            "ref_open_known_rejected", "ref_open_unknown_rejected", "ref_open_auc", "seq_decision", "seq_known_rejected", "seq_wrong_accepted", "seq_unknown_rejected_min", "train_s")
     print(f"\n   medians over seeds {seeds}")
     width = {k: max(14, len(k) + 2) for k in keys}
     print(f"   {'preset':<10}" + "".join(f"{k:>{width[k]}}" for k in keys[:-1]) + f"{'train s':>10}")

@@ -99,6 +99,22 @@ TRAIN_SESSIONS: tuple[SessionSpec, ...] = (
     SessionSpec(camera="720p", distance=(1.5, 3.5), camera_height=(0.4, 1.0),
                 azimuth_deg=25.0, aim_jitter_deg=3.0, roll_sd_deg=3.0),
 )
+def training_sessions(count: int = len(TRAIN_SESSIONS)) -> tuple[SessionSpec, ...]:
+    """``count`` training sessions cycling through :data:`TRAIN_SESSIONS`'
+    three set-ups (near, farther, lower), each on its own day (fresh habits).
+
+    More days of the same footage (the split's frames are shared among them)
+    is what most helps a model meet a known person on a new day: see README,
+    "More training days".
+
+    Raises:
+        InputError: ``count`` < 1.
+    """
+    if int(count) < 1:
+        raise InputError(f"is {count} (expected at least 1 training session)", "train_sessions")
+    return tuple(TRAIN_SESSIONS[i % len(TRAIN_SESSIONS)] for i in range(int(count)))
+
+
 #: The robot's camera: farther, lower and steadier (the dive is another session).
 TEST_SESSION = SessionSpec(camera="1080p", distance=(3.0, 6.0), camera_height=(0.5, 1.2),
                            azimuth_deg=15.0, aim_jitter_deg=2.0, roll_sd_deg=1.0)
@@ -360,4 +376,5 @@ def with_noise(config: SynthConfig, noise_scale: float | None = None,
 
 
 __all__ = ["DEFAULT_PRESET", "PRESETS", "SessionSpec", "Subject", "SynthConfig", "SynthPreset", "TEST_SESSION",
-           "TRAIN_SESSIONS", "choose_subjects", "generate", "preset_config", "render_split", "with_noise"]
+           "TRAIN_SESSIONS", "choose_subjects", "generate", "preset_config", "render_split", "training_sessions",
+           "with_noise"]

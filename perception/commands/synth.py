@@ -26,8 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--swimmers", type=int, default=d.n_swimmers, metavar="N",
                         help=f"number of swimmers (default {d.n_swimmers})")
     parser.add_argument("--train-frames", type=int, default=d.train_frames, metavar="N",
-                        help=f"training frames per person, shared among the {len(d.train)} training "
+                        help=f"training frames per person, shared among the training "
                              f"sessions (default {d.train_frames})")
+    parser.add_argument("--train-sessions", type=int, default=len(d.train), metavar="N",
+                        help=f"training sessions (days, each with the people's own posture of the day), "
+                             f"cycling through the {len(d.train)} set-ups near / farther / lower "
+                             f"(default {len(d.train)})")
     parser.add_argument("--test-frames", type=int, default=d.test_frames, metavar="N",
                         help=f"test frames per person (default {d.test_frames})")
     parser.add_argument("--noise", type=float, default=None, metavar="X",
@@ -65,14 +69,15 @@ def _sessions(sessions, camera, distance):
 def run(args: argparse.Namespace) -> int:
     from perception.datasets import write_keypoint_csv
     from perception.errors import InputError
-    from perception.synth import SynthConfig, generate, preset_config
+    from perception.synth import SynthConfig, generate, preset_config, training_sessions
 
     base = SynthConfig()
     try:
+        train_sessions = training_sessions(args.train_sessions)
         config = preset_config(
             args.preset, args.noise, args.failures, n_divers=args.divers, n_swimmers=args.swimmers, train_frames=args.train_frames,
             test_frames=args.test_frames, seed=args.seed, sex=args.sex,
-            train=_sessions(base.train, args.train_camera, args.train_distance),
+            train=_sessions(train_sessions, args.train_camera, args.train_distance),
             test=_sessions(base.test, args.test_camera, args.test_distance))
         train, test = generate(config)
     except InputError as exc:  # name the command-line option, not the config field
@@ -80,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         split = location.split("[")[0].split(".")[0]
         option = {"n_divers": "--divers", "n_swimmers": "--swimmers", "train_frames": "--train-frames",
                   "test_frames": "--test-frames", "noise": "--noise", "failures": "--failures",
-                  "preset": "--preset"}.get(location)
+                  "preset": "--preset", "train_sessions": "--train-sessions"}.get(location)
         if option is None and location.endswith(".distance") and split in ("train", "test"):
             option = f"--{split}-distance"
         raise InputError(exc.problem, option or location) from None

@@ -169,7 +169,7 @@ def test_synth_command_reports_bad_options_without_traceback(tmp_path, capsys):
     from mission.cli import main
 
     for option, value in (("--train-frames", "-5"), ("--divers", "-1"), ("--noise", "-1"),
-                          ("--failures", "-2")):
+                          ("--failures", "-2"), ("--train-sessions", "0")):
         assert main(["synth", "--out", str(tmp_path), option, value]) == 2
         err = capsys.readouterr().err
         assert f"error: {option}: " in err and "Traceback" not in err  # names the option itself
@@ -203,3 +203,24 @@ def test_synth_command_preset_and_session_options(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:  # argparse's own choice check
         main(["synth", "--out", str(out), "--preset", "murky"])
     assert exit_info.value.code == 2 and "invalid choice: 'murky'" in capsys.readouterr().err
+
+
+def test_more_training_sessions_share_the_same_frames_over_more_days(tmp_path, capsys):
+    from mission.cli import main
+
+    from perception.synth import TRAIN_SESSIONS, training_sessions
+
+    assert training_sessions() == TRAIN_SESSIONS
+    assert training_sessions(5) == TRAIN_SESSIONS + TRAIN_SESSIONS[:2]
+    config = preset_config("clean", n_divers=1, n_swimmers=1, train_frames=60, test_frames=6,
+                           train=training_sessions(6))
+    train, _ = generate(config)
+    sessions = np.unique(train.session)
+    assert len(sessions) == 6 and len(train) == 2 * 60  # the same footage, over six days
+    counts = {s: int(np.sum(train.session == s)) for s in sessions}
+    assert set(counts.values()) == {20}  # 10 frames per person per session
+    out = tmp_path / "data"
+    assert main(["synth", "--out", str(out), "--divers", "1", "--swimmers", "0", "--train-frames", "8",
+                 "--test-frames", "2", "--train-sessions", "4"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert "train4-720p-1-2.5m" in first and "train5" not in first
