@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from mission.builtins import default_catalog
 from mission.context import MissionResult
 from mission.engine import Engine
 from mission.log import MissionLog
@@ -39,6 +40,24 @@ class Run:
     @property
     def log(self) -> MissionLog:
         return self.engine.log
+
+
+@pytest.fixture(autouse=True)
+def installation_catalog_unchanged():
+    """Every test sees the installation's catalog as registered (its parts in
+    registration order, which messages list): what a test changes in it is put
+    back afterwards, so no test depends on which ran before it."""
+    catalog = default_catalog()
+    saved = catalog.copy()
+    yield
+    for table in ("states", "vehicles", "backends", "checks"):
+        now, then = getattr(catalog, table), getattr(saved, table)
+        if _in_order(now) != _in_order(then):  # dicts compare equal in any order
+            setattr(catalog, table, then)
+
+
+def _in_order(table):
+    return list(table.items()) if isinstance(table, dict) else list(table)
 
 
 @pytest.fixture

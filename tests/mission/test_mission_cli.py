@@ -118,8 +118,12 @@ def test_run_target_unknown_to_the_models_exit_2(mission_files, tmp_path, capsys
 
 def test_run_unavailable_driver_exit_2(mission_files, capsys, monkeypatch):
     from mission.builtins import default_catalog
-    # as in an installation whose catalog has no MAVLink driver
-    monkeypatch.delitem(default_catalog().vehicles, "mavlink")
+    # as in an installation whose catalog has no MAVLink driver: a table without it in the
+    # installation's catalog for this test (monkeypatch puts the original table back, in
+    # its order; deleting and re-adding the entry would move mavlink after scripted)
+    catalog = default_catalog()
+    monkeypatch.setattr(catalog, "vehicles",
+                        {name: d for name, d in catalog.vehicles.items() if name != "mavlink"})
     code = main(["run", str(mission_files["offline"]), "--set", "vehicle.driver=mavlink"])
     assert code == 2
     assert "vehicle.driver: found 'mavlink', expected one of scripted" in capsys.readouterr().err
