@@ -11,7 +11,10 @@
   camera) and ``mediapipe`` / ``onnx`` (real images:
   :mod:`mission.integration.camera`), each with its offline models, online
   trainer and models-directory check;
-* the checks loading runs before anything is built (:mod:`mission.preflight`).
+* the checks loading runs before anything is built (:mod:`mission.preflight`);
+* with the parts that read them, the mission file's ``world:``
+  (:mod:`mission.world_settings`) and ``simulator:``
+  (:mod:`mission.simulator_settings`) sections.
 
 Every part is named by its import path, so registering imports none of them:
 loading a mission imports only the states it names, and no driver or
@@ -44,6 +47,11 @@ _SIM = "mission.integration.sim"
 #: mavlink driver flies and the scripted vehicle stands in for.
 ARDUSUB_MODES = "drivers.ardusub:ARDUSUB_MODES"
 _CAMERA = "mission.integration.camera"
+#: The top-level sections the built-in parts read, each declared by the parts
+#: that read it: ``world:`` (the scripted test world; the simulator places its
+#: divers and drops the link from it) and ``simulator:`` (the simulated water).
+WORLD_SECTION = {"world": "mission.world_settings:WorldSpec"}
+SIMULATOR_SECTION = {"simulator": "mission.simulator_settings:SimulatorSpec"}
 
 
 def register_builtins(catalog: Catalog) -> Catalog:
@@ -53,14 +61,19 @@ def register_builtins(catalog: Catalog) -> Catalog:
 
     catalog.add_vehicle("mavlink", f"{_SIM}:build_mavlink_vehicle",
                         config="mission.mavlink_settings:MavlinkSettings", modes=ARDUSUB_MODES,
+                        # in lock-step with the simulator (simulated clock): its start depth,
+                        # boot and world.link_lost_at; on a real vehicle its depth before telemetry
+                        sections={**WORLD_SECTION, **SIMULATOR_SECTION},
                         doc="ArduSub over MAVLink (a BlueROV2, or with the simulated clock the "
                             "in-process simulator in lock-step)")
     catalog.add_vehicle("scripted", "mission.scripted:build_vehicle", clock="simulated",
                         modes=ARDUSUB_MODES,  # it stands in for an ArduSub vehicle
+                        sections=WORLD_SECTION,
                         doc="the kinematic test world")
 
     catalog.add_perception("sim", f"{_SIM}:build_sim_perception", models=IMAGE_MODELS,
                            trainer=IMAGE_TRAINER, model_check=IMAGE_MODEL_CHECK,
+                           sections={**WORLD_SECTION, **SIMULATOR_SECTION},
                            doc="the simulated divers, camera and pose estimator")
     catalog.add_pose_backend("mediapipe", "perception.pose.mediapipe_backend:MediaPipePoseBackend",
                              library="mediapipe", options=f"{_CAMERA}:mediapipe_options",
@@ -71,6 +84,7 @@ def register_builtins(catalog: Catalog) -> Catalog:
     catalog.add_perception("scripted", "mission.scripted:build_perception",
                            models="mission.scripted:build_models",
                            trainer="mission.scripted:build_trainer", model_check=None,
+                           sections=WORLD_SECTION,
                            doc="the scripted test world's ADRs")
 
     for check in ("available", "models", "camera", "simulator_divers", "subjects"):

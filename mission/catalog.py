@@ -9,7 +9,9 @@ built-in parts to a catalog, and a user adds their own the same way::
     from mission.builtins import default_catalog
     catalog = default_catalog().copy()
     catalog.add_state("Hover", "mypkg.states:HoverState")
-    catalog.add_vehicle("myrov", "mypkg.rov:build_vehicle")
+    catalog.add_vehicle("myrov", "mypkg.rov:build_vehicle",
+                        config="mypkg.rov:RovSettings",            # its keys under vehicle:
+                        sections={"tether": "mypkg.rov:Tether"})  # its own section, tether:
     spec = load_mission("dive.yaml", catalog=catalog)
 
 Each part is given as the object itself or as ``"package.module:attribute"``
@@ -23,7 +25,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import importlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -70,6 +72,9 @@ class VehicleDriver:
     #: The flight modes the driver flies (their names: a table's keys), which a
     #: state's ``mode:`` is checked against; None: the driver names none.
     modes: Ref | None = None
+    #: The top-level sections of the mission file the driver reads, ``(key,
+    #: dataclass of param() fields)`` (:meth:`Catalog.mission_sections`).
+    sections: tuple[tuple[str, Ref], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -92,6 +97,8 @@ class PerceptionBackend:
     library: str | None = None
     #: ``options(spec) -> dict``: the pose backend's options from the mission.
     pose_options: Ref | None = None
+    #: The top-level sections of the mission file the backend reads (as a driver's).
+    sections: tuple[tuple[str, Ref], ...] = ()
 
 
 class Catalog:
@@ -111,30 +118,39 @@ class Catalog:
         self.states[name] = cls
 
     def add_vehicle(self, name: str, build: Ref, *, clock: str = "real", config: Ref | None = None,
-                    modes: Ref | None = None, doc: str = "") -> None:
+                    modes: Ref | None = None, sections: Mapping[str, Ref] | None = None,
+                    doc: str = "") -> None:
         """``vehicle.driver: NAME``; ``config``: the driver's own keys under ``vehicle:``
         (a dataclass of :func:`mission.fields.param` fields); ``modes``: the flight
         modes it flies (a table whose keys are their names, e.g.
-        ``"drivers.ardusub:ARDUSUB_MODES"``), imported only when a mission names a mode."""
-        self.vehicles[name] = VehicleDriver(name, build, clock, doc, config, modes)
+        ``"drivers.ardusub:ARDUSUB_MODES"``), imported only when a mission names a mode;
+        ``sections``: the top-level sections of the mission file it reads, by key
+        (``{"simulator": "mission.simulator_settings:SimulatorSpec"}``: a dataclass
+        of ``param()`` fields, each with a default; read as ``spec.simulator``)."""
+        self.vehicles[name] = VehicleDriver(name, build, clock, doc, config, modes,
+                                            _sections(sections))
 
     def add_perception(self, name: str, build: Ref, *, models: Ref | None = None,
                        trainer: Ref | None = None, model_check: Ref | None = MANIFEST_MODEL_CHECK,
-                       doc: str = "") -> None:
-        self.backends[name] = PerceptionBackend(name, build, models, trainer, model_check, doc)
+                       sections: Mapping[str, Ref] | None = None, doc: str = "") -> None:
+        """``perception.backend: NAME``; ``sections`` as :meth:`add_vehicle`'s."""
+        self.backends[name] = PerceptionBackend(name, build, models, trainer, model_check, doc,
+                                                sections=_sections(sections))
 
     def add_pose_backend(self, name: str, pose: Ref, *, library: str | None = None,
-                         options: Ref | None = None, doc: str = "") -> None:
+                         options: Ref | None = None, sections: Mapping[str, Ref] | None = None,
+                         doc: str = "") -> None:
         """``perception.backend: NAME``: the frames of ``perception.camera`` (a video,
         a folder of images or a camera) through the pose backend ``pose`` (a
         :class:`perception.pose.PoseBackend` class or factory, or its import
         path), with the DRP, pose filter and ADRs of the image backends and
         their pre-trained models and online trainer. ``library``: the package
         it needs, which loading checks is installed; ``options(spec) -> dict``:
-        its options from the mission (none by default)."""
+        its options from the mission (none by default); ``sections`` as
+        :meth:`add_vehicle`'s."""
         self.backends[name] = PerceptionBackend(name, POSE_PERCEPTION, IMAGE_MODELS,
                                                 IMAGE_TRAINER, IMAGE_MODEL_CHECK, doc, pose,
-                                                library, options)
+                                                library, options, _sections(sections))
 
     def add_check(self, check: Ref) -> None:
         self.checks.append(check)
@@ -150,6 +166,29 @@ class Catalog:
         accepts their keys under ``vehicle:``)."""
         return tuple(dict.fromkeys(resolve(d.config) for d in self.vehicles.values()
                                    if d.config is not None))
+
+    def mission_sections(self) -> tuple[tuple[str, type], ...]:
+        """The top-level sections of the mission file the parts declare, ``(key,
+        dataclass)``: the vehicle drivers' then the perception backends', in
+        registration order (the loader accepts these keys; a part's section
+        whose part is not in the catalog is an unknown key).
+
+        Raises:
+            ValueError: two parts declare one key with different dataclasses.
+        """
+        found: dict[str, tuple[type, str]] = {}
+        parts = [("vehicle driver", d) for d in self.vehicles.values()] + \
+            [("perception backend", b) for b in self.backends.values()]
+        for kind, part in parts:
+            for key, ref in part.sections:
+                cls = resolve(ref)
+                first = found.setdefault(key, (cls, f"the {kind} {part.name!r}"))
+                if first[0] is not cls:
+                    raise ValueError(f"the mission section {key!r} is {first[0].__qualname__} "
+                                     f"for {first[1]} and {cls.__qualname__} for the {kind} "
+                                     f"{part.name!r}: parts reading one section share its "
+                                     "declaration")
+        return tuple((key, cls) for key, (cls, _) in found.items())
 
     def vehicle_modes(self) -> tuple[str, ...] | None:
         """The flight modes the registered vehicle drivers fly, in registration order
@@ -170,6 +209,10 @@ class Catalog:
         other.backends = dict(self.backends)
         other.checks = list(self.checks)
         return other
+
+
+def _sections(sections: Mapping[str, Ref] | None) -> tuple[tuple[str, Ref], ...]:
+    return tuple((sections or {}).items())
 
 
 _ACTIVE: contextvars.ContextVar[Catalog | None] = contextvars.ContextVar("mission_catalog",

@@ -6,7 +6,11 @@ it gives (:class:`MissionSpec`, :class:`StateSpec`, :class:`MachineSpec`).
 They import no loader, no driver and no integration: :mod:`mission.loader`
 reads a file into them with a :class:`~mission.catalog.Catalog` of what
 exists (states, vehicle drivers, perception backends); :mod:`mission.spec`
-is the public face of both.
+is the public face of both. The sections a part reads on its own (a driver's
+keys under ``vehicle:``, the scripted world's ``world:``, the simulator's
+``simulator:``) are declared next to the part and registered with it in the
+catalog (:mod:`mission.mavlink_settings`, :mod:`mission.world_settings`,
+:mod:`mission.simulator_settings`); :func:`document_section` adds them.
 
 Every default here is the one place that parameter is defined (the paper's
 numbers come from :mod:`perception.params`, the model names from
@@ -296,218 +300,6 @@ class ControlSpec:
 
 
 @dataclass(frozen=True)
-class Interval:
-    """A span of mission time."""
-
-    start: float = param(Float(minimum=0, unit="s"), doc="From this mission time.")
-    end: float = param(Float(exclusive_minimum=0, unit="s"), doc="Until this mission time.")
-
-
-@dataclass(frozen=True)
-class DiverSpec:
-    """A diver in the water (ground truth: the mission never reads it)."""
-
-    label: str = param(Str(pattern=LABEL_PATTERN, what="a diver label"),
-                       doc="The diver's true identity.")
-    bearing_deg: float = param(Float(-360, 360, unit="deg"),
-                               doc="Direction from the vehicle's start, clockwise from north.")
-    distance: float = param(Float(exclusive_minimum=0, unit="m"),
-                            doc="Distance from the vehicle's start.")
-    depth: float = param(Float(unit="m"), 0.0,
-                         doc="Depth relative to the vehicle's start (positive: deeper).")
-    appears_as: str | None = param(Nullable(Str(pattern=LABEL_PATTERN, what="a diver label")),
-                                   None, "Whose body measurements this diver shows (a "
-                                   "look-alike); default: its own.")
-    hidden: tuple[Interval, ...] = param(ListOf(Section(Interval)), (),
-                                         "Times when the diver cannot be seen (turbidity, "
-                                         "occlusion).")
-    subject: int | None = param(Nullable(Int(minimum=1)), None,
-                                "Simulator: the ANSUR II subject whose body the diver has; default: "
-                                "the models' subject of its label (or of appears_as), else a "
-                                "person drawn from the seed.")
-
-
-@dataclass(frozen=True)
-class WorldSpec:
-    """The scripted test world (perception.backend: scripted, vehicle.driver: scripted);
-    the simulator (perception.backend: sim) reads ``divers`` and ``link_lost_at``."""
-
-    divers: tuple[DiverSpec, ...] | None = param(
-        Nullable(ListOf(Section(DiverSpec))), None,
-        "The divers; default: parameters.divers divers around the start, placed from the seed.")
-    known: tuple[str, ...] | None = param(
-        Nullable(ListOf(Str(pattern=LABEL_PATTERN, what="a diver label"), min_items=1)), None,
-        "Labels the pre-trained (offline) models know; default: the divers'.")
-    fov_deg: float = param(Float(exclusive_minimum=0, maximum=180, unit="deg"), 80.0,
-                           "Horizontal field of view of the camera.")
-    max_range: float = param(Float(exclusive_minimum=0, unit="m"), 12.0,
-                             "Farther divers are not detected.")
-    pose_range: float = param(Float(exclusive_minimum=0, unit="m"), 6.0,
-                              "Closer divers give a pose (and ADRs); farther ones only a box.")
-    feature_noise: float = param(Float(minimum=0), 0.02,
-                                 "Standard deviation of the ADR noise around a diver's centroid.")
-    filter_pass: float = param(Float(0, 1), 0.8,
-                               "Fraction of the poses that pass the anthropometric filter.")
-    drp_noise: float = param(Float(minimum=0), 0.02,
-                             "Relative standard deviation of the DRP distance.")
-    max_speed: float = param(Float(exclusive_minimum=0, maximum=20, unit="m/s"), 1.0,
-                             "Speed at full surge (and sway) demand.")
-    max_yaw_rate_deg: float = param(Float(exclusive_minimum=0, maximum=720, unit="deg/s"), 60.0,
-                                    "Yaw rate at full yaw demand.")
-    max_heave: float = param(Float(exclusive_minimum=0, maximum=20, unit="m/s"), 0.5,
-                             "Vertical speed at full heave demand.")
-    start_depth: float = param(Float(0, 1000, unit="m"), 0.0,
-                               "Scripted vehicle: depth at the start (the divers' depths stay "
-                               "relative to it).")
-    link_lost_at: float | None = param(Nullable(Float(0, 86_400, unit="s")), None,
-                                       "Mission time at which the vehicle link drops "
-                                       "(failsafe tests).")
-    battery_voltage: float | None = param(Nullable(Float(0, 100, unit="V")), 16.8,
-                                          "Scripted vehicle: battery voltage at the start "
-                                          "(null: no battery monitor reported).")
-    battery_drain: float = param(Float(0, 10, unit="V/s"), 0.0,
-                                 "Scripted vehicle: the battery voltage falls this much per "
-                                 "second (guard tests).")
-    leak_at: float | None = param(Nullable(Float(0, 86_400, unit="s")), None,
-                                  "Scripted vehicle: mission time at which it reports a leak.")
-    heartbeat_gap: Interval | None = param(Nullable(Section(Interval)), None,
-                                           "Scripted vehicle: no heartbeat in this span of "
-                                           "mission time (a poor link; guard tests).")
-
-
-_PRESET = " Default: the preset's."
-
-
-def _water_presets() -> tuple[str, ...]:
-    """The simulator's water presets, named by the simulator itself (imported
-    only when a mission names one: a mission that does not, loads without it)."""
-    from drivers.sim.water import PRESETS
-
-    return tuple(PRESETS)
-
-
-@dataclass(frozen=True)
-class SimulatorSpec:
-    """The simulated water behind vehicle.driver: mavlink and perception.backend: sim.
-
-    Divers are real ANSUR II bodies: with ``bodies: models`` the people the
-    offline models were trained on (``subjects.json`` in the models
-    directory maps each label to its ANSUR II subject), with ``bodies: ansur``
-    other people drawn from the seed. Unless ``world.divers`` places them,
-    they stand around the vehicle's start at seeded bearings and distances,
-    facing it, so the robot has to search for them.
-    """
-
-    bodies: str | None = param(Nullable(Str(choices=("models", "ansur"))), None,
-                               "Who is in the water: 'models' (the divers the pre-trained models "
-                               "know) or 'ansur' (other ANSUR II people); default: models offline, "
-                               "ansur online.")
-    divers: tuple[str, ...] | None = param(
-        Nullable(ListOf(Str(pattern=LABEL_PATTERN, what="a diver label"), min_items=1)), None,
-        "Labels of the divers in the water (bodies: models: the models' labels); default: "
-        "parameters.divers of the models' divers, or ansur_<subject id> people.")
-    distance_min: float = param(Float(exclusive_minimum=0, unit="m"), 3.0,
-                                "Nearest a diver stands from the vehicle's start.")
-    distance_max: float = param(Float(exclusive_minimum=0, unit="m"), 6.0,
-                                "Farthest a diver stands from the vehicle's start.")
-    depth: float = param(Float(minimum=0, maximum=100, unit="m"), 2.5,
-                         "Depth of the vehicle at the start and of the divers' torso centres.")
-    depth_jitter: float = param(Float(minimum=0, unit="m"), 0.3,
-                                "The divers' depths vary by up to this much.")
-    facing_jitter_deg: float = param(Float(0, 90, unit="deg"), 15.0,
-                                     "Divers face the vehicle's start, give or take this much.")
-    motion: str = param(Str(choices=("natural", "still")), "natural",
-                        "natural: divers sway, bob and turn a little; still: postures only.")
-    face_vehicle: bool = param(Bool(), True,
-                               "Divers turn to face the vehicle once it comes within "
-                               "attention_range, as divers working with a robot do.")
-    attention_range: float = param(Float(exclusive_minimum=0, unit="m"), 8.0,
-                                   "How close the vehicle must be for a diver to turn to it.")
-    turn_rate_deg: float = param(Float(exclusive_minimum=0, maximum=360, unit="deg/s"), 20.0,
-                                 "How fast a diver turns to face the vehicle.")
-    camera: str = param(Str(choices=("1080p", "720p")), "1080p",
-                        "Camera preset of the vehicle's camera (perception.camera presets).")
-    camera_pitch_deg: float = param(Float(-90, 90, unit="deg"), 0.0,
-                                    "Tilt of the camera on the vehicle, positive up.")
-    boot: bool = param(Bool(), False,
-                       "Start the simulated ArduSub just booted, at the mission's first instant "
-                       "(as 'diverid sim --boot'): arming refused for ~2 s, depth modes refused "
-                       "and status CRITICAL until an altitude estimate, LOCAL_POSITION_NED only "
-                       "once an EKF origin exists; INIT waits up to vehicle.ready_timeout.")
-    preset: str | None = param(Nullable(Str(choices=_water_presets)), None,
-                        "Difficulty of the simulated water: calm (clear, upright divers facing "
-                        "the robot, the training set's estimator, no strangers, still water: the "
-                        "simulator as it always was), pool (a pool test dive: another session's "
-                        "estimator noise, tilts and turns, bubbles, a stranger, several people in "
-                        "view, camera latency and drops) or open_water (murky and moving: less "
-                        "visibility varying with depth and time, more failures, strangers and a "
-                        "swimmer, a current with gusts). Every knob below overrides the preset's "
-                        "value (drivers.sim.water.PRESETS). Default (null): drivers.sim.water.DEFAULT_PRESET.")
-    visibility: float | None = param(Nullable(Float(exclusive_minimum=0, unit="m")), None,
-                            'Turbidity: underwater visibility at the surface; divers farther away are not seen at all (calm 12 m).' + _PRESET)
-    pose_max_range: float | None = param(Nullable(Float(exclusive_minimum=0, unit="m")), None,
-                            'Beyond this range the pose estimator gives a person box only (calm 6 m).' + _PRESET)
-    noise_scale: float | None = param(Nullable(Float(0, 5)), None,
-                            "Pose estimator underwater: keypoint noise SD in COCO OKS units (the training set's: 0.1)." + _PRESET)
-    pixel_noise: float | None = param(Nullable(Float(0, 100, unit="px")), None,
-                            "Keypoint noise independent of the person's size (blur, heatmap stride)." + _PRESET)
-    fast_arm_rate: float | None = param(Nullable(Float(0, 1)), None,
-                            'Per arm and frame: the arm moved fast and the wrist (and partly the elbow) is thrown off.' + _PRESET)
-    swap_rate: float | None = param(Nullable(Float(0, 1)), None,
-                            'Per frame: the whole body labelled left-for-right.' + _PRESET)
-    pair_swap_rate: float | None = param(Nullable(Float(0, 1)), None,
-                            'Per frame: one left/right pair of joints exchanged.' + _PRESET)
-    miss_rate: float | None = param(Nullable(Float(0, 1)), None,
-                            'Per keypoint and frame: the joint is not reported.' + _PRESET)
-    garbage_rate: float | None = param(Nullable(Float(0, 1)), None,
-                            "Per frame: the whole pose scattered over the person's box." + _PRESET)
-    tilt_deg: float | None = param(Nullable(Float(0, 90, unit="deg")), None,
-                            'Divers hover at a tilt: SD of their pitch (roll: half of it), drawn per behaviour slot.' + _PRESET)
-    horizontal_rate: float | None = param(Nullable(Float(0, 1)), None,
-                            'Share of behaviour slots a diver swims horizontally (pitched 80 deg).' + _PRESET)
-    turn_away_rate: float | None = param(Nullable(Float(0, 1)), None,
-                            'Share of behaviour slots a diver turns away (100-180 deg off its heading).' + _PRESET)
-    behaviour_period_s: float | None = param(Nullable(Float(exclusive_minimum=0, maximum=3600, unit="s")), None,
-                            'Length of a behaviour slot (attitude changes smoothly between slots).' + _PRESET)
-    bubble_rate: float | None = param(Nullable(Float(0, 1)), None,
-                            "Share of breaths whose exhaled bubbles hide the diver's head and shoulders." + _PRESET)
-    breath_period_s: float | None = param(Nullable(Float(exclusive_minimum=0, maximum=60, unit="s")), None,
-                            'Time between breaths.' + _PRESET)
-    bubble_duration_s: float | None = param(Nullable(Float(0, 60, unit="s")), None,
-                            "How long a breath's bubbles hide the joints." + _PRESET)
-    visibility_depth_loss: float | None = param(Nullable(Float(0, 1)), None,
-                            'Turbidity: share of the visibility lost per metre of depth.' + _PRESET)
-    visibility_variation: float | None = param(Nullable(Float(0, 0.9)), None,
-                            "Turbidity: relative amplitude of the visibility's variation over time." + _PRESET)
-    visibility_period_s: float | None = param(Nullable(Float(exclusive_minimum=0, maximum=86400, unit="s")), None,
-                            'Period of that variation.' + _PRESET)
-    turbidity_noise: float | None = param(Nullable(Float(0, 5)), None,
-                            'Extra keypoint noise (OKS units) at the visibility range, growing with (range/visibility)^2.' + _PRESET)
-    attenuation: float | None = param(Nullable(Float(0, 10)), None,
-                            'Detection confidence falls by exp(-attenuation * range / visibility).' + _PRESET)
-    mutual_occlusion: bool | None = param(Nullable(Bool()), None,
-                            'Keypoints of a diver on the silhouette of a nearer one are not reported.' + _PRESET)
-    strangers: int | None = param(Nullable(Int(0, 10)), None,
-                            'ANSUR II people the models never saw, in dive gear, among the divers.' + _PRESET)
-    swimmers: int | None = param(Nullable(Int(0, 10)), None,
-                            'Never-seen people without gear (swimmer posture) among the divers.' + _PRESET)
-    arc_deg: float | None = param(Nullable(Float(exclusive_minimum=0, maximum=360, unit="deg")), None,
-                            'Everyone stands within this arc of bearings from the start (360: evenly around it; less: several in view at once).' + _PRESET)
-    current_speed: float | None = param(Nullable(Float(0, 2, unit="m/s")), None,
-                            'Steady water current carrying the vehicle.' + _PRESET)
-    current_direction_deg: float | None = param(Nullable(Float(0, 360, unit="deg")), None,
-                            'Where the current flows to, clockwise from north (default: drawn from the seed).' + _PRESET)
-    gust_speed: float | None = param(Nullable(Float(0, 2, unit="m/s")), None,
-                            "Amplitude of the current's gusts (along and across it)." + _PRESET)
-    gust_period_s: float | None = param(Nullable(Float(exclusive_minimum=0, maximum=3600, unit="s")), None,
-                            'Period of the gusts.' + _PRESET)
-    latency_s: float | None = param(Nullable(Float(0, 5, unit="s")), None,
-                            'Camera: a frame reaches the pose estimator this long after capture.' + _PRESET)
-    frame_drop_rate: float | None = param(Nullable(Float(0, 1)), None,
-                            'Camera: share of frames lost.' + _PRESET)
-
-
-@dataclass(frozen=True)
 class EventChanges:
     """Parameters an event changes (only those given)."""
 
@@ -718,9 +510,6 @@ class _Document:
     perception: PerceptionSpec = param(Section(PerceptionSpec), PerceptionSpec(),
                                        PerceptionSpec.__doc__)
     control: ControlSpec = param(Section(ControlSpec), ControlSpec(), ControlSpec.__doc__)
-    world: WorldSpec = param(Section(WorldSpec), WorldSpec(), WorldSpec.__doc__)
-    simulator: SimulatorSpec = param(Section(SimulatorSpec), SimulatorSpec(),
-                                     SimulatorSpec.__doc__)
     events: tuple[EventSpec, ...] = param(ListOf(Section(EventSpec)), (),
                                           "Scheduled parameter changes.")
     initial: str | None = param(Nullable(Str(pattern=STATE_NAME_PATTERN, what="a state name")),
@@ -741,20 +530,53 @@ class _Document:
 DOCUMENT = Section(_Document, what="a mission: a mapping with mission, framework and states")
 
 
+#: The key after which the sections the catalog's parts declare come (``world``,
+#: ``simulator``: :meth:`mission.catalog.Catalog.mission_sections`).
+_SECTIONS_AFTER = "control"
+
+
 @functools.cache
-def document_section(vehicle_configs: tuple[type, ...] = ()) -> Section:
+def document_section(vehicle_configs: tuple[type, ...] = (),
+                     sections: tuple[tuple[str, type], ...] = ()) -> Section:
     """The mission document with the ``vehicle:`` keys of the drivers whose own
-    settings are ``vehicle_configs`` (what the catalog in use registers)."""
-    if not vehicle_configs:
+    settings are ``vehicle_configs`` and the top-level ``sections`` (``(key,
+    dataclass)``) the parts declare: what the catalog in use registers.
+
+    Raises:
+        ValueError: a declared section takes the key of one of the document's own.
+    """
+    if not vehicle_configs and not sections:
         return DOCUMENT
-    vehicle = vehicle_section(vehicle_configs)
-    cls = dataclasses.make_dataclass(
-        "_Document", [("vehicle", vehicle, param(Section(vehicle), vehicle(),
-                                                 VehicleSpec.__doc__))],
-        bases=(_Document,), frozen=True, kw_only=True,
-        namespace={"__doc__": _Document.__doc__})
+    own = [f.name for f in dataclasses.fields(_Document)]
+    fields = []
+    for field in dataclasses.fields(_Document):
+        if field.name == "vehicle" and vehicle_configs:
+            vehicle = vehicle_section(vehicle_configs)
+            fields.append(("vehicle", vehicle, param(Section(vehicle), vehicle(),
+                                                     VehicleSpec.__doc__)))
+        else:
+            fields.append(_copied(field))
+        if field.name == _SECTIONS_AFTER:
+            fields += [_declared_section(key, cls, own) for key, cls in sections]
+    cls = dataclasses.make_dataclass("_Document", fields, frozen=True, kw_only=True,
+                                     namespace={"__doc__": _Document.__doc__})
     cls.__module__ = __name__
     return Section(cls, what=DOCUMENT.what)
+
+
+def _declared_section(key: str, cls: type, own: list[str]) -> tuple[str, type, Any]:
+    """A part's top-level section as a field of the document: optional, each key
+    defaulted (a mission whose parts do not read it leaves it out)."""
+    if key in own or not key.isidentifier():
+        raise ValueError(f"a part declares the mission section {key!r}, which "
+                         + ("is one of the document's own keys" if key in own
+                            else "is no identifier"))
+    try:
+        default = cls()
+    except TypeError as exc:
+        raise TypeError(f"the mission section {key!r} ({cls.__qualname__}) needs a default "
+                        f"for every key ({exc})") from None
+    return key, cls, param(Section(cls), default, cls.__doc__ or "")
 
 
 # --------------------------------------------------------------------------- the result
@@ -891,7 +713,6 @@ class MissionSpec:
     vehicle: VehicleSpec
     perception: PerceptionSpec
     control: ControlSpec
-    world: WorldSpec
     events: tuple[EventSpec, ...]
     initial: str
     states: dict[str, StateSpec]
@@ -900,7 +721,10 @@ class MissionSpec:
     #: key path → ``file:line:column`` (or ``--set ...``) of its value.
     locations: dict[str, str] = dataclasses.field(default_factory=dict, repr=False,
                                                   compare=False)
-    simulator: SimulatorSpec = SimulatorSpec()
+    #: The top-level sections the catalog's parts declare, by key (``world``,
+    #: ``simulator``: :meth:`mission.catalog.Catalog.mission_sections`), each
+    #: defaulted when the file leaves it out; read as attributes (``spec.world``).
+    sections: dict[str, Any] = dataclasses.field(default_factory=dict)
     #: The mission's guards and where their outcomes lead (top-level ``transitions``).
     guards: dict[str, GuardSpec] = dataclasses.field(default_factory=dict)
     transitions: dict[str, str] = dataclasses.field(default_factory=dict)
@@ -911,6 +735,15 @@ class MissionSpec:
     #: :func:`mission.preflight.check_vehicle_modes`).
     named_modes: tuple[tuple[str, str], ...] = dataclasses.field(default=(), repr=False,
                                                                  compare=False)
+
+    def __getattr__(self, name: str) -> Any:
+        """A section a part declares (``spec.world``, ``spec.simulator``)."""
+        sections = self.__dict__.get("sections")  # absent while copying or unpickling
+        if sections is not None and name in sections:
+            return sections[name]
+        known = f" (the sections its catalog's parts declare: {', '.join(sections) or 'none'})" \
+            if sections is not None and not name.startswith("__") else ""
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}{known}")
 
     @property
     def machine(self) -> MachineSpec:

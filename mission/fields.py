@@ -844,6 +844,13 @@ def param(kind: Kind, default: Any = REQUIRED, doc: str = "") -> Any:
     return dataclasses.field(default=default, metadata=metadata)
 
 
+#: A rule across the fields of a section that its fields' kinds cannot check: a
+#: section class may define ``problems(self, where) -> Iterator[SectionProblem]``
+#: (``where``: its key in the file) yielding ``(keys inside the section, found,
+#: expected)``; the loader locates each at those keys (file:line:column).
+SectionProblem = tuple[tuple[str | int, ...], str, str]
+
+
 def _field_kind(field: dataclasses.Field) -> Kind:
     kind = field.metadata.get("kind")
     if kind is None:

@@ -37,7 +37,7 @@ from .declarations import (SUBMISSION_DOCUMENT, document_section, CHANGEABLE_PAR
                            FRAMEWORKS, MachineSpec, MissionSpec, ModelCheck, ONLINE_MODEL_NAMES,
                            OUTCOME_PATTERN, PolicySpec, RESERVED_OUTCOMES,
                            RESERVED_OUTCOME_PREFIXES, STATE_NAME_PATTERN, StateSpec, VehicleSpec,
-                           WorldSpec, online_diver_names, _Document, _plain_value, _state_section,
+                           online_diver_names, _Document, _plain_value, _state_section,
                            _StateSection)
 from .fields import (INVALID, MAX_DEPTH, MAX_FILE_CHARS, REPORTED_TAG, Checker, Section,
                      abbreviate, compose, describe_node, join_path, MapOf, Str, mapping_items)
@@ -553,7 +553,9 @@ def _load_text(text: str, source: str, base_dir: Path, overrides: Sequence[str],
         ck.error(None, "", "an empty document",
                  "a mission: a mapping with mission, framework and states")
         raise InputErrors(ck.errors)
-    doc = document_section(_catalog.active().vehicle_configs()).check(root, "", ck)
+    catalog = _catalog.active()
+    document = document_section(catalog.vehicle_configs(), catalog.mission_sections())
+    doc = document.check(root, "", ck)
     spec = _build(doc, root, ck, source, Path(base_dir), model_check) \
         if doc is not INVALID else _partial_checks(root, ck, Path(base_dir))
     if ck.errors:
@@ -1264,16 +1266,14 @@ def _build(doc: _Document, root: Node, ck: Checker, source: str, base_dir: Path,
         if tolerance >= distance:
             ck.error(set_node, path, f"approach_tolerance {tolerance:g} m with "
                      f"approach_distance {distance:g} m", "a tolerance less than the distance")
-    _check_world(doc.world, root, ck)
-    _check_signing_key(doc.vehicle, root, ck, base_dir)
-    if doc.simulator.distance_max < doc.simulator.distance_min:
-        ck.error(_find(root, "simulator", "distance_max") or _find(root, "simulator"),
-                 "simulator.distance_max", f"{doc.simulator.distance_max:g} m",
-                 f"at least simulator.distance_min ({doc.simulator.distance_min:g} m)")
     catalog = _catalog.active()
+    sections = {key: getattr(doc, key) for key, _ in catalog.mission_sections()}
+    for key, section in sections.items():
+        _check_section(key, section, root, ck)
+    _check_signing_key(doc.vehicle, root, ck, base_dir)
     spec = MissionSpec(doc.mission, doc.framework, doc.description, p, doc.vehicle,
-                       doc.perception, doc.control, doc.world, doc.events, initial or "",
-                       states, source, base_dir, _locations(root, ck), doc.simulator,
+                       doc.perception, doc.control, doc.events, initial or "",
+                       states, source, base_dir, _locations(root, ck), sections,
                        guards, dict(doc.transitions or {}), catalog=catalog,
                        named_modes=tuple(dict.fromkeys(ck.named_modes)))
     if model_check is CATALOG_CHECKS:
@@ -1297,21 +1297,17 @@ def _check_online_target(target: str | None, names: list[str], node: Node | None
                  "divers in the order it meets them)")
 
 
-def _check_world(world: WorldSpec, root: Node, ck: Checker) -> None:
-    divers = world.divers or ()
-    labels = [d.label for d in divers]
-    for i, diver in enumerate(divers):
-        if labels.index(diver.label) != i:
-            ck.error(_find(root, "world", "divers", i, "label"), f"world.divers[{i}].label",
-                     f"{diver.label!r} a second time", "each diver's label once")
-        for j, span in enumerate(diver.hidden):
-            if span.end <= span.start:
-                ck.error(_find(root, "world", "divers", i, "hidden", j),
-                         f"world.divers[{i}].hidden[{j}]",
-                         f"end {span.end:g} s before start {span.start:g} s",
-                         "end after start")
-        known = set(world.known or labels)
-        if diver.appears_as is not None and diver.appears_as not in known | set(labels):
-            ck.error(_find(root, "world", "divers", i, "appears_as"),
-                     f"world.divers[{i}].appears_as", repr(diver.appears_as),
-                     "one of the divers' or known labels: " + ", ".join(sorted(known)))
+def _check_section(key: str, section: Any, root: Node, ck: Checker) -> None:
+    """A part's section's rules across its fields (its ``problems``,
+    :data:`mission.fields.SectionProblem`), each located at the deepest of its
+    keys the file has."""
+    problems = getattr(section, "problems", None)
+    if problems is None:
+        return
+    for keys, found, expected in problems(key):
+        path = key
+        for part in keys:
+            path = join_path(path, part)
+        node = next((n for n in (_find(root, key, *keys[:i]) for i in range(len(keys), -1, -1))
+                     if n is not None), None)
+        ck.error(node, path, found, expected)

@@ -39,7 +39,7 @@ def mission_schema(catalog: Catalog | None = None) -> dict:
 
 
 def _mission_schema(catalog: Catalog) -> dict:
-    schema = document_section(catalog.vehicle_configs()).json_schema()
+    schema = document_section(catalog.vehicle_configs(), catalog.mission_sections()).json_schema()
     state_schema = schema["properties"]["states"]["additionalProperties"]
     clauses = []
     for short in catalog.states:

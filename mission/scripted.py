@@ -27,7 +27,8 @@ from drivers.vehicle import NEUTRAL, LinkLostError, Setpoint, Telemetry
 
 from .control import wrap_angle
 from .ports import ADR_DIM, DRP, Identification
-from .declarations import DiverSpec, MissionSpec, WorldSpec, online_diver_names
+from .declarations import MissionSpec, online_diver_names
+from .world_settings import DiverSpec, WorldSpec
 
 #: Range of the synthetic ADR centroids (ratios of body segment lengths).
 CENTROID_RANGE = (0.3, 1.5)

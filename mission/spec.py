@@ -34,12 +34,15 @@ from .declarations import (ALL_DONE_OUTCOME, CHANGEABLE_PARAMETERS,  # noqa: F40
                            CLASS_PATTERN, DOCUMENT, FRAMEWORKS, LABEL_PATTERN, MODEL_NAMES,
                            ONLINE_MODEL_NAMES, OUTCOME_PATTERN, PARALLEL_POLICIES,
                            RESERVED_OUTCOME_PREFIXES, RESERVED_OUTCOMES, STATE_NAME_PATTERN,
-                           SUBMISSION_DOCUMENT, AngleYawControl, ControlSpec, DiverSpec,
-                           EventChanges, EventSpec, Interval, MachineSpec, MissionSpec,
+                           SUBMISSION_DOCUMENT, AngleYawControl, ControlSpec,
+                           EventChanges, EventSpec, MachineSpec, MissionSpec,
                            ModelCheck, Parameters, PerceptionSpec, PidGains, PolicySpec,
-                           PoseFilterSpec, RetrySpec, SearchControl, SimulatorSpec, StateSpec,
-                           TimeoutSpec, VehicleSpec, WorldSpec, manifest_model_check,
+                           PoseFilterSpec, RetrySpec, SearchControl, StateSpec,
+                           TimeoutSpec, VehicleSpec, manifest_model_check,
                            online_diver_names)
+# the sections the built-in parts declare (mission.builtins registers them with the parts)
+from .simulator_settings import SimulatorSpec  # noqa: F401
+from .world_settings import DiverSpec, Interval, WorldSpec  # noqa: F401
 from . import loader
 from .loader import CATALOG_CHECKS, MAX_SUBMISSION_DEPTH, apply_overrides  # noqa: F401
 

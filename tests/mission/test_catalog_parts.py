@@ -215,3 +215,132 @@ def test_a_driver_declares_its_own_vehicle_keys(user_modules):
                               .replace("  connection: udpin:0.0.0.0:14550\n", "")
                               .replace("vehicle:\n", f"vehicle:\n  {key}: x\n"),
                               base_dir=SCRIPTED.parent, catalog=without_mavlink)
+
+
+def located(text: str, needle: str, nth: int = 0) -> str:
+    """``line:column`` of the ``nth`` occurrence of ``needle`` in ``text``."""
+    at = -1
+    for _ in range(nth + 1):
+        at = text.index(needle, at + 1)
+    line = text.count("\n", 0, at) + 1
+    return f"{line}:{at - text.rfind(chr(10), 0, at)}"
+
+
+def test_the_world_and_simulator_sections_keep_their_rules_and_locations():
+    """``world:`` and ``simulator:`` come with their parts' registrations; their rules
+    across fields (mission.world_settings, mission.simulator_settings) still say
+    file:line:column, at the deepest key the file has."""
+    text = SCRIPTED.read_text()
+    old = "    - {label: diver_C, bearing_deg: 260, distance: 6.5}\n"
+    assert old in text
+    bad = text.replace(old, "    - {label: diver_A, bearing_deg: 260, distance: 6.5, "
+                            "appears_as: diver_Z,\n       hidden: [{start: 5, end: 2}]}\n"
+                            "  known: [diver_A, diver_B]\nsimulator: {distance_min: 9}\n")
+    with pytest.raises(InputErrors) as caught:
+        load_mission_text(bad, source="m.yaml", base_dir=SCRIPTED.parent)
+    assert [str(e) for e in caught.value.errors] == [
+        f"m.yaml:{located(bad, 'diver_A', 1)}: world.divers[2].label: found 'diver_A' a second "
+        "time, expected each diver's label once",
+        f"m.yaml:{located(bad, 'diver_Z')}: world.divers[2].appears_as: found 'diver_Z', "
+        "expected one of the divers' or known labels: diver_A, diver_B",
+        f"m.yaml:{located(bad, '{start: 5')}: world.divers[2].hidden[0]: found end 2 s before "
+        "start 5 s, expected end after start",
+        # distance_max is not in the file: the error is at its section
+        f"m.yaml:{located(bad, '{distance_min: 9}')}: simulator.distance_max: found 6 m, "
+        "expected at least simulator.distance_min (9 m)"]
+    spec = load_mission_text(text, base_dir=SCRIPTED.parent)
+    assert [d.label for d in spec.world.divers] == ["diver_A", "diver_B", "diver_C"]
+    assert (spec.simulator.distance_min, spec.simulator.distance_max) == (3.0, 6.0)  # defaults
+    assert list(spec.sections) == ["world", "simulator"]
+
+
+def test_a_section_is_an_unknown_key_without_a_part_that_declares_it():
+    """An installation with the scripted parts only: ``world:`` is theirs, and
+    ``simulator:`` is refused as any unknown key (and absent from the schema)."""
+    import dataclasses
+
+    from mission.catalog import Catalog
+    from mission.schema import mission_schema
+
+    full = default_catalog()
+    scripted = Catalog()
+    for name, cls in full.states.items():
+        scripted.add_state(name, cls)
+    scripted.vehicles["scripted"] = full.vehicles["scripted"]
+    scripted.backends["scripted"] = full.backends["scripted"]
+    scripted_only = (SCRIPTED.read_text().replace("  gcs_system_id: 255\n", "")
+                     .replace("  connection: udpin:0.0.0.0:14550\n", ""))  # mavlink's keys
+    text = scripted_only.replace("world:\n", "simulator: {depth: 3}\nworld:\n")
+    with pytest.raises(InputErrors) as caught:
+        load_mission_text(text, source="m.yaml", base_dir=SCRIPTED.parent, catalog=scripted)
+    assert [str(e) for e in caught.value.errors] == [
+        f"m.yaml:{located(text, 'simulator:')}: simulator: found the unknown key 'simulator', "
+        "expected one of version, mission, framework, description, parameters, vehicle, "
+        "perception, control, world, events, initial, guards, transitions, states"]
+    assert load_mission_text(text, base_dir=SCRIPTED.parent).simulator.depth == 3.0
+    spec = load_mission_text(scripted_only, base_dir=SCRIPTED.parent, catalog=scripted)
+    assert list(spec.sections) == ["world"] and len(spec.world.divers) == 3
+    with pytest.raises(AttributeError, match="the sections its catalog's parts declare: world"):
+        spec.simulator
+    properties = mission_schema(scripted)["properties"]
+    assert "world" in properties and "simulator" not in properties
+    assert mission_schema()["properties"]["simulator"]["properties"]["depth"]["default"] == 2.5
+    # no part declaring it at all: world: is unknown too
+    bare = scripted.copy()
+    bare.vehicles = {n: dataclasses.replace(d, sections=()) for n, d in bare.vehicles.items()}
+    bare.backends = {n: dataclasses.replace(b, sections=()) for n, b in bare.backends.items()}
+    with pytest.raises(InputErrors, match="found the unknown key 'world', expected one of "
+                                          "version, .*, control, events, initial"):
+        load_mission_text(scripted_only, base_dir=SCRIPTED.parent, catalog=bare)
+
+
+def test_a_driver_declares_its_own_section(user_modules):
+    """A new driver's top-level section comes with its registration (``sections=``):
+    validated with its defaults and its own rules, located, in the schema, read as
+    ``spec.KEY``; an installation without the driver refuses the key."""
+    from mission.catalog import Catalog
+    from mission.builtins import register_builtins
+    from mission.schema import mission_schema
+
+    (user_modules / "user_winch.py").write_text(textwrap.dedent("""\
+        from dataclasses import dataclass
+        from mission.fields import Float, param
+
+        @dataclass(frozen=True)
+        class Tether:
+            '''The winch's cable.'''
+            length: float = param(Float(exclusive_minimum=0, unit="m"), 50.0, "Cable on the drum.")
+            slack: float = param(Float(minimum=0, unit="m"), 2.0, "Cable kept slack.")
+
+            def problems(self, where):
+                if self.slack >= self.length:
+                    yield ("slack",), f"{self.slack:g} m", f"less than {where}.length"
+
+        @dataclass(frozen=True)
+        class OtherTether:
+            length: float = param(Float(), 1.0)
+        """))
+    catalog = register_builtins(Catalog())
+    catalog.add_vehicle("winch", "mission.scripted:build_vehicle", clock="simulated",
+                        sections={"tether": "user_winch:Tether"})
+    text = SCRIPTED.read_text().replace("driver: scripted", "driver: winch")
+    spec = load_mission_text(text, base_dir=SCRIPTED.parent, catalog=catalog)
+    assert (spec.tether.length, spec.tether.slack) == (50.0, 2.0)
+    tethered = text + "tether: {length: 12, slack: 20}\n"
+    with pytest.raises(InputErrors) as caught:
+        load_mission_text(tethered, source="m.yaml", base_dir=SCRIPTED.parent, catalog=catalog)
+    assert [str(e) for e in caught.value.errors] == [
+        f"m.yaml:{located(tethered, '20}')}: tether.slack: found 20 m, expected less than "
+        "tether.length"]
+    schema = mission_schema(catalog)["properties"]
+    assert list(schema).index("tether") == list(schema).index("simulator") + 1
+    assert schema["tether"]["properties"]["length"] == {
+        "type": "number", "exclusiveMinimum": 0, "description": "Cable on the drum. [m]",
+        "default": 50.0}
+    with pytest.raises(InputErrors, match="found the unknown key 'tether'"):
+        load_mission_text(tethered, base_dir=SCRIPTED.parent)  # the installation's catalog
+    catalog.add_perception("winch_camera", "mission.scripted:build_perception",
+                           sections={"tether": "user_winch:OtherTether"})
+    with pytest.raises(ValueError, match="the mission section 'tether' is Tether for the "
+                                         "vehicle driver 'winch' and OtherTether"):
+        load_mission_text(text, base_dir=SCRIPTED.parent, catalog=catalog)
