@@ -67,7 +67,8 @@ from .embedding import EmbeddingModel, state_shapes
 from .errors import InputError
 from .features import NUM_ADRS
 from .identify import METHODS, Identifier
-from .novelty import ARRAY_KEYS as NOVELTY_ARRAYS, WindowNovelty, calibration_of
+from .novelty import ARRAY_KEYS as NOVELTY_ARRAYS, ARRAY_KINDS as NOVELTY_ARRAY_KINDS, WindowNovelty, \
+    calibration_of
 from .params import (MAX_FRAMES, ClassifierParams, EmbeddingParams, FilterParams, IdentifyParams,
                      InvalidParameter, PaperParams)
 
@@ -104,9 +105,7 @@ HEAD_ARRAYS = {
             "prob_b": "f", "gamma": "f", "C": "f", "classes": "U"},
     "net": {"W1": "f", "b1": "f", "W2": "f", "b2": "f", "classes": "U"},
 }
-MODEL_ARRAYS = {"novelty_centroids": "f", "novelty_precision": "f", "novelty_radius": "f",
-                "novelty_frames": "i", "novelty_cross_session": "b", "novelty_lengths": "i",
-                "novelty_radii": "f", TEMPERATURES: "f", TEMPERATURE_LENGTHS: "i", LENGTH_TEMPERATURES: "f"}
+MODEL_ARRAYS = {**NOVELTY_ARRAY_KINDS, TEMPERATURES: "f", TEMPERATURE_LENGTHS: "i", LENGTH_TEMPERATURES: "f"}
 EMBEDDING_ARRAYS = {"mean": "f", "scale": "f", "centroids": "f", "classes": "U"}
 _NAN_MEANS_UNKNOWN = {"novelty_centroids", TEMPERATURES, LENGTH_TEMPERATURES}
 _KIND_NAMES = {"f": "float32 or float64 numbers", "i": "integers", "b": "booleans", "U": "text"}

@@ -4,11 +4,15 @@ A classifier's confidence says which known person a window looks *most*
 like, not whether it looks like any of them. Distances do better, measured
 where identity lives and nothing was learned away: in log-ADR space (an
 embedding trained to tell the known people apart may map a stranger onto
-one of them). :class:`WindowNovelty` summarises a window by the median of
+one of them). :class:`WindowNovelty` summarises a window by the mean of
 its frames' log-ADRs, and scores it by its Mahalanobis distance (root mean
 square per dimension) to the nearest known person's centroid, under the
 pooled within-person covariance of such windows (Ledoit–Wolf shrinkage,
-:class:`sklearn.covariance.LedoitWolf`).
+:class:`sklearn.covariance.LedoitWolf`). The mean, not the median the window
+heads use: the pose filter has already removed the implausible poses, and on
+the realistic preset the mean rejected 89 % of the unknown swimmers' windows
+where the median rejected 47 % (the 10 %-trimmed mean 60 %), at the same
+share of known divers kept (medians over seeds 0–4).
 
 The distance is expressed in *calibration radii*. A known person filmed on
 another day, by another camera, at another distance sits farther from their
@@ -23,26 +27,43 @@ the shift on; the radius is then the in-session quantile times
 :attr:`perception.params.IdentifyParams.reject_novelty` means "none of the
 known people".
 
+The camera moves everyone alike. Another distance, height or lens changes
+the perspective of every person of a session by nearly the same shift of
+their log-ADRs, and holding out the training session filmed nearest or
+lowest makes that shift, not the person's own, set the radius: strangers
+then fit inside it (on the realistic preset the plain reference rejected half
+of the unknown swimmers at an AUC of 0.99). So the distance ignores the
+directions in which the training sessions' common shifts lie (each
+session's mean offset of its people from their centroids; at most
+``camera_dims`` of them, one fewer than the sessions): what is left is how
+a person differs from the known ones, which the camera does not change
+alike for everyone. A camera set-up unlike every training session can shift
+the log-ADRs outside those directions; README, "Open set", gives the figures
+for such set-ups.
+
 The calibration holds for windows of ``frames`` frames, and for the longer
 windows a sequential decision gathers when F frames leave it undecided
 (:attr:`perception.params.IdentifyParams.max_frames`): the radius is
 calibrated at F, 2F, 4F... up to that many frames (:func:`window_lengths`)
 under the F-frame covariance, and a window of n frames is scored against the
-radius at n (interpolated in log–log). A longer window's median is less
+radius at n (interpolated in log–log). A longer window's mean is less
 noisy, so a known person's distance shrinks while a stranger's — a body
 unlike any known one — stays. A window shorter than F is scored against the
-F-frame radius (its median is noisier, so it scores higher).
+F-frame radius (its mean is noisier, so it scores higher).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .windows import group_keys, random_windows, window_location
+from .windows import group_keys, random_windows
 
-ARRAY_KEYS = ("novelty_centroids", "novelty_precision", "novelty_radius", "novelty_frames",
-              "novelty_cross_session", "novelty_lengths", "novelty_radii")
-"""Names of the arrays :meth:`WindowNovelty.to_arrays` writes (stored beside a model's head)."""
+ARRAY_KINDS = {"novelty_centroids": "f", "novelty_precision": "f", "novelty_radius": "f", "novelty_frames": "i",
+               "novelty_cross_session": "b", "novelty_lengths": "i", "novelty_radii": "f",
+               "novelty_camera_basis": "f"}
+"""The arrays :meth:`WindowNovelty.to_arrays` writes (stored beside a model's head), with
+their numpy dtype kinds."""
+ARRAY_KEYS = tuple(ARRAY_KINDS)
 
 MIN_SPLIT_FRAMES = 10
 """Fewest frames of a person for :meth:`WindowNovelty.in_water_radius` to split them."""
@@ -74,8 +95,13 @@ def _log_adrs(adrs) -> np.ndarray:
     return np.log(np.asarray(adrs, dtype=np.float64))
 
 
+def window_mean(log_adrs: np.ndarray) -> np.ndarray:
+    """A window's location for the open set: the mean of its frames' log-ADRs ``(..., n, d) -> (..., d)``."""
+    return np.asarray(log_adrs, dtype=np.float64).mean(axis=-2)
+
+
 class WindowNovelty:
-    """Distance of a window's median log-ADRs to the nearest known person, in calibration radii.
+    """Distance of a window's mean log-ADRs to the nearest known person, in calibration radii.
 
     Args:
         frames: frames per window (F of the decision).
@@ -84,38 +110,73 @@ class WindowNovelty:
         seed: of the window draw.
         max_frames: longest window a decision may gather; the radius is also
             calibrated at the lengths :func:`window_lengths` gives up to it.
+        camera_dims: most directions of the training sessions' common shift
+            the distance ignores (see the module's docstring); 0 keeps them all.
     """
 
     def __init__(self, frames: int = 50, quantile: float = 0.99, windows_per_group: int = 100, seed: int = 0,
-                 max_frames: int | None = None):
+                 max_frames: int | None = None, camera_dims: int = 2):
         self.frames = int(frames)
         self.quantile = float(quantile)
         self.windows_per_group = int(windows_per_group)
         self.seed = seed
         self.max_frames = max_frames
+        self.camera_dims = int(camera_dims)
 
     # -- fitting ------------------------------------------------------------------------------
     def _windows(self, log_adrs, labels, sessions, rng, frames: int | None = None):
         idx, _ = random_windows(group_keys(labels, sessions), frames or self.frames, self.windows_per_group, rng)
-        return window_location(log_adrs[idx]), labels[idx[:, 0]]
+        return self._project(window_mean(log_adrs[idx])), labels[idx[:, 0]]
+
+    def _project(self, means: np.ndarray) -> np.ndarray:
+        """``means`` without their components along the camera's shift directions."""
+        basis = getattr(self, "camera_basis_", None)
+        if basis is None or not len(basis):
+            return means
+        return means - (means @ basis.T) @ basis
+
+    def _camera_basis(self, log_adrs, labels, sessions, rng) -> np.ndarray:
+        """Orthonormal rows ``(k, d)`` spanning the training sessions' common shifts.
+
+        A session's shift is the mean, over its people, of their windows'
+        offset from their centroid over all sessions; the directions are the
+        principal ones of the shifts about their mean (k ≤ sessions − 1,
+        ≤ ``camera_dims``; directions with no spread are dropped)."""
+        names = np.unique(sessions)
+        dims = min(self.camera_dims, len(names) - 1)
+        if dims < 1:
+            return np.zeros((0, log_adrs.shape[1]))
+        idx, _ = random_windows(group_keys(labels, sessions), self.frames, self.windows_per_group, rng)
+        means, owners, where = window_mean(log_adrs[idx]), labels[idx[:, 0]], sessions[idx[:, 0]]
+        people = np.unique(owners)
+        centroids = {p: means[owners == p].mean(axis=0) for p in people}
+        shifts = []
+        for name in names:
+            offsets = [means[(owners == p) & (where == name)].mean(axis=0) - centroids[p]
+                       for p in people if np.any((owners == p) & (where == name))]
+            shifts.append(np.mean(offsets, axis=0))
+        shifts = np.array(shifts) - np.mean(shifts, axis=0)
+        _, singular, rows = np.linalg.svd(shifts, full_matrices=False)
+        keep = singular[:dims] > 1e-9 * max(singular[0], 1e-300)
+        return rows[:dims][keep]
 
     def _lengths(self) -> tuple[int, ...]:
         return window_lengths(self.frames, self.max_frames or self.frames)
 
     @staticmethod
-    def _centroids(medians, owners, n_classes) -> tuple[np.ndarray, np.ndarray]:
-        """Each person's mean window median ``(C, d)`` and whether they have any window ``(C,)``."""
+    def _centroids(means, owners, n_classes) -> tuple[np.ndarray, np.ndarray]:
+        """Each person's mean window mean ``(C, d)`` and whether they have any window ``(C,)``."""
         counts = np.bincount(owners, minlength=n_classes)
-        sums = np.zeros((n_classes, medians.shape[1]))
-        np.add.at(sums, owners, medians)
+        sums = np.zeros((n_classes, means.shape[1]))
+        np.add.at(sums, owners, means)
         return sums / np.maximum(counts, 1)[:, None], counts > 0
 
     @classmethod
-    def _centroids_and_precision(cls, medians, owners, n_classes):
+    def _centroids_and_precision(cls, means, owners, n_classes):
         from sklearn.covariance import LedoitWolf
 
-        centroids, known = cls._centroids(medians, owners, n_classes)
-        residuals = medians - centroids[owners]
+        centroids, known = cls._centroids(means, owners, n_classes)
+        residuals = means - centroids[owners]
         return centroids, known, LedoitWolf().fit(residuals).precision_
 
     def fit(self, adrs, labels, n_classes: int, sessions=None) -> "WindowNovelty":
@@ -128,11 +189,12 @@ class WindowNovelty:
         L = _log_adrs(adrs)
         labels = np.asarray(labels, dtype=np.int64)
         sessions = np.zeros(len(L), dtype=int) if sessions is None else np.asarray(sessions).astype(str)
+        self.camera_basis_ = self._camera_basis(L, labels, sessions, np.random.default_rng([self.seed, 1]))
         rng = np.random.default_rng(self.seed)
         lengths = self._lengths()
-        medians, owners = self._windows(L, labels, sessions, rng)
-        self.centroids_, self.known_, self.precision_ = self._centroids_and_precision(medians, owners, n_classes)
-        in_session = [self._distance(medians, self.centroids_, self.known_, self.precision_)]
+        means, owners = self._windows(L, labels, sessions, rng)
+        self.centroids_, self.known_, self.precision_ = self._centroids_and_precision(means, owners, n_classes)
+        in_session = [self._distance(means, self.centroids_, self.known_, self.precision_)]
         in_session += [self._distance(self._windows(L, labels, sessions, rng, n)[0], self.centroids_, self.known_,
                                       self.precision_) for n in lengths[1:]]
         in_session_radii = np.array([self._quantile(d) for d in in_session])
@@ -185,9 +247,11 @@ class WindowNovelty:
         """
         L = _log_adrs(adrs)
         labels = np.asarray(labels, dtype=np.int64)
-        medians, owners = self._windows(L, labels, np.zeros(len(L), dtype=int), np.random.default_rng(self.seed))
-        other = WindowNovelty(self.frames, self.quantile, self.windows_per_group, self.seed, self.max_frames)
-        other.centroids_, other.known_ = self._centroids(medians, owners, n_classes)
+        means, owners = self._windows(L, labels, np.zeros(len(L), dtype=int), np.random.default_rng(self.seed))
+        other = WindowNovelty(self.frames, self.quantile, self.windows_per_group, self.seed, self.max_frames,
+                              self.camera_dims)
+        other.camera_basis_ = self.camera_basis_
+        other.centroids_, other.known_ = self._centroids(means, owners, n_classes)
         other.precision_ = self.precision_
         other.lengths_ = self.lengths_
         other.water_radii_ = np.array([self.in_water_radius(L, labels, n) for n in self.lengths_])
@@ -203,7 +267,7 @@ class WindowNovelty:
 
         Each person's frames, in collection order, are split into a first and
         a second half (in time, as consecutive frames are alike): the
-        distance between the halves' medians measures the window noise of
+        distance between the halves' means measures the window noise of
         this camera, estimator and water. Window noise scales as 1 / frames,
         so the halves' mean square, rescaled from two windows of n/2 frames
         to one of ``frames`` (default :attr:`frames`) against a centroid of n, is the expected
@@ -220,21 +284,21 @@ class WindowNovelty:
             half = len(rows) // 2
             if half < MIN_SPLIT_FRAMES // 2:
                 continue
-            diff = np.median(rows[:half], axis=0) - np.median(rows[half:2 * half], axis=0)
+            diff = self._project(rows[:half].mean(axis=0) - rows[half:2 * half].mean(axis=0))
             mean_square = float(diff @ self.precision_ @ diff) / len(diff)
             scaled.append(mean_square * (1 / frames + 1 / len(rows)) / (2 / half))
         if not scaled:
             return 0.0
-        dims = log_adrs.shape[1]
+        dims = log_adrs.shape[1] - len(getattr(self, "camera_basis_", ()))  # the directions the distance sees
         return float(np.sqrt(np.mean(scaled) * chi2.ppf(self.quantile, dims) / dims))
 
     # -- scoring ------------------------------------------------------------------------------
     @staticmethod
-    def _distance(medians, centroids, known, precision) -> np.ndarray:
+    def _distance(means, centroids, known, precision) -> np.ndarray:
         """Root-mean-square Mahalanobis distance per dimension to the nearest known centroid ``(W,)``."""
-        diff = medians[:, None, :] - centroids[known][None]
+        diff = means[:, None, :] - centroids[known][None]
         d2 = np.einsum("wcd,de,wce->wc", diff, precision, diff, optimize=True)
-        return np.sqrt(np.maximum(d2.min(axis=1), 0.0) / medians.shape[1])
+        return np.sqrt(np.maximum(d2.min(axis=1), 0.0) / means.shape[1])
 
     def radius_at(self, frames: int) -> float:
         """The calibration radius for windows of ``frames`` frames (log–log
@@ -244,17 +308,17 @@ class WindowNovelty:
             return float(radii[0])
         return float(np.exp(np.interp(np.log(frames), np.log(lengths), np.log(radii))))
 
-    def score_medians(self, log_adr_medians: np.ndarray, frames: int | None = None) -> np.ndarray:
+    def score_means(self, log_adr_means: np.ndarray, frames: int | None = None) -> np.ndarray:
         """Novelty ``(W,)`` of windows of ``frames`` frames (default F) given the
-        median log-ADRs of their frames ``(W, 45)``."""
-        medians = np.atleast_2d(np.asarray(log_adr_medians, dtype=np.float64))
+        mean log-ADRs of their frames ``(W, 45)``."""
+        means = self._project(np.atleast_2d(np.asarray(log_adr_means, dtype=np.float64)))
         radius = self.radius_at(frames) if frames is not None else self.radius_
-        return self._distance(medians, self.centroids_, self.known_, self.precision_) / radius
+        return self._distance(means, self.centroids_, self.known_, self.precision_) / radius
 
     def score(self, adrs: np.ndarray) -> np.ndarray:
         """Novelty ``(W,)`` of windows of ADRs ``(W, n, 45)``, against the radius at n frames."""
         adrs = np.asarray(adrs)
-        return self.score_medians(window_location(_log_adrs(adrs)), adrs.shape[-2])
+        return self.score_means(window_mean(_log_adrs(adrs)), adrs.shape[-2])
 
     # -- persistence --------------------------------------------------------------------------
     def to_arrays(self) -> dict[str, np.ndarray]:
@@ -263,14 +327,17 @@ class WindowNovelty:
                 "novelty_radius": np.array(self.radius_), "novelty_frames": np.array(self.frames_),
                 "novelty_cross_session": np.array(self.cross_session_),
                 "novelty_lengths": np.asarray(self.lengths_, dtype=np.int64),
-                "novelty_radii": np.asarray(self.radii_, dtype=np.float64)}
+                "novelty_radii": np.asarray(self.radii_, dtype=np.float64),
+                "novelty_camera_basis": np.asarray(self.camera_basis_, dtype=np.float64)}
 
     @classmethod
     def from_arrays(cls, arrays: dict, n_features: int, n_classes: int) -> "WindowNovelty":
         """Rebuild from :meth:`to_arrays`; ValueError names a missing or misshapen array.
 
         ``novelty_lengths`` and ``novelty_radii`` are optional (models written
-        before sequential decisions): one radius, at F, then."""
+        before sequential decisions): one radius, at F, then.
+        ``novelty_camera_basis`` is optional (models written before it): no
+        direction ignored, then."""
         shapes = {"novelty_centroids": (n_classes, n_features), "novelty_precision": (n_features, n_features),
                   "novelty_radius": (), "novelty_frames": (), "novelty_cross_session": ()}
         for key, shape in shapes.items():
@@ -298,7 +365,21 @@ class WindowNovelty:
         model.cross_session_ = bool(arrays["novelty_cross_session"])
         model.sessions_ = 0
         model.frames_ = int(arrays["novelty_frames"])
+        model.camera_basis_ = cls._camera_basis_from_arrays(arrays, n_features)
+        model.camera_dims = len(model.camera_basis_)
         return model
+
+    @staticmethod
+    def _camera_basis_from_arrays(arrays: dict, n_features: int) -> np.ndarray:
+        if "novelty_camera_basis" not in arrays:
+            return np.zeros((0, n_features))
+        basis = np.asarray(arrays["novelty_camera_basis"], dtype=np.float64)
+        if basis.ndim != 2 or basis.shape[1] != n_features or len(basis) >= n_features:
+            raise ValueError(f"array 'novelty_camera_basis' has shape {basis.shape} (expected (k, {n_features}) "
+                             f"with k < {n_features})")
+        if not np.isfinite(basis).all() or not np.allclose(basis @ basis.T, np.eye(len(basis)), atol=1e-6):
+            raise ValueError("array 'novelty_camera_basis' must be finite orthonormal rows")
+        return basis
 
     @staticmethod
     def _lengths_from_arrays(arrays: dict) -> tuple[np.ndarray, np.ndarray]:

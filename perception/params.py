@@ -383,7 +383,7 @@ class IdentifyParams:
     likely wrong than right", whatever the number of people and F."""
     reject_novelty: float | None = 1.0
     """Open-set rejection by distance (:mod:`perception.novelty`): a window
-    whose median log-ADRs lie farther than this many calibration radii from
+    whose mean log-ADRs lie farther than this many calibration radii from
     every known person's centroid is "none of the known divers" too; None
     turns it off. One radius = the ``novelty_quantile`` of known people's
     windows from a session held out of the calibration (leave one session
@@ -391,6 +391,12 @@ class IdentifyParams:
     novelty_quantile: float = 0.99
     """Calibration radius of the distance rejection: this quantile of the
     nearest-centroid distances of held-out F-frame windows."""
+    novelty_camera_dims: int = 2
+    """Directions of the training sessions' common shift (the camera's
+    perspective, alike for everyone filmed in a session) the distance
+    rejection ignores, at most one fewer than the sessions; 0 ignores none
+    (:mod:`perception.novelty`). Two: the training sessions vary the
+    camera's distance and its height."""
     max_frames: int = 200
     """Sequential decision (not in the paper, whose decision always takes F
     frames): when the first F frames leave the decision undecided (see
@@ -432,6 +438,7 @@ class IdentifyParams:
             "frames": _Number(1, MAX_FRAMES, integer=True), "reject_threshold": _Number(0, 1),
             "reject_novelty": _Optional(_Number(0, None, low_open=True)),
             "novelty_quantile": _Number(0, 1, low_open=True), "method": _Choice(_identify_methods),
+            "novelty_camera_dims": _Number(0, 44, integer=True),
             "max_frames": _Number(1, MAX_FRAMES, integer=True), "decisive_margin": _Number(0, 1),
             "window_samples": _Number(1, MAX_FRAMES, integer=True),
             "calibration_folds": _Number(1, 1000, integer=True),

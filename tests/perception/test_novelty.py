@@ -41,12 +41,15 @@ def test_known_windows_score_low_and_a_stranger_high():
 
 
 def test_the_radius_is_calibrated_across_sessions():
-    """Known people from a new session (shifted) stay inside a cross-session radius, not an in-session one."""
+    """Known people from a new session (shifted) stay inside a cross-session radius, not an in-session one.
+
+    The radius alone (no camera directions ignored): each session moves
+    everyone a little, in a new direction every time."""
     rng = np.random.default_rng(5)
     centres = rng.normal(0, 0.3, (3, 45))
     shifts = [rng.normal(0, 0.02, 45) for _ in range(3)]  # each session moves everyone a little
     X, y, sessions = sessions_of(rng, centres, 150, 0.1, shifts)
-    cross = WindowNovelty(frames=20).fit(X, y, 3, sessions)
+    cross = WindowNovelty(frames=20, camera_dims=0).fit(X, y, 3, sessions)
     assert cross.cross_session_ and cross.sessions_ == 3
     assert cross.radius_ > 1.2 * cross.in_session_radius_
     new_dive, ny = clusters(100, centres, 0.1, rng, rng.normal(0, 0.02, 45))
@@ -54,6 +57,37 @@ def test_the_radius_is_calibrated_across_sessions():
     assert np.mean(cross.score(windows) > 1.0) < 0.1
     in_session = cross.score(windows) * cross.radius_ / cross.in_session_radius_
     assert np.mean(in_session > 1.0) > 0.5  # the training session's own spread would reject them
+
+
+def test_the_cameras_common_shift_is_ignored_and_a_close_stranger_still_stands_out():
+    """Sessions filmed from other distances and heights move everyone alike, along
+    the camera's few directions. Ignoring them keeps a known person from a dive
+    shot farther along them inside, and a stranger close to a known person —
+    4 % away in other directions — outside; with them, the radius must grow to
+    cover the camera, and the stranger passes for known."""
+    rng = np.random.default_rng(7)
+    centres = rng.normal(0, 0.3, (3, 45))
+    camera = np.linalg.qr(rng.normal(size=(45, 2)))[0].T  # (2, 45) orthonormal
+    shifts = [camera.T @ a for a in ([0.15, 0.0], [-0.1, 0.1], [0.0, -0.15])]
+    X, y, sessions = sessions_of(rng, centres, 150, 0.1, shifts)
+    ignoring = WindowNovelty(frames=20).fit(X, y, 3, sessions)
+    keeping = WindowNovelty(frames=20, camera_dims=0).fit(X, y, 3, sessions)
+    assert ignoring.camera_basis_.shape == (2, 45) and keeping.camera_basis_.shape == (0, 45)
+    assert np.linalg.svd(ignoring.camera_basis_ @ camera.T)[1].min() > 0.95  # found the camera's directions
+    dive_shift = camera.T @ np.array([0.2, 0.15])  # farther along them than any training session
+    dive, owner = clusters(100, centres, 0.1, rng, dive_shift)
+    known = np.stack([dive[owner == c][rng.choice(100, 20, replace=False)] for c in range(3) for _ in range(30)])
+    away = rng.normal(size=45)
+    away -= camera.T @ (camera @ away)
+    away *= 0.04 / np.sqrt(np.mean(away ** 2))
+    frames, _ = clusters(100, [centres[0] + away], 0.1, rng, dive_shift)
+    stranger = np.stack([frames[rng.choice(100, 20, replace=False)] for _ in range(30)])
+    assert np.mean(ignoring.score(known) > 1) < 0.05 and np.mean(ignoring.score(stranger) > 1) > 0.9
+    assert keeping.radius_ > 1.5 * ignoring.radius_ and np.mean(keeping.score(stranger) > 1) < 0.5
+    back = WindowNovelty.from_arrays(ignoring.to_arrays(), 45, 3)
+    assert np.allclose(back.score(stranger), ignoring.score(stranger))
+    online = ignoring.with_centroids(X[sessions == "s0"], y[sessions == "s0"], 3)
+    assert online.camera_basis_ is ignoring.camera_basis_
 
 
 def test_a_few_frames_per_person_still_calibrate_and_online_centroids_keep_the_radius():
@@ -66,7 +100,9 @@ def test_a_few_frames_per_person_still_calibrate_and_online_centroids_keep_the_r
     others = rng.normal(0, 0.3, (2, 45))
     Xo, yo = clusters(60, others, 0.05, rng)
     online = nov.with_centroids(Xo, yo, 2)
-    assert online.radius_ == nov.radius_ and online.precision_ is nov.precision_
+    # the larger of the pre-trained radius and the one this dive's own frames need
+    assert online.radius_ == max(nov.radius_, online.water_radius_) and online.precision_ is nov.precision_
+    assert online.water_radius_ == pytest.approx(nov.radius_, rel=0.25)  # same noise, alike
     assert online.score(Xo[yo == 1][None, :50]).item() < 1.0
     assert nov.score(Xo[yo == 1][None, :50]).item() > 1.0
 
