@@ -26,13 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.classifiers import MODEL_NAMES, ADRClassifier
+from perception.classifiers import ADRClassifier
 from perception.datasets import KeypointDataset, read_keypoint_csv
 from perception.errors import InputError
 from perception.features import adr
 from perception.filtering import PoseFilter
 from perception.identify import Identification
 from perception.keypoints import NUM_KEYPOINTS
+from perception.model_names import MODEL_NAMES
 from perception.models import ModelSet
 from perception.params import PaperParams
 

@@ -14,7 +14,7 @@ catalog (:mod:`mission.mavlink_settings`, :mod:`mission.world_settings`,
 
 Every default here is the one place that parameter is defined (the paper's
 numbers come from :mod:`perception.params`, the model names from
-:mod:`perception.classifiers`).
+:mod:`perception.model_names`).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ import yaml
 from yaml.nodes import Node, ScalarNode
 
 from perception.camera import CAMERA_PRESETS
-from perception.classifiers import MODEL_NAMES, MODEL_SPECS, ONLINE_MODEL_NAMES  # noqa: F401
+from perception.model_names import MODEL_NAMES, MODEL_SPECS, ONLINE_MODEL_NAMES  # noqa: F401
 from perception.params import FilterParams, IdentifyParams, InvalidParameter
 
 from .catalog import registered_names

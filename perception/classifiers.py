@@ -1,6 +1,7 @@
 """The paper's 10 identification models (Table II) and their building blocks.
 
-Names say what a model is::
+The models' names and what each is made of are :mod:`perception.model_names`
+(re-exported here)::
 
     <All|Diver>_<KNN|SVM>       on raw 45-d ADRs
     <All|Diver>_NN_<KNN|SVM>    on the 16-d embedding of the same training set
@@ -23,7 +24,6 @@ so a model set loads without executing code; inference runs on those arrays
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
@@ -35,36 +35,8 @@ from .kernels import SMALL_BATCH, NeighbourIndex, RBFExpansion, single_blas_thre
 from .novelty import WindowNovelty
 from .windows import group_keys, random_windows, window_statistics
 from .params import ClassifierParams
-
-
-@dataclass(frozen=True)
-class ModelSpec:
-    """What one named model is made of."""
-
-    name: str
-    training_set: str  #: "All" (divers + swimmers) or "Diver" (divers only)
-    embedded: bool  #: on the 16-d embedding (True) or raw ADRs (False)
-    head: str  #: "knn", "svm" or "net"
-
-
-MODEL_SPECS: dict[str, ModelSpec] = {s.name: s for s in (
-    ModelSpec("All_KNN", "All", False, "knn"),
-    ModelSpec("Diver_KNN", "Diver", False, "knn"),
-    ModelSpec("All_SVM", "All", False, "svm"),
-    ModelSpec("Diver_SVM", "Diver", False, "svm"),
-    ModelSpec("All_NN_KNN", "All", True, "knn"),
-    ModelSpec("Diver_NN_KNN", "Diver", True, "knn"),
-    ModelSpec("All_NN_SVM", "All", True, "svm"),
-    ModelSpec("Diver_NN_SVM", "Diver", True, "svm"),
-    ModelSpec("All_NN", "All", True, "net"),
-    ModelSpec("Diver_NN", "Diver", True, "net"),
-)}
-MODEL_NAMES: tuple[str, ...] = tuple(MODEL_SPECS)
-"""The 10 models, in the paper's Table II order."""
-ONLINE_MODEL_NAMES: tuple[str, ...] = ("Diver_KNN", "Diver_SVM", "All_NN_KNN", "Diver_NN_KNN",
-                                       "All_NN_SVM", "Diver_NN_SVM")
-"""Table II's Online column: the models re-trained in the water."""
-TRAINING_SETS = ("All", "Diver")
+from .model_names import (HEAD_KINDS, MODEL_NAMES, MODEL_SPECS, ONLINE_MODEL_NAMES,  # noqa: F401
+                          TRAINING_SETS, ModelSpec)
 
 
 def _check_labels(y, n: int) -> tuple[np.ndarray, np.ndarray]:

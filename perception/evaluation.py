@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .classifiers import MODEL_SPECS
+from .model_names import MODEL_SPECS
 from .datasets import KeypointDataset
 from .errors import InputError
 from .calibration import expected_calibration_error, reliability, softmax

@@ -49,6 +49,38 @@ def test_loading_the_shipped_missions_imports_no_driver_or_integration():
     assert "pymavlink" not in modules  # no MAVLink stack, no simulator
 
 
+LIGHT_PROBE = """
+import json, sys
+import mission.loader
+imported = {"import mission.loader": sorted(sys.modules)}
+from mission.spec import load_mission
+for path in sys.argv[1:]:
+    # the scripted missions with every check; the simulator's without the models-directory
+    # checks, which load the models (estimators) as building the parts would
+    checks = {} if "scripted" in path else {"model_check": None}
+    load_mission(path, **checks)
+    imported[path] = sorted(sys.modules)
+print(json.dumps(imported))
+"""
+
+
+def test_loading_a_mission_imports_neither_scikit_learn_nor_torch():
+    """The model names a mission is checked against are perception.model_names: reading
+    and checking a mission needs no learning library until its models are loaded."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    files = [str(MISSIONS / f"{name}.yaml")
+             for name in ("offline_scripted", "online_scripted", "offline", "online")]
+    done = subprocess.run([sys.executable, "-c", LIGHT_PROBE, *files], env=env, cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    imported = json.loads(done.stdout)
+    assert list(imported) == ["import mission.loader", *files]
+    for step, modules in imported.items():
+        heavy = {m for m in modules if m.split(".")[0] in ("sklearn", "torch", "scipy")}
+        assert not heavy, (step, sorted(heavy)[:5])
+    assert "mission.states.search" in imported[files[0]]  # it did load
+
+
 def test_a_bad_mode_is_one_error_at_validate_and_run_before_anything_is_built(tmp_path, capsys):
     """The mode check left the loader for the vehicle driver: validate and run still
     give it as one located error (exit 2), and run builds and writes nothing."""

@@ -32,6 +32,26 @@ def test_the_ten_names_exactly():
         assert spec.head == {"KNN": "knn", "SVM": "svm", "NN": "net"}[name.rsplit("_", 1)[1]]
 
 
+def test_the_names_are_declared_once_without_the_learning_libraries():
+    """perception.model_names is the one table (the classifiers build on it; a mission
+    file is checked against it) and needs neither scikit-learn nor torch."""
+    import subprocess
+    import sys
+
+    from perception import classifiers, model_names
+
+    assert classifiers.MODEL_SPECS is model_names.MODEL_SPECS
+    assert classifiers.ONLINE_MODEL_NAMES is model_names.ONLINE_MODEL_NAMES
+    assert tuple(classifiers.HEAD_TYPES) == model_names.HEAD_KINDS
+    assert {s.head for s in MODEL_SPECS.values()} == set(model_names.HEAD_KINDS)
+    assert {s.training_set for s in MODEL_SPECS.values()} == set(model_names.TRAINING_SETS)
+    probe = ("import sys, perception.model_names as m; assert len(m.MODEL_NAMES) == 10; "
+             "print(sorted(n for n in ('sklearn', 'torch', 'numpy') if n in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
+
+
 # 80 query rows take the numpy path, SMALL_BATCH + 200 the batched torch one
 QUERY_SIZES = [80, SMALL_BATCH + 200]
 
