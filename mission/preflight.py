@@ -105,7 +105,8 @@ def check_vehicle_modes(spec: MissionSpec, catalog: Catalog) -> list[InputError]
 
 def check_vehicle(spec: MissionSpec, catalog: Catalog | None = None) -> None:
     """What the mission's vehicle driver refuses, said before anything is built
-    or moves (``diverid validate`` and ``run``, and :func:`mission.wiring.build_vehicle`).
+    or moves (``diverid validate``, ``run`` and ``graph``, and
+    :func:`mission.wiring.build_vehicle`).
 
     Raises:
         InputErrors: one error per problem, each naming file:line:column.

@@ -24,9 +24,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from .. import graph
+    from ..preflight import check_vehicle
     from ..spec import load_mission
 
+    # the diagram needs no models (their checks are skipped), but it is drawn only of a
+    # mission its vehicle could fly: a state's mode: is checked as validate and run check it
     spec = load_mission(args.file, args.overrides, model_check=None)
+    check_vehicle(spec)
     if not args.out:
         print(graph.to_mermaid(spec), end="")
         return 0

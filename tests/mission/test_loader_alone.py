@@ -82,8 +82,9 @@ def test_loading_a_mission_imports_neither_scikit_learn_nor_torch():
 
 
 def test_a_bad_mode_is_one_error_at_validate_and_run_before_anything_is_built(tmp_path, capsys):
-    """The mode check left the loader for the vehicle driver: validate and run still
-    give it as one located error (exit 2), and run builds and writes nothing."""
+    """The mode check left the loader for the vehicle driver: validate, run and graph
+    still give it as one located error (exit 2); run builds and writes nothing, graph
+    draws nothing."""
     import shutil
 
     from mission.cli import main
@@ -98,11 +99,14 @@ def test_a_bad_mode_is_one_error_at_validate_and_run_before_anything_is_built(tm
     where = f"{bad}:{line}:{column}: states.INIT.params.mode: found 'ALT_HOLT', expected one of "
     log = tmp_path / "run.jsonl"
     models = f"parameters.models_dir={ROOT / 'models'}"
-    for command in (["validate", str(bad)], ["run", str(bad), "--log", str(log)]):
+    for command in (["validate", str(bad)], ["run", str(bad), "--log", str(log)],
+                    ["graph", str(bad), "--out", str(tmp_path / "m.md")]):
         assert main(command + ["--set", models]) == 2, command
         err = capsys.readouterr().err
         assert where in err and "(did you mean ALT_HOLD?)" in err and "Traceback" not in err
+        assert err.count("found 'ALT_HOLT'") == 1, err  # one error
     assert not log.exists() and not list(tmp_path.glob("run*"))
+    assert not (tmp_path / "m.md").exists()  # graph drew nothing
 
 
 MINIMAL = """\
