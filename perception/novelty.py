@@ -32,14 +32,16 @@ the perspective of every person of a session by nearly the same shift of
 their log-ADRs, and holding out the training session filmed nearest or
 lowest makes that shift, not the person's own, set the radius: strangers
 then fit inside it (on the realistic preset the plain reference rejected half
-of the unknown swimmers at an AUC of 0.99). So the distance ignores the
-directions in which the training sessions' common shifts lie (each
-session's mean offset of its people from their centroids; at most
-``camera_dims`` of them, one fewer than the sessions): what is left is how
-a person differs from the known ones, which the camera does not change
-alike for everyone. A camera set-up unlike every training session can shift
-the log-ADRs outside those directions; README, "Open set", gives the figures
-for such set-ups.
+of the unknown swimmers at an AUC of 0.99). With ``camera_dims`` k > 0 the
+distance ignores the k directions in which the training sessions' common
+shifts lie (each session's mean offset of its people from their centroids;
+k at most one fewer than the sessions): what is left is how a person differs
+from the known ones, which the camera does not change alike for everyone.
+But a camera set-up unlike every training session shifts the log-ADRs
+outside those directions too: in the simulator's water the known divers
+then lay farther, and strangers nearer than them, so the default
+(:attr:`perception.params.IdentifyParams.novelty_camera_dims`) is 0;
+``benchmarks/bench_open_set.py`` measures both on other camera set-ups.
 
 The calibration holds for windows of ``frames`` frames, and for the longer
 windows a sequential decision gathers when F frames leave it undecided
@@ -115,7 +117,7 @@ class WindowNovelty:
     """
 
     def __init__(self, frames: int = 50, quantile: float = 0.99, windows_per_group: int = 100, seed: int = 0,
-                 max_frames: int | None = None, camera_dims: int = 2):
+                 max_frames: int | None = None, camera_dims: int = 0):
         self.frames = int(frames)
         self.quantile = float(quantile)
         self.windows_per_group = int(windows_per_group)

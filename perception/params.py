@@ -391,12 +391,16 @@ class IdentifyParams:
     novelty_quantile: float = 0.99
     """Calibration radius of the distance rejection: this quantile of the
     nearest-centroid distances of held-out F-frame windows."""
-    novelty_camera_dims: int = 2
+    novelty_camera_dims: int = 0
     """Directions of the training sessions' common shift (the camera's
     perspective, alike for everyone filmed in a session) the distance
     rejection ignores, at most one fewer than the sessions; 0 ignores none
-    (:mod:`perception.novelty`). Two: the training sessions vary the
-    camera's distance and its height."""
+    (:mod:`perception.novelty`). 0 by default: ignoring 2 rejected 89 %
+    instead of 65 % of the unknown swimmers on the synthetic test sessions,
+    but in the simulator's water, whose camera and estimator no training
+    session shares, the known divers moved outside those directions (up to
+    1.06 radii instead of 0.80) and strangers came closer than them
+    (``benchmarks/bench_open_set.py``; README, "Open set")."""
     max_frames: int = 200
     """Sequential decision (not in the paper, whose decision always takes F
     frames): when the first F frames leave the decision undecided (see

@@ -49,7 +49,7 @@ def test_the_radius_is_calibrated_across_sessions():
     centres = rng.normal(0, 0.3, (3, 45))
     shifts = [rng.normal(0, 0.02, 45) for _ in range(3)]  # each session moves everyone a little
     X, y, sessions = sessions_of(rng, centres, 150, 0.1, shifts)
-    cross = WindowNovelty(frames=20, camera_dims=0).fit(X, y, 3, sessions)
+    cross = WindowNovelty(frames=20).fit(X, y, 3, sessions)
     assert cross.cross_session_ and cross.sessions_ == 3
     assert cross.radius_ > 1.2 * cross.in_session_radius_
     new_dive, ny = clusters(100, centres, 0.1, rng, rng.normal(0, 0.02, 45))
@@ -70,8 +70,8 @@ def test_the_cameras_common_shift_is_ignored_and_a_close_stranger_still_stands_o
     camera = np.linalg.qr(rng.normal(size=(45, 2)))[0].T  # (2, 45) orthonormal
     shifts = [camera.T @ a for a in ([0.15, 0.0], [-0.1, 0.1], [0.0, -0.15])]
     X, y, sessions = sessions_of(rng, centres, 150, 0.1, shifts)
-    ignoring = WindowNovelty(frames=20).fit(X, y, 3, sessions)
-    keeping = WindowNovelty(frames=20, camera_dims=0).fit(X, y, 3, sessions)
+    ignoring = WindowNovelty(frames=20, camera_dims=2).fit(X, y, 3, sessions)
+    keeping = WindowNovelty(frames=20).fit(X, y, 3, sessions)
     assert ignoring.camera_basis_.shape == (2, 45) and keeping.camera_basis_.shape == (0, 45)
     assert np.linalg.svd(ignoring.camera_basis_ @ camera.T)[1].min() > 0.95  # found the camera's directions
     dive_shift = camera.T @ np.array([0.2, 0.15])  # farther along them than any training session

@@ -1,0 +1,169 @@
+"""Open set across camera set-ups: the distance rule on dives filmed unlike the training.
+
+The robot meets its divers with its own camera, at its own distance and
+height. A camera set-up changes every person's perspective by nearly the same
+shift, which the open-set distance (:mod:`perception.novelty`) ignores along
+the directions the training sessions' common shifts span
+(``identify.novelty_camera_dims``). This benchmark measures, on the test
+sessions below — the shipped one and four that no training session looks
+like —, the share of known divers' F = 50 windows the distance rule rejects
+and of unknown swimmers' windows it rejects, for:
+
+- the rule as shipped (``camera_dims`` 0) and ignoring 2 camera directions,
+  fitted on the divers of the training set (the Diver models' calibration);
+- the plain reference in the same run: the squared Mahalanobis distance of the
+  window's mean to the nearest diver under scikit-learn's Ledoit–Wolf
+  covariance of frames, thresholded at the 95th percentile of held-out
+  sessions' windows (``bench_perception.open_set_reference``).
+
+Then the same rules in the simulator's water (``drivers.sim``: its own
+camera, range and pose-estimator noise, which no training session shares),
+fitted on the divers of the shipped models' training set (``diverid synth``
+defaults): the novelty of 50-frame windows of the four known divers and of
+twelve ANSUR people the models never saw. This is why the shipped default
+ignores no camera direction.
+
+The distance rule alone: the Diver models also reject by confidence, which
+``bench_perception.py`` section 6 includes. Medians over the seeds, range in
+brackets. No training: each seed takes a few seconds.
+
+Usage::
+
+    python benchmarks/bench_open_set.py [--presets realistic,harsh] [--seeds 0,1,2,3,4] [--train-sessions 3]
+                                        [--skip-simulator]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_perception import open_set_reference  # noqa: E402
+from perception.evaluation import window_indices  # noqa: E402
+from perception.novelty import WindowNovelty  # noqa: E402
+from perception.params import IdentifyParams  # noqa: E402
+from perception.synth import TEST_SESSION, generate, preset_config, training_sessions  # noqa: E402
+from perception.training import extract_features  # noqa: E402
+
+TEST_SESSIONS = {
+    "shipped (1080p, 3-6 m)": TEST_SESSION,
+    "near and low (1-2.5 m, 0.4-1 m high)": dataclasses.replace(TEST_SESSION, distance=(1.0, 2.5),
+                                                                 camera_height=(0.4, 1.0)),
+    "far (5-8 m)": dataclasses.replace(TEST_SESSION, distance=(5.0, 8.0)),
+    "high (1.5-2 m up, 2-4 m)": dataclasses.replace(TEST_SESSION, distance=(2.0, 4.0), camera_height=(1.5, 2.0)),
+    "720p like training": dataclasses.replace(TEST_SESSION, camera="720p", distance=(1.5, 3.5),
+                                              camera_height=(0.6, 1.6)),
+}
+
+
+def rejection_rates(preset: str, seed: int, test_session, train_sessions: int) -> dict[str, tuple[float, float]]:
+    """``{rule: (known divers' windows rejected, swimmers' windows rejected)}`` for one seed."""
+    identify = IdentifyParams()
+    frames = identify.frames
+    config = preset_config(preset, seed=seed, train=training_sessions(train_sessions), test=(test_session,))
+    train, test = generate(config)
+    tr, te = extract_features(train), extract_features(test)
+    divers = tr.select(tr.role == "diver")
+    names = np.unique(divers.subject)
+    idx, owner = window_indices(te, np.arange(len(te)), frames)
+    known = np.isin(owner, names)
+    out = {}
+    for dims in sorted({identify.novelty_camera_dims, 0, 2}):
+        rule = WindowNovelty(frames=frames, quantile=identify.novelty_quantile, windows_per_group=identify.window_samples,
+                             seed=seed, max_frames=identify.max_frames, camera_dims=dims)
+        rule.fit(divers.adrs, np.searchsorted(names, divers.subject), len(names), divers.session)
+        rejected = rule.score(te.adrs[idx]) > identify.reject_novelty
+        label = "as shipped" if dims == identify.novelty_camera_dims else f"{dims} camera directions ignored"
+        out[f"distance rule, {label} (camera_dims {dims})"] = (float(rejected[known].mean()),
+                                                                float(rejected[~known].mean()))
+    ref = open_set_reference(tr, te, frames)
+    out["plain reference (Ledoit-Wolf Mahalanobis, 95th pct)"] = (ref["ref_open_known_rejected"],
+                                                                 ref["ref_open_unknown_rejected"])
+    return out
+
+
+def simulator_water(seeds: tuple[int, ...] = (3, 5, 7)) -> None:
+    """Novelty of known divers and strangers seen by the simulator's camera from 2.2 m."""
+    import math
+
+    from drivers.sim.camera import SimCamera, SimPoseBackend
+    from drivers.sim.world import Diver, World
+    from mission.integration.models import load_subjects
+    from mission.integration.world import body_of, draw_people
+    from perception.features import adr
+    from perception.filtering import PoseFilter
+    from perception.synth import SynthConfig
+
+    identify = IdentifyParams()
+    frames = identify.frames
+    pose_filter = PoseFilter()
+
+    def window(subject: int, seed: int) -> np.ndarray:
+        world = World([Diver("x", body_of(subject, "test"), (0.0, 0.0, 2.5), math.pi)], seed=seed)
+        camera, backend = SimCamera(world, rate_hz=10), SimPoseBackend(seed=seed)
+        poses, t = [], 0.0
+        while len(poses) < frames:
+            poses += [d.keypoints for d in backend.detect(camera.capture(t, (-2.2, 0.0, 2.5, 0.0)))
+                      if d.keypoints is not None and pose_filter.mask(d.keypoints[None])[0]]
+            t += 0.1
+        return adr(np.stack(poses[:frames]))
+
+    subjects = load_subjects(Path(__file__).resolve().parents[1] / "models")
+    divers = [subjects[f"diver_{i}"]["ansur_subject_id"] for i in range(1, 5)]
+    strangers = draw_people(12, np.random.default_rng(5), {s["ansur_subject_id"] for s in subjects.values()})
+    known = np.stack([window(p, seed) for p in divers for seed in seeds])
+    unknown = np.stack([window(p, seeds[0]) for p in strangers])
+    train, _ = generate(SynthConfig())
+    tr = extract_features(train)
+    tr = tr.select(tr.role == "diver")
+    names = np.unique(tr.subject)
+    print(f"\nsimulator's water (2.2 m, its own camera and estimator), models' training set: known divers' "
+          f"{len(known)} windows / {len(unknown)} strangers' windows, novelty in radii")
+    for dims in sorted({identify.novelty_camera_dims, 0, 2}):
+        rule = WindowNovelty(frames=frames, quantile=identify.novelty_quantile, windows_per_group=identify.window_samples,
+                             max_frames=identify.max_frames, camera_dims=dims)
+        rule.fit(tr.adrs, np.searchsorted(names, tr.subject), len(names), tr.session)
+        k, u = rule.score(known), rule.score(unknown)
+        print(f"   camera_dims {dims}{' (shipped)' if dims == identify.novelty_camera_dims else '          '}: "
+              f"known {k.min():.2f}-{k.max():.2f} ({np.mean(k > identify.reject_novelty):.0%} rejected), "
+              f"strangers {u.min():.2f}-{u.max():.2f} ({np.mean(u > identify.reject_novelty):.0%} rejected, "
+              f"{np.sum(u < k.max())} nearer than the farthest known)", flush=True)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--presets", default="realistic,harsh")
+    parser.add_argument("--seeds", default="0,1,2,3,4")
+    parser.add_argument("--train-sessions", type=int, default=3, metavar="N")
+    parser.add_argument("--skip-simulator", action="store_true", help="skip the simulator's water")
+    args = parser.parse_args()
+    seeds = [int(s) for s in args.seeds.split(",") if s]
+    if not args.skip_simulator:
+        simulator_water()
+
+    def cell(values):
+        v = 100 * np.asarray(values)
+        return f"{np.median(v):5.1f} % ({v.min():.0f}-{v.max():.0f})"
+
+    print(f"Open set across camera set-ups: F = {IdentifyParams().frames}, {args.train_sessions} training sessions, "
+          f"seeds {seeds}; known divers' windows rejected / unknown swimmers' windows rejected")
+    for preset in [p for p in args.presets.split(",") if p]:
+        for name, session in TEST_SESSIONS.items():
+            runs = [rejection_rates(preset, seed, session, args.train_sessions) for seed in seeds]
+            print(f"\n{preset}, test session {name}")
+            for rule in runs[0]:
+                known = [r[rule][0] for r in runs]
+                strangers = [r[rule][1] for r in runs]
+                print(f"   {rule:<52} known {cell(known)}   swimmers {cell(strangers)}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
