@@ -60,6 +60,52 @@ PEOPLE_COUNT = {"bus.jpg": 4, "zidane.jpg": 2}
 BUS_PEOPLE = {"cream_coat": (40.0, 270.0, 260.0, 920.0), "black_coat": (215.0, 390.0, 350.0, 880.0)}
 
 
+#: Where each person stands across a photo (x0, x1 of the body, photo pixels),
+#: for telling the people of a video made from it apart (:func:`person_at`).
+PEOPLE_SPANS = {
+    "bus.jpg": {"left_edge_woman": (0.0, 75.0), "cream_coat": (40.0, 260.0), "black_coat": (215.0, 350.0),
+                "right_edge_man": (665.0, 810.0)},
+    "zidane.jpg": {"left_man": (460.0, 810.0), "right_man": (715.0, 1220.0)},
+}
+
+def panned_video(image, frames: int = 60, *, step: float = 3.0, height: int = 720, width: int | None = None,
+                 pad: int = 100):
+    """A video made from a photo: ``(scale, shift, frame)`` for each frame.
+
+    The photo is scaled to ``height`` rows and its edge pixels repeated
+    ``pad`` pixels past each side; a window ``width`` wide (default: the
+    photo's, so the first frame is the photo, cut by its own edges) starts
+    centred on the photo and pans ``step`` pixels a frame to the right for
+    the first half, then back (everyone moves ``step`` px a frame the other
+    way). A photo pixel ``x`` is at ``x * scale + shift`` in the frame."""
+    import cv2
+    import numpy as np
+
+    scale = height / image.shape[0]
+    if scale != 1.0:
+        image = cv2.resize(image, (round(image.shape[1] * scale), height), interpolation=cv2.INTER_AREA)
+    width = image.shape[1] if width is None else width
+    wide = cv2.copyMakeBorder(image, 0, 0, pad, pad, cv2.BORDER_REPLICATE)
+    start = pad + (image.shape[1] - width) // 2
+    half = frames // 2
+    for i in range(frames):
+        x = start + round(step * (i if i < half else frames - i))
+        if not 0 <= x <= wide.shape[1] - width:
+            raise ValueError(f"the pan leaves the padded photo at frame {i} (pad {pad}, step {step})")
+        yield scale, pad - x, np.ascontiguousarray(wide[:, x:x + width])
+
+
+def person_at(name: str, box, scale: float, shift: float) -> str:
+    """Which person of photo ``name`` a frame's box ``(x0, y0, x1, y1)`` is:
+    the one whose span (:data:`PEOPLE_SPANS`) overlaps it most in the photo."""
+    x0, x1 = ((float(box[0]) - shift) / scale, (float(box[2]) - shift) / scale)
+
+    def overlap(span):
+        return (min(x1, span[1]) - max(x0, span[0])) / max(x1 - x0, span[1] - span[0], 1e-9)
+
+    return max(PEOPLE_SPANS[name], key=lambda person: overlap(PEOPLE_SPANS[name][person]))
+
+
 def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
