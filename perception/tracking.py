@@ -52,6 +52,8 @@ class Track:
         velocity: box centre motion, pixels per second.
         hits: frames the track was matched in.
         adr_sum, adr_count: sum and count of the log-ADRs of its complete poses.
+        followed: the backend's ``extras["followed"]`` of its last detection
+            (None: the backend does not follow people).
     """
 
     number: int
@@ -62,6 +64,7 @@ class Track:
     hits: int = 1
     adr_sum: np.ndarray | None = None
     adr_count: int = 0
+    followed: object = None
 
     def predicted_box(self, now: float) -> np.ndarray:
         shift = self.velocity * max(0.0, now - self.last_seen)
@@ -185,7 +188,14 @@ class PersonTracker:
                 if both.sum() >= 3:
                     kp_cost[r, c] = min(1.0, float(np.linalg.norm(a[both] - b[both], axis=1).mean()) / (0.5 * size))
         w = self.keypoint_weight
-        return (1.0 - w) * iou_cost + w * kp_cost
+        cost = (1.0 - w) * iou_cost + w * kp_cost
+        # The backend followed this person from the track's last detection
+        # (its landmark network read them in the region their last pose
+        # gave): the same person, however much a box cut by the frame's edge
+        # jumps.
+        followed = np.array([[t.followed is not None and d.extras.get("followed") == t.followed
+                              for d in detections] for t in tracks], bool)
+        return np.where(followed, 0.0, cost)
 
     def _reidentify(self, log_adr: np.ndarray, lost: list[Track]) -> Track | None:
         if not lost or not np.isfinite(log_adr).all():
@@ -204,6 +214,7 @@ class PersonTracker:
         elif dt > 1.0:
             track.velocity = np.zeros(2)
         track.box = box
+        track.followed = detection.extras.get("followed")
         track.keypoints = None if detection.keypoints is None else np.asarray(detection.keypoints, float)
         track.last_seen = now
         track.hits += 1

@@ -315,8 +315,12 @@ class Landmarker:
         self._crop = np.empty((LANDMARK_INPUT, LANDMARK_INPUT, 3), np.uint8)
         self._tensor = np.empty((1, LANDMARK_INPUT, LANDMARK_INPUT, 3), np.float32)
 
-    def run(self, rgb: np.ndarray, roi: Roi) -> tuple[np.ndarray, float]:
+    def run(self, rgb: np.ndarray, roi: Roi, *, border: int = cv2.BORDER_CONSTANT) -> tuple[np.ndarray, float]:
         """Landmarks of the person in ``roi`` of the RGB uint8 image.
+
+        Args:
+            border: how the crop is filled past the image's edges (OpenCV
+                border mode): black, as MediaPipe does, or e.g. mirrored.
 
         Returns:
             ``(39, 3)`` x, y in image pixels and visibility in [0, 1] (landmarks
@@ -325,8 +329,7 @@ class Landmarker:
         """
         to_frame = roi.crop_to_frame(LANDMARK_INPUT)
         cv2.warpAffine(rgb, to_frame, (LANDMARK_INPUT, LANDMARK_INPUT), dst=self._crop,
-                       flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
-                       borderValue=0)
+                       flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=border, borderValue=0)
         np.multiply(self._crop, np.float32(1.0 / 255.0), out=self._tensor[0])
         self._interpreter.set_tensor(self._input, self._tensor)
         self._interpreter.invoke()

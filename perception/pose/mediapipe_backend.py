@@ -21,6 +21,15 @@ people who just came into view — in the background, on the other core,
 its boxes joining the tracked people a frame or two later
 (``pipelined``). The landmark network of several people runs on
 ``num_threads`` threads (its TFLite ``invoke`` releases the GIL).
+Following people the frame's edge cuts, beside others: a region reaching
+past the side edge is filled with the frame mirrored (:data:`EDGE_BORDER`);
+a pose that drifted onto someone else (:data:`DRIFT_IOU`) or was not found
+is read again with the others hidden; someone lost is looked for in their
+last region for :data:`LOST_PATIENCE` seconds and, found again there by the
+detector, keeps their number; two regions on one person are merged, the one
+whose history fits staying. Each detection's ``extras["followed"]`` is that
+number (the same while the person is followed), which
+:class:`~perception.tracking.PersonTracker` trusts over box overlap.
 
 Landmarks outside the image or below ``min_visibility`` are missing (NaN,
 score 0): a person cut by the frame's edge is reported with the joints that
@@ -36,6 +45,7 @@ from __future__ import annotations
 import math
 import threading
 from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -83,6 +93,24 @@ HIDE_MARGIN = 0.1
 #: ...and its new pose is taken when at least this share of its seen
 #: landmarks lie on pixels left in view.
 REREAD_IN_VIEW = 0.8
+#: Video: a followed person's new pose has drifted onto someone else when its
+#: box overlaps the person's last pose box less than this (IoU), or less than
+#: it overlaps another followed person's last box (the landmark network reads
+#: the most salient body in the region: a person cut by the frame's edge
+#: beside someone whole becomes that someone). The person is then read again
+#: with the others hidden, or lost.
+DRIFT_IOU = 0.2
+#: Video: a person lost while followed is looked for again in their last region
+#: for this long (seconds) before being forgotten: someone cut by the frame's
+#: edge scores low for a frame or two, and the detector (run once when a track
+#: is lost) seldom finds people that far out of view.
+LOST_PATIENCE = 0.5
+#: Video: a followed region reaching past the frame's left or right edge is
+#: filled there with the frame mirrored (as the person detector's edge run
+#: does), not black: a body the edge cuts stays a body to the landmark network
+#: (bus.jpg's man at the right edge, panned: presence 0.9-1.0 mirrored,
+#: 0.1-1.0 on black).
+EDGE_BORDER = cv2.BORDER_REFLECT
 #: BlazePose's own alignment of a box is taken when its pose's presence times
 #: the share of its seen landmarks inside the box reaches this; else the box's
 #: own regions are tried. (At 0.3, zidane.jpg's left man took a pose half
@@ -187,6 +215,46 @@ class LandmarkFilter:
         return np.column_stack([self.xy, self.visibility])
 
 
+@dataclass
+class _Followed:
+    """Video: one person followed from frame to frame.
+
+    Attributes:
+        roi: the region to read them in next (input pixels).
+        smoother: their landmark filter.
+        box: the box of their last pose's landmarks ``(x0, y0, x1, y1)``,
+            those past the frame's edge too (input pixels; :func:`_body_box`).
+        seen: when they were last found.
+        number: which person followed this is (reported as the detection's
+            ``extras["followed"]``: the same number while followed).
+        missing: they were not found in the last frame (looked for again in
+            ``roi`` until :data:`LOST_PATIENCE` has passed).
+    """
+
+    roi: Roi
+    smoother: LandmarkFilter
+    box: tuple[float, float, float, float]
+    seen: float
+    number: int
+    missing: bool = False
+
+
+def _body_box(landmarks: np.ndarray) -> tuple[float, float, float, float]:
+    """The box of a pose's 33 body landmarks, seen or not (the network
+    places those past the frame's edge too)."""
+    (x0, y0), (x1, y1) = landmarks[:33, :2].min(axis=0), landmarks[:33, :2].max(axis=0)
+    return float(x0), float(y0), float(x1), float(y1)
+
+
+def _same_body(a, b) -> bool:
+    """Whether two body boxes (:func:`_body_box`) are one person's: they
+    overlap more than :data:`DUPLICATE_IOU`, or one lies inside the other by
+    more than :data:`DUPLICATE_INSIDE` (a pose the frame's edge squeezed to a
+    sliver inside the whole one)."""
+    return bool(box_iou([a], [b])[0, 0] > DUPLICATE_IOU or box_inside([a], [b])[0, 0] > DUPLICATE_INSIDE
+                or box_inside([b], [a])[0, 0] > DUPLICATE_INSIDE)
+
+
 def box_roi(box) -> Roi:
     """The upright region around a person box (before BlazePose refines it)."""
     x0, y0, x1, y1 = (float(v) for v in box[:4])
@@ -288,10 +356,10 @@ class MediaPipePoseBackend:
         self._pool = ThreadPoolExecutor(max_workers=num_threads, thread_name_prefix=_POOL_PREFIX)
         self._detector_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="person-detector")
         self._resize = _Resizer(max_input_side, self.color_correction)
-        # Tracked people: the next frame's region (input pixels) and the landmark filter.
-        self._tracked: list[tuple[Roi, LandmarkFilter]] = []
+        self._tracked: list[_Followed] = []
         self._pending: Future | None = None  # a detector run in the background
         self._last_detect: float | None = None
+        self._followed_count = 0
         self.detector_runs = 0
         """How many times the person detector ran (tracking keeps it low)."""
 
@@ -349,12 +417,16 @@ class MediaPipePoseBackend:
         # Unclipped: regions of people cut by the frame's edge centre on the whole body.
         return self._detector.detect(rgb, clip=False)
 
-    def _refine(self, rgb: np.ndarray, roi: Roi, passes: int) -> tuple[np.ndarray, float, Roi]:
+    def _refine(self, rgb: np.ndarray, roi: Roi, passes: int, *, edge: bool = False) -> tuple[np.ndarray, float, Roi]:
         """Landmarks on ``roi``, re-run ``passes - 1`` times on the region
-        they give; returns the landmarks, presence and the next region."""
+        they give; returns the landmarks, presence and the next region.
+        ``edge``: a region past the frame's side edge is filled with the frame
+        mirrored (:data:`EDGE_BORDER`)."""
         landmarker = self._landmarker()
         for _ in range(passes):
-            landmarks, presence = landmarker.run(rgb, roi)
+            x0, _, x1, _ = roi.box()
+            border = EDGE_BORDER if edge and (x0 < 0 or x1 > rgb.shape[1]) else cv2.BORDER_CONSTANT
+            landmarks, presence = landmarker.run(rgb, roi, border=border)
             a, b = ALIGNMENT_LANDMARKS
             roi = Roi.from_alignment(landmarks[a, :2], landmarks[b, :2])
         return landmarks, presence, roi
@@ -421,10 +493,11 @@ class MediaPipePoseBackend:
                     best, best_value = pose, value
         return best
 
-    def _run_all(self, rgb: np.ndarray, rois: list[Roi], passes: int) -> list[tuple[np.ndarray, float, Roi]]:
+    def _run_all(self, rgb: np.ndarray, rois: list[Roi], passes: int, *,
+                 edge: bool = False) -> list[tuple[np.ndarray, float, Roi]]:
         if len(rois) <= 1 or self._pool is None:
-            return [self._refine(rgb, roi, passes) for roi in rois]
-        return list(self._pool.map(lambda roi: self._refine(rgb, roi, passes), rois))
+            return [self._refine(rgb, roi, passes, edge=edge) for roi in rois]
+        return list(self._pool.map(lambda roi: self._refine(rgb, roi, passes, edge=edge), rois))
 
     def _poses_in_boxes(self, rgb: np.ndarray, boxes: np.ndarray):
         if len(boxes) <= 1 or self._pool is None:
@@ -455,22 +528,33 @@ class MediaPipePoseBackend:
         for box, pose in zip(boxes, poses):
             if any(pose is p for p in people) or not people:
                 continue
-            hidden = np.zeros(rgb.shape[:2], bool)
-            for person in people:
-                x0, y0, x1, y1 = self._pose_box(person[0], rgb.shape)
-                mx, my = HIDE_MARGIN * (x1 - x0), HIDE_MARGIN * (y1 - y0)
-                hidden[max(0, int(y0 - my)):max(0, int(y1 + my) + 1), max(0, int(x0 - mx)):max(0, int(x1 + mx) + 1)] = True
+            hidden = self._hidden(rgb.shape, [self._pose_box(person[0], rgb.shape) for person in people])
             again = self._in_box(np.where(hidden[:, :, None], np.uint8(0), rgb), box)
-            # A pose drawn on the blacked-out pixels is the network's guess, not a person.
-            seen = self._seen(again[0][:33], rgb.shape)
-            xy = again[0][:33][seen, :2].astype(int)
-            on_view = (~hidden[xy[:, 1].clip(0, rgb.shape[0] - 1), xy[:, 0].clip(0, rgb.shape[1] - 1)]).mean() \
-                if len(xy) else 0.0
-            if again[1] >= self.min_presence and on_view >= REREAD_IN_VIEW:
+            if again[1] >= self.min_presence and self._in_view(again[0], hidden) >= REREAD_IN_VIEW:
                 grown = self._unique(people + [again], rgb.shape, ordered=True)
                 if len(grown) > len(people):
                     people = grown
         return people[len(known):]
+
+    @staticmethod
+    def _hidden(shape, boxes) -> np.ndarray:
+        """``(H, W)`` True on the people in ``boxes`` (pose boxes,
+        :data:`HIDE_MARGIN` larger on each side)."""
+        hidden = np.zeros(shape[:2], bool)
+        for x0, y0, x1, y1 in boxes:
+            mx, my = HIDE_MARGIN * (x1 - x0), HIDE_MARGIN * (y1 - y0)
+            hidden[max(0, int(y0 - my)):max(0, int(y1 + my) + 1), max(0, int(x0 - mx)):max(0, int(x1 + mx) + 1)] = True
+        return hidden
+
+    def _in_view(self, landmarks: np.ndarray, hidden: np.ndarray) -> float:
+        """The share of a pose's seen landmarks on pixels ``hidden`` leaves in
+        view (a pose drawn on blacked-out pixels is the network's guess, not a
+        person)."""
+        seen = self._seen(landmarks[:33], hidden.shape)
+        xy = landmarks[:33][seen, :2].astype(int)
+        if not len(xy):
+            return 0.0
+        return float((~hidden[xy[:, 1].clip(0, hidden.shape[0] - 1), xy[:, 0].clip(0, hidden.shape[1] - 1)]).mean())
 
     def _largest(self, boxes: np.ndarray) -> np.ndarray:
         if self.max_persons is None or len(boxes) <= self.max_persons:
@@ -479,40 +563,116 @@ class MediaPipePoseBackend:
         return boxes[np.argsort(-area)[:self.max_persons]]
 
     def _track(self, rgb: np.ndarray, now: float):
-        """Video: tracked regions first, detector boxes for anyone new."""
-        poses = self._run_all(rgb, [roi for roi, _ in self._tracked], passes=1)
-        kept = []
-        for (roi, smoother), (landmarks, presence, _) in zip(self._tracked, poses):
-            if presence >= self.min_tracking_confidence:
-                kept.append(self._follow(landmarks, presence, smoother if self.smooth_landmarks else None,
-                                         now, roi.size))
-        lost = len(kept) < len(poses)
-        kept = self._unique(kept, rgb.shape)
-        boxes = self._collect_pending(wait=not kept or not self.pipelined)
+        """Video: the people followed first (each read in the region their
+        last pose gives), detector boxes for anyone new.
+
+        A followed person's pose that drifted onto someone else (see
+        :data:`DRIFT_IOU`), or that was not found, is read once more with the
+        people found hidden. A person not found is looked for in their last
+        region for :data:`LOST_PATIENCE` seconds (not reported meanwhile);
+        losing someone runs the detector once."""
+        followed = self._tracked
+        reads = self._run_all(rgb, [f.roi for f in followed], passes=1, edge=True)
+        found = np.array([presence >= self.min_tracking_confidence for _, presence, _ in reads], bool)
+        # Whole bodies (the landmarks the network puts past the frame's edge
+        # too): a person the edge cuts to a sliver still has a body's extent.
+        bodies = np.array([_body_box(landmarks) for landmarks, *_ in reads]).reshape(-1, 4)
+        last = np.array([f.box for f in followed]).reshape(-1, 4)
+        overlap = box_iou(bodies, last)   # each new pose x each person's last body
+        own = np.diagonal(overlap).copy()
+        np.fill_diagonal(overlap, -1.0)
+        drifted = found & ((own < DRIFT_IOU) | (overlap.max(axis=1, initial=-1.0) > own))
+        # Whoever drifted or was not found is read once more, in the same
+        # region with the people found hidden (as _people does).
+        settled = found & ~drifted
+        hidden = None
+        if settled.any():
+            hidden = self._hidden(rgb.shape, [self._pose_box(reads[k][0], rgb.shape) for k in np.flatnonzero(settled)])
+        image = rgb if hidden is None else np.where(hidden[:, :, None], np.uint8(0), rgb)
+        for k in np.flatnonzero(~settled):
+            if hidden is None:
+                found[k] = False
+                continue  # it would be the same read again
+            reads[k] = self._refine(image, followed[k].roi, 1, edge=True)
+            bodies[k] = _body_box(reads[k][0])
+            own[k] = box_iou(bodies[k:k + 1], last[k:k + 1])[0, 0]
+            found[k] = (reads[k][1] >= self.min_tracking_confidence
+                        and self._in_view(reads[k][0], hidden) >= REREAD_IN_VIEW)
+        # The person whose own last body fits best comes first: of two poses
+        # of one person, the one following that person's history stays.
+        order = [k for k in np.argsort(-own, kind="stable") if found[k]]
+        kept = [self._follow(reads[k][0], reads[k][1], followed[k].smoother if self.smooth_landmarks else None,
+                             now, followed[k].roi.size) + (followed[k].number,) for k in order]
+        followed_poses, kept = kept, []
+        for p in self._unique(followed_poses, rgb.shape, ordered=True):
+            if not any(_same_body(_body_box(p[0]), _body_box(q[0])) for q in kept):
+                kept.append(p)
+        # Two regions that came to follow one person are one: the other is
+        # forgotten (not looked for again, to come back and take over).
+        merged = {p[4] for p in followed_poses} - {p[4] for p in kept}
+        numbers = {p[4] for p in kept} | merged
+        lost = any(not f.missing and f.number not in numbers for f in followed)
+        missing = [f for f in followed if f.number not in numbers and now - f.seen <= LOST_PATIENCE]
+        pending = self._collect_pending(wait=not kept or not self.pipelined)
         due = (not kept or lost or self._last_detect is None or now - self._last_detect >= self.detect_interval)
-        if boxes is None and due and self._pending is None:
+        if pending is None and due and self._pending is None:
             self._last_detect = now
             if kept and self.pipelined:
                 self._pending = self._detector_thread.submit(self._boxes, self._resize.detector_rgb().copy())
             else:
-                boxes = self._boxes(self._resize.detector_rgb())
-        if boxes is not None and len(boxes):
-            known = np.array([self._pose_box(p[0], rgb.shape) for p in kept]).reshape(-1, 4)
-            if len(known):
+                pending = self._boxes(self._resize.detector_rgb())
+        if pending is not None and len(pending):
+            if len(kept):
                 # A box mostly inside a tracked person's is that person; one
                 # only partly inside may be someone beside or behind them
                 # (their poses decide: _unique drops the same person twice).
-                same = ((box_iou(boxes[:, :4], known) > SAME_PERSON_IOU)
-                        | (box_inside(known, boxes[:, :4]).T > DUPLICATE_INSIDE))
-                fresh = boxes[~same.any(axis=1)]
+                known = np.array([self._pose_box(p[0], rgb.shape) for p in kept])
+                bodies_kept = np.array([_body_box(p[0]) for p in kept])
+                # ...and a box around what is seen of someone the frame's edge
+                # cuts is them (read mirrored, their pose may show a sliver).
+                cut = (bodies_kept[:, 0] < 0) | (bodies_kept[:, 2] > rgb.shape[1])
+                same = ((box_iou(pending[:, :4], known) > SAME_PERSON_IOU)
+                        | (box_inside(known, pending[:, :4]).T > DUPLICATE_INSIDE)
+                        | ((box_inside(pending[:, :4], known) > DUPLICATE_INSIDE) & cut[None, :]))
+                fresh = pending[~same.any(axis=1)]
             else:
-                fresh = boxes
+                fresh = pending
             if self.max_persons is not None:
                 fresh = self._largest(fresh)[:max(0, self.max_persons - len(kept))]
             if len(fresh):
-                kept = kept + [(lm, p, roi, LandmarkFilter(lm, now)) for lm, p, roi, *_ in self._people(rgb, fresh, kept)]
-        self._tracked = [(p[2], p[3] or LandmarkFilter(p[0], now)) for p in kept]
+                followed_now = len(kept)
+                for lm, p, roi, *_ in self._people(rgb, fresh, kept[:followed_now]):
+                    body = _body_box(lm)
+                    # The body of someone followed is that person, whose pose
+                    # had gone awry: the new pose takes over, same number.
+                    same = [k for k in range(followed_now) if _same_body(body, _body_box(kept[k][0]))]
+                    if same:
+                        kept[same[0]] = (lm, p, roi, LandmarkFilter(lm, now), kept[same[0]][4])
+                    else:
+                        kept.append((lm, p, roi, LandmarkFilter(lm, now), self._found_again(body, missing)))
+        self._tracked = [_Followed(p[2], p[3] or LandmarkFilter(p[0], now), _body_box(p[0]), now, p[4])
+                         for p in kept]
+        for f in missing:
+            f.missing = True
+        self._tracked += missing
         return kept
+
+    def _found_again(self, body, missing: list[_Followed]) -> int:
+        """The number of a person the detector just found: that of the person
+        missing in whose region they stand (found again, no longer missing),
+        else a new one. (The region, not the last pose: a person cut by the
+        frame's edge may have been lost on a pose gone awry.)"""
+        cx, cy = 0.5 * (body[0] + body[2]), 0.5 * (body[1] + body[3])
+        best, distance = None, math.inf
+        for k, f in enumerate(missing):
+            x0, y0, x1, y1 = f.roi.box()
+            d = math.hypot(cx - f.roi.cx, cy - f.roi.cy)
+            if x0 <= cx <= x1 and y0 <= cy <= y1 and d < distance:
+                best, distance = k, d
+        if best is not None:
+            return missing.pop(best).number
+        self._followed_count += 1
+        return self._followed_count
 
     @staticmethod
     def _follow(landmarks, presence, smoother: LandmarkFilter | None, now: float, size: float):
@@ -571,7 +731,7 @@ class MediaPipePoseBackend:
     def _detections(self, poses, frame: Frame, factor: float) -> list[PersonDetection]:
         out = []
         h, w = frame.image.shape[:2]
-        for landmarks, presence, *_ in poses:
+        for landmarks, presence, *rest in poses:
             seen = self._seen(landmarks, (h / factor, w / factor))
             coco = landmarks[BLAZEPOSE_TO_COCO].copy()
             coco[:, :2] *= factor
@@ -584,5 +744,6 @@ class MediaPipePoseBackend:
             score = float(np.clip(landmarks[BLAZEPOSE_TO_COCO, 2].mean(), 0.0, 1.0))
             out.append(PersonDetection(box=box, score=score, keypoints=coco, timestamp=frame.timestamp,
                                        image_size=(w, h),
-                                       extras={"backend": self.name, "presence": float(presence)}))
+                                       extras={"backend": self.name, "presence": float(presence),
+                                               **({"followed": rest[2]} if len(rest) > 2 else {})}))
         return out

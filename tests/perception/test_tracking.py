@@ -166,3 +166,55 @@ def test_track_numbers_stay_stable_over_a_60_frame_video_of_a_real_photo():
     assert len(by_side["left"]) == len(by_side["right"]) == 1 and by_side["left"] != by_side["right"]
     # The detector ran on the first frame, once a second, and when a track was lost.
     assert len(tracker.tracks) == 2 and backend.detector_runs <= 8
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cast", [False, True], ids=["original", "water cast"])
+@pytest.mark.parametrize("step", [-1, 1], ids=["pan left", "pan right"])
+def test_the_four_people_of_bus_jpg_keep_their_track_numbers_over_a_60_frame_pan(cast, step):
+    """bus.jpg scaled to 720 rows and panned 1 px a frame one way for 30
+    frames, then back (photos.panned_video): the woman at the left edge and
+    the man at the right edge are cut by the frame's edges, one more, one less
+    as it pans, beside the two men in front. Each keeps one track number of
+    their own, and is reported in nearly every frame (with the joints in view)."""
+    import importlib.util
+
+    import cv2
+    import photos
+
+    from perception.pose.build_models import PERSON_DETECTOR, built_model
+
+    if importlib.util.find_spec("mediapipe") is None or importlib.util.find_spec("ai_edge_litert") is None \
+            or built_model(PERSON_DETECTOR) is None:
+        pytest.skip("mediapipe's models, ai-edge-litert or the built person detector missing")
+    path = photos.cached_photo("bus.jpg")
+    if path is None:
+        pytest.skip("tests/data/.cache/bus.jpg missing: run tests/data/fetch_photos.sh")
+    from perception.pose.base import Frame
+    from perception.pose.color import underwater_cast
+    from perception.pose.mediapipe_backend import MediaPipePoseBackend
+
+    image = cv2.imread(str(path))
+    if cast:
+        image = underwater_cast(image)
+    backend = MediaPipePoseBackend(pipelined=False)
+    tracker = PersonTracker()
+    numbers = {person: set() for person in photos.PEOPLE_SPANS["bus.jpg"]}
+    found = []
+    try:
+        for i, (scale, shift, frame) in enumerate(photos.panned_video(image, 60, step=step)):
+            people = tracker.update(backend.detect(Frame(i / 30, frame.shape[1], frame.shape[0], frame, index=i)),
+                                    i / 30)
+            found.append(len(people))
+            for det in people:
+                numbers[photos.person_at("bus.jpg", det.box, scale, shift)].add(det.track)
+    finally:
+        backend.close()
+    assert found[0] == photos.PEOPLE_COUNT["bus.jpg"]
+    assert all(len(n) == 1 for n in numbers.values()), numbers
+    assert len(set.union(*numbers.values())) == 4 and len(tracker.tracks) == 4, numbers
+    # Everyone in at least 55 of the 60 frames (people cut to a sliver may
+    # miss a frame or two, and are looked for again where they were).
+    assert sum(found) >= 4 * 55 and min(found) >= 3, found
+    # The detector ran on the first frame, about once a second, and when someone was lost.
+    assert backend.detector_runs <= 10
