@@ -78,23 +78,26 @@ def test_strangers_in_the_water_are_nobody_the_models_know():
     """Open set in the simulated water: ANSUR people the models never saw lie
     farther from every known diver than the divers the models were trained on.
 
-    Golden test: it pins the shipped models' figures (seed 0). The distance
-    rule keeps every diver (novelty 0.6-0.7 cross-session radii) and rejects
-    three of these five strangers; the other two (0.95, 0.97) are people
-    whose proportions lie close to a known diver's, and are taken for them —
-    the README's open-set section states this limit."""
+    Golden test: it pins the shipped models' figures (seed 0). At 50 frames
+    the known divers lie at 0.66-0.80 cross-session radii and the five
+    strangers at 1.23-3.9, all rejected; one diver, at 0.80, is still too
+    close to call (the sequential decision's 0.8-1.2 band) and is named at
+    100 frames, as the mission's DATA_COLLECTION does by collecting on."""
     subjects = load_subjects(MODELS)
     divers = [subjects[f"diver_{i}"]["ansur_subject_id"] for i in range(1, 5)]
     strangers = draw_people(5, np.random.default_rng(5), {s["ansur_subject_id"] for s in subjects.values()})
+    labels = ["diver_1", "diver_2", "diver_3", "diver_4"]
     for name in ("Diver_SVM", "Diver_NN_SVM"):
         models = ModelSetIdentity(load_model_set(MODELS), name, 0.5)
         assert models.identifier.params.reject_novelty == 1.0  # the model set's own parameter
         known = [models.identify(filtered_adrs(p, 3, 50)) for p in divers]
         unknown = [models.identify(filtered_adrs(p, 3, 50)) for p in strangers]
-        assert [r.label for r in known] == ["diver_1", "diver_2", "diver_3", "diver_4"]
-        assert max(r.novelty for r in known) < 0.8
-        assert min(r.novelty for r in unknown) > max(r.novelty for r in known)
-        assert sum(r.label is None for r in unknown) >= 3
+        assert all(r.label in (None, want) for r, want in zip(known, labels))  # never another diver's name
+        assert sum(r.label is None for r in known) <= 1
+        assert max(r.novelty for r in known) < 0.85
+        assert min(r.novelty for r in unknown) > 1.2 and all(r.label is None for r in unknown)
+        longer = [models.identify(filtered_adrs(p, 3, 100)) for p in divers]
+        assert [r.label for r in longer] == labels
     lenient = ModelSetIdentity(load_model_set(MODELS), "Diver_SVM", 0.5, reject_novelty=None)
     assert lenient.identifier.params.reject_novelty is None
     assert lenient.identify(filtered_adrs(strangers[0], 3, 50)).novelty is None
