@@ -12,8 +12,6 @@ pose models.
 
 from __future__ import annotations
 
-import importlib.util
-
 import cv2
 import numpy as np
 import pytest
@@ -22,7 +20,6 @@ import photos  # tests/data (pytest pythonpath)
 
 from drivers.clock import SimClock
 from mission.spec import load_mission_text
-from perception.pose.build_models import PERSON_DETECTOR, built_model
 
 from test_integration_camera import SCRIPTED, _mission_text
 
@@ -33,12 +30,7 @@ FPS = 30.0
 
 @pytest.fixture(scope="module")
 def video(tmp_path_factory):
-    if importlib.util.find_spec("mediapipe") is None or importlib.util.find_spec("ai_edge_litert") is None \
-            or built_model(PERSON_DETECTOR) is None:
-        pytest.skip("mediapipe's models, ai-edge-litert or the built person detector missing")
-    path = photos.cached_photo("bus.jpg")
-    if path is None:
-        pytest.skip("tests/data/.cache/bus.jpg missing: run tests/data/fetch_photos.sh")
+    path = photos.photo_for_mediapipe("bus.jpg")
     bus = cv2.imread(str(path))
 
     def person(name, height):

@@ -132,19 +132,10 @@ def test_drp_follows_the_tracked_number_and_reports_every_track():
 def test_track_numbers_stay_stable_over_a_60_frame_video_of_a_real_photo():
     """zidane.jpg panned across a 720p frame (both men move 3 px a frame),
     through the mediapipe backend in video mode and the tracker."""
-    import importlib.util
-
     import cv2
     import photos
 
-    from perception.pose.build_models import PERSON_DETECTOR, built_model
-
-    if importlib.util.find_spec("mediapipe") is None or importlib.util.find_spec("ai_edge_litert") is None \
-            or built_model(PERSON_DETECTOR) is None:
-        pytest.skip("mediapipe's models, ai-edge-litert or the built person detector missing")
-    path = photos.cached_photo("zidane.jpg")
-    if path is None:
-        pytest.skip("tests/data/.cache/zidane.jpg missing: run tests/data/fetch_photos.sh")
+    path = photos.photo_for_mediapipe("zidane.jpg")
     from perception.pose.base import Frame
     from perception.pose.mediapipe_backend import MediaPipePoseBackend
 
@@ -177,19 +168,10 @@ def test_the_four_people_of_bus_jpg_keep_their_track_numbers_over_a_60_frame_pan
     the man at the right edge are cut by the frame's edges, one more, one less
     as it pans, beside the two men in front. Each keeps one track number of
     their own, and is reported in nearly every frame (with the joints in view)."""
-    import importlib.util
-
     import cv2
     import photos
 
-    from perception.pose.build_models import PERSON_DETECTOR, built_model
-
-    if importlib.util.find_spec("mediapipe") is None or importlib.util.find_spec("ai_edge_litert") is None \
-            or built_model(PERSON_DETECTOR) is None:
-        pytest.skip("mediapipe's models, ai-edge-litert or the built person detector missing")
-    path = photos.cached_photo("bus.jpg")
-    if path is None:
-        pytest.skip("tests/data/.cache/bus.jpg missing: run tests/data/fetch_photos.sh")
+    path = photos.photo_for_mediapipe("bus.jpg")
     from perception.pose.base import Frame
     from perception.pose.color import underwater_cast
     from perception.pose.mediapipe_backend import MediaPipePoseBackend
