@@ -15,7 +15,9 @@ shift is removed at a time:
 3. the 45 ADRs without the ratios of one pair of distances (the forearms —
    foreshortened by elbow flexion, the habit with the largest effect on a
    frontal view —, the thighs, the upper arms), to see which distances carry
-   the session shift.
+   the session shift;
+4. the same training frames spread over 6 and 12 days instead of 3
+   (``diverid synth --train-sessions``): more days of posture habits.
 
 It prints, per preset, the F = 50 window accuracy of the reference on the
 known people's test windows per seed and the median over seeds.
@@ -40,7 +42,7 @@ from sklearn.discriminant_analysis import LinearDiscriminantAnalysis  # noqa: E4
 
 from perception.evaluation import window_indices  # noqa: E402
 from perception.features import AD_INDEX, ADR_PAIRS  # noqa: E402
-from perception.synth import TEST_SESSION, generate, preset_config  # noqa: E402
+from perception.synth import TEST_SESSION, generate, preset_config, training_sessions  # noqa: E402
 from perception.training import extract_features  # noqa: E402
 
 FRAMES = 50
@@ -79,6 +81,8 @@ def variants(preset: str, seed: int) -> dict[str, float]:
         dataclasses.replace(with_habits(base, 0.0), test=(TRAINING_LIKE_TEST,)))
     for name, drop in DROPPED.items():
         out[f"without the {name}"] = reference_accuracy(base, drop)
+    for days in (6, 12):
+        out[f"{days} training days"] = reference_accuracy(dataclasses.replace(base, train=training_sessions(days)))
     return out
 
 
