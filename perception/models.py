@@ -62,11 +62,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .classifiers import HEAD_TYPES, MODEL_SPECS, TRAINING_SETS, ADRClassifier
+from .classifiers import HEAD_TYPES, ADRClassifier
 from .embedding import EmbeddingModel, state_shapes
 from .errors import InputError
 from .features import NUM_ADRS
 from .identify import METHODS, Identifier
+from .model_names import MODEL_SPECS, TRAINING_SETS
 from .novelty import ARRAY_KEYS as NOVELTY_ARRAYS, ARRAY_KINDS as NOVELTY_ARRAY_KINDS, WindowNovelty, \
     calibration_of
 from .params import (MAX_FRAMES, ClassifierParams, EmbeddingParams, FilterParams, IdentifyParams,

@@ -17,12 +17,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .classifiers import MODEL_NAMES, MODEL_SPECS, ONLINE_MODEL_NAMES, ADRClassifier, make_head
+from .classifiers import ADRClassifier, make_head
 from .datasets import KeypointDataset
 from .embedding import EmbeddingModel, check_features, encode_labels
 from .errors import InputError
 from .features import NUM_ADRS, adr
 from .filtering import FilterReport, PoseFilter
+from .model_names import MODEL_NAMES, MODEL_SPECS, ONLINE_MODEL_NAMES
 from .models import ModelSet
 from .calibration import TemperatureScaling, expected_calibration_error, negative_log_likelihood
 from .identify import indexed_method_logits
