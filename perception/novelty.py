@@ -10,9 +10,10 @@ square per dimension) to the nearest known person's centroid, under the
 pooled within-person covariance of such windows (Ledoit–Wolf shrinkage,
 :class:`sklearn.covariance.LedoitWolf`). The mean, not the median the window
 heads use: the pose filter has already removed the implausible poses, and on
-the realistic preset the mean rejected 89 % of the unknown swimmers' windows
-where the median rejected 47 % (the 10 %-trimmed mean 60 %), at the same
-share of known divers kept (medians over seeds 0–4).
+the realistic preset the mean rejected 65 % of the unknown swimmers' windows
+where the median rejected 34 %, at the same share of known divers kept (the
+distance rule alone, medians over seeds 0–4; with two camera directions
+ignored, below, 89 % against 47 %, and the 10 %-trimmed mean 60 %).
 
 The distance is expressed in *calibration radii*. A known person filmed on
 another day, by another camera, at another distance sits farther from their
