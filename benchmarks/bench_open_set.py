@@ -29,7 +29,7 @@ brackets. No training: each seed takes a few seconds.
 
 Usage::
 
-    python benchmarks/bench_open_set.py [--presets realistic,harsh] [--seeds 0,1,2,3,4] [--train-sessions 3]
+    python benchmarks/bench_open_set.py [--presets realistic,harsh] [--seeds 0,1,2,3,4] [--train-sessions 6]
                                         [--skip-simulator]
 """
 
@@ -49,7 +49,7 @@ from bench_perception import open_set_reference  # noqa: E402
 from perception.evaluation import window_indices  # noqa: E402
 from perception.novelty import WindowNovelty  # noqa: E402
 from perception.params import IdentifyParams  # noqa: E402
-from perception.synth import TEST_SESSION, generate, preset_config, training_sessions  # noqa: E402
+from perception.synth import TEST_SESSION, TRAIN_DAYS, generate, preset_config, training_sessions  # noqa: E402
 from perception.training import extract_features  # noqa: E402
 
 TEST_SESSIONS = {
@@ -61,6 +61,21 @@ TEST_SESSIONS = {
     "720p like training": dataclasses.replace(TEST_SESSION, camera="720p", distance=(1.5, 3.5),
                                               camera_height=(0.6, 1.6)),
 }
+
+
+def rules(seed: int = 0) -> dict[str, WindowNovelty]:
+    """The distance rule as shipped and its alternatives, unfitted, by label."""
+    identify = IdentifyParams()
+    shipped = dict(quantile=identify.novelty_quantile, camera_dims=identify.novelty_camera_dims)
+    variants = {"as shipped": shipped}
+    for quantile in (0.99, 0.95):
+        if quantile != identify.novelty_quantile:
+            variants[f"radius at quantile {quantile}"] = {**shipped, "quantile": quantile}
+    if identify.novelty_camera_dims != 2:
+        variants["2 camera directions ignored"] = {**shipped, "camera_dims": 2}
+    return {f"distance rule, {label} (quantile {v['quantile']}, camera_dims {v['camera_dims']})":
+            WindowNovelty(frames=identify.frames, windows_per_group=identify.window_samples, seed=seed,
+                          max_frames=identify.max_frames, **v) for label, v in variants.items()}
 
 
 def rejection_rates(preset: str, seed: int, test_session, train_sessions: int) -> dict[str, tuple[float, float]]:
@@ -75,14 +90,10 @@ def rejection_rates(preset: str, seed: int, test_session, train_sessions: int) -
     idx, owner = window_indices(te, np.arange(len(te)), frames)
     known = np.isin(owner, names)
     out = {}
-    for dims in sorted({identify.novelty_camera_dims, 0, 2}):
-        rule = WindowNovelty(frames=frames, quantile=identify.novelty_quantile, windows_per_group=identify.window_samples,
-                             seed=seed, max_frames=identify.max_frames, camera_dims=dims)
+    for label, rule in rules(seed).items():
         rule.fit(divers.adrs, np.searchsorted(names, divers.subject), len(names), divers.session)
         rejected = rule.score(te.adrs[idx]) > identify.reject_novelty
-        label = "as shipped" if dims == identify.novelty_camera_dims else f"{dims} camera directions ignored"
-        out[f"distance rule, {label} (camera_dims {dims})"] = (float(rejected[known].mean()),
-                                                                float(rejected[~known].mean()))
+        out[label] = (float(rejected[known].mean()), float(rejected[~known].mean()))
     ref = open_set_reference(tr, te, frames)
     out["plain reference (Ledoit-Wolf Mahalanobis, 95th pct)"] = (ref["ref_open_known_rejected"],
                                                                  ref["ref_open_unknown_rejected"])
@@ -126,12 +137,10 @@ def simulator_water(seeds: tuple[int, ...] = (3, 5, 7)) -> None:
     names = np.unique(tr.subject)
     print(f"\nsimulator's water (2.2 m, its own camera and estimator), models' training set: known divers' "
           f"{len(known)} windows / {len(unknown)} strangers' windows, novelty in radii")
-    for dims in sorted({identify.novelty_camera_dims, 0, 2}):
-        rule = WindowNovelty(frames=frames, quantile=identify.novelty_quantile, windows_per_group=identify.window_samples,
-                             max_frames=identify.max_frames, camera_dims=dims)
+    for label, rule in rules().items():
         rule.fit(tr.adrs, np.searchsorted(names, tr.subject), len(names), tr.session)
         k, u = rule.score(known), rule.score(unknown)
-        print(f"   camera_dims {dims}{' (shipped)' if dims == identify.novelty_camera_dims else '          '}: "
+        print(f"   {label:<52}: "
               f"known {k.min():.2f}-{k.max():.2f} ({np.mean(k > identify.reject_novelty):.0%} rejected), "
               f"strangers {u.min():.2f}-{u.max():.2f} ({np.mean(u > identify.reject_novelty):.0%} rejected, "
               f"{np.sum(u < k.max())} nearer than the farthest known)", flush=True)
@@ -141,7 +150,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", default="realistic,harsh")
     parser.add_argument("--seeds", default="0,1,2,3,4")
-    parser.add_argument("--train-sessions", type=int, default=3, metavar="N")
+    parser.add_argument("--train-sessions", type=int, default=TRAIN_DAYS, metavar="N")
     parser.add_argument("--skip-simulator", action="store_true", help="skip the simulator's water")
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",") if s]

@@ -34,7 +34,7 @@ Usage::
 
     python benchmarks/bench_perception.py [--data DIR] [--models DIR] [--paper-epochs N]
     python benchmarks/bench_perception.py --presets-only [--presets clean,realistic,harsh] [--seeds 0,1,2]
-                                                [--train-sessions 6]
+                                                [--train-sessions 3]
 
 ``--models`` reuses a trained directory (skips section 4's full training);
 ``--paper-epochs`` caps the paper schedule (its full 1,000 epochs take about
@@ -49,6 +49,8 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+
+from perception.synth import TRAIN_DAYS
 
 
 def median_time(fn, repeats: int) -> float:
@@ -149,8 +151,8 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--presets", default="clean,realistic,harsh", help="section 6's presets")
     parser.add_argument("--seeds", default="0,1,2", help="section 6's seeds (the median is reported)")
-    parser.add_argument("--train-sessions", type=int, default=3, metavar="N",
-                        help="section 6's training sessions (days; diverid synth --train-sessions, default 3)")
+    parser.add_argument("--train-sessions", type=int, default=TRAIN_DAYS, metavar="N",
+                        help=f"section 6's training sessions (days; diverid synth --train-sessions, default {TRAIN_DAYS})")
     parser.add_argument("--presets-only", action="store_true", help="run section 6 alone")
     parser.add_argument("--skip-presets", action="store_true", help="skip section 6")
     parser.add_argument("--json", help="write section 6's per-seed figures to this JSON file")

@@ -17,9 +17,10 @@ real bodies:
 
 The defaults keep the task honest: training and test data come from
 different sessions — another camera (720p vs 1080p), another distance band
-(1–3.5 m in three training sessions vs 3–6 m), another camera height — so a
-model must generalise across viewpoints, as on the robot. The three training
-sessions let training calibrate its decisions across sessions. Named
+(1–3.5 m in the training sessions vs 3–6 m), another camera height — so a
+model must generalise across viewpoints, as on the robot. The training
+footage is filmed on :data:`TRAIN_DAYS` days (three camera set-ups, each
+twice), which lets training calibrate its decisions across sessions. Named
 difficulty presets (:data:`PRESETS`: ``clean``, ``realistic``, ``harsh``) set
 the pose estimator's noise: with ``clean`` a sensible anthropometric filter
 rejects a noticeable share of the poses and single frames are often
@@ -87,11 +88,12 @@ class SessionSpec:
             raise InputError(f"is {self.azimuth_deg} (expected 0..80 degrees)", f"{where}.azimuth_deg")
 
 
-#: The GoPro sessions of the training data: hand-held by a diver, close, on
-#: three days (each session draws every person's habits afresh): near, farther
-#: and filmed from lower down. Several sessions let ``diverid train`` calibrate
-#: its decisions and its open-set radius across sessions (leave one out).
-TRAIN_SESSIONS: tuple[SessionSpec, ...] = (
+#: The GoPro set-ups of the training data: hand-held by a diver, close: near,
+#: farther and filmed from lower down. :func:`training_sessions` films them on
+#: several days (each session draws every person's habits afresh); several
+#: sessions let ``diverid train`` calibrate its decisions and its open-set
+#: radius across sessions (leave one out).
+TRAIN_SETUPS: tuple[SessionSpec, ...] = (
     SessionSpec(camera="720p", distance=(1.0, 2.5), camera_height=(0.6, 1.6),
                 azimuth_deg=20.0, aim_jitter_deg=3.0, roll_sd_deg=3.0),
     SessionSpec(camera="720p", distance=(2.0, 3.5), camera_height=(0.6, 1.6),
@@ -99,8 +101,16 @@ TRAIN_SESSIONS: tuple[SessionSpec, ...] = (
     SessionSpec(camera="720p", distance=(1.5, 3.5), camera_height=(0.4, 1.0),
                 azimuth_deg=25.0, aim_jitter_deg=3.0, roll_sd_deg=3.0),
 )
-def training_sessions(count: int = len(TRAIN_SESSIONS)) -> tuple[SessionSpec, ...]:
-    """``count`` training sessions cycling through :data:`TRAIN_SESSIONS`'
+TRAIN_DAYS = 6
+"""Training sessions (days) :class:`SynthConfig` films by default, cycling
+through :data:`TRAIN_SETUPS`. Six, not three: with each set-up filmed twice,
+a known person met on a new day is decided right more often and the
+open-set radius, calibrated by leaving one day out, is tighter (realistic,
+All_NN_SVM at F = 50, seeds 0–2: 93.8 → 100 %; README, "More training days")."""
+
+
+def training_sessions(count: int = TRAIN_DAYS) -> tuple[SessionSpec, ...]:
+    """``count`` training sessions cycling through :data:`TRAIN_SETUPS`'
     three set-ups (near, farther, lower), each on its own day (fresh habits).
 
     More days of the same footage (the split's frames are shared among them)
@@ -112,7 +122,7 @@ def training_sessions(count: int = len(TRAIN_SESSIONS)) -> tuple[SessionSpec, ..
     """
     if int(count) < 1:
         raise InputError(f"is {count} (expected at least 1 training session)", "train_sessions")
-    return tuple(TRAIN_SESSIONS[i % len(TRAIN_SESSIONS)] for i in range(int(count)))
+    return tuple(TRAIN_SETUPS[i % len(TRAIN_SETUPS)] for i in range(int(count)))
 
 
 #: The robot's camera: farther, lower and steadier (the dive is another session).
@@ -158,7 +168,7 @@ DEFAULT_PRESET = "clean"
 @dataclass(frozen=True)
 class SynthConfig:
     """What :func:`generate` builds. Defaults: UDI's 8 people and its 1,600
-    training frames per person (in three sessions), and 1,500 test frames per
+    training frames per person (on :data:`TRAIN_DAYS` days), and 1,500 test frames per
     person in the robot's session — more than UDI's 400, so that F = 50
     decisions are measured on ~25 independent windows per person.
 
@@ -182,7 +192,7 @@ class SynthConfig:
     train_frames: int = 1600
     test_frames: int = 1500
     seed: int = 0
-    train: tuple[SessionSpec, ...] = TRAIN_SESSIONS
+    train: tuple[SessionSpec, ...] = training_sessions()
     test: tuple[SessionSpec, ...] = (TEST_SESSION,)
     observation: ObservationModel = field(default_factory=ObservationModel)
     sex: str | None = None
@@ -376,5 +386,5 @@ def with_noise(config: SynthConfig, noise_scale: float | None = None,
 
 
 __all__ = ["DEFAULT_PRESET", "PRESETS", "SessionSpec", "Subject", "SynthConfig", "SynthPreset", "TEST_SESSION",
-           "TRAIN_SESSIONS", "choose_subjects", "generate", "preset_config", "render_split", "training_sessions",
+           "TRAIN_DAYS", "TRAIN_SETUPS", "choose_subjects", "generate", "preset_config", "render_split", "training_sessions",
            "with_noise"]

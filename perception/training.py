@@ -170,7 +170,9 @@ def calibration_folds(feats: FeatureSet, params: PaperParams) -> tuple[str, list
     sessions = np.unique(feats.session)
     if len(sessions) >= 2:
         k = min(len(sessions), max(1, params.identify.calibration_folds))
-        chosen = sessions[np.linspace(0, len(sessions) - 1, k).round().astype(int)]
+        # evenly spaced from the first: with set-ups filmed in turn (``diverid synth``'s six days
+        # cycle near / farther / lower) three folds hold out one day of each
+        chosen = sessions[np.arange(k) * len(sessions) // k]
         return "cross-session", [(np.flatnonzero(feats.session != s), np.flatnonzero(feats.session == s))
                                  for s in chosen]
     held = np.zeros(len(feats), dtype=bool)

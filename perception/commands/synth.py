@@ -13,7 +13,7 @@ HELP = ("Generate a realistic synthetic keypoint dataset (ANSUR II bodies, postu
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from perception.camera import CAMERA_PRESETS
-    from perception.synth import DEFAULT_PRESET, PRESETS, SynthConfig
+    from perception.synth import DEFAULT_PRESET, PRESETS, TRAIN_SETUPS, SynthConfig
 
     d = SynthConfig()
     parser.add_argument("--out", required=True, type=Path, metavar="DIR",
@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"sessions (default {d.train_frames})")
     parser.add_argument("--train-sessions", type=int, default=len(d.train), metavar="N",
                         help=f"training sessions (days, each with the people's own posture of the day), "
-                             f"cycling through the {len(d.train)} set-ups near / farther / lower "
+                             f"cycling through the {len(TRAIN_SETUPS)} set-ups near / farther / lower "
                              f"(default {len(d.train)})")
     parser.add_argument("--test-frames", type=int, default=d.test_frames, metavar="N",
                         help=f"test frames per person (default {d.test_frames})")

@@ -46,9 +46,15 @@ def test_pretrained_models_identify_the_people_they_were_trained_on():
     subjects = load_subjects(MODELS)
     models = ModelSetIdentity(load_model_set(MODELS), "All_NN_SVM", 0.5)
     assert sorted(models.labels) == sorted(subjects)
+    frames, most = models.identifier.params.frames, models.identifier.params.max_frames
     for label in ("diver_2", "diver_4"):
-        result = models.identify(filtered_adrs(subjects[label]["ansur_subject_id"], 1, 50))
-        assert result.label == label and result.confidence >= 0.5
+        adrs = filtered_adrs(subjects[label]["ansur_subject_id"], 1, most)
+        # as DATA_COLLECTION does: F frames, then F more while the decision is too close to call
+        for n in range(frames, most + 1, frames):
+            result = models.identify(adrs[:n])
+            if result.decisive:
+                break
+        assert result.decisive and result.label == label and result.confidence >= 0.5
         assert set(result.probabilities) == set(subjects)
         assert sum(result.probabilities.values()) == pytest.approx(1.0)
     assert models.identify(np.empty((0, 45))).label is None
@@ -79,10 +85,10 @@ def test_strangers_in_the_water_are_nobody_the_models_know():
     farther from every known diver than the divers the models were trained on.
 
     Golden test: it pins the shipped models' figures (seed 0). At 50 frames
-    the known divers lie at 0.66-0.80 cross-session radii and the five
-    strangers at 1.23-3.9, all rejected; one diver, at 0.80, is still too
+    the known divers lie at 0.70-0.80 cross-session radii and the five
+    strangers at 1.33-4.1, all rejected; one diver, at 0.80, is still too
     close to call (the sequential decision's 0.8-1.2 band) and is named at
-    100 frames, as the mission's DATA_COLLECTION does by collecting on."""
+    100 frames (0.69-0.79), as the mission's DATA_COLLECTION does by collecting on."""
     subjects = load_subjects(MODELS)
     divers = [subjects[f"diver_{i}"]["ansur_subject_id"] for i in range(1, 5)]
     strangers = draw_people(5, np.random.default_rng(5), {s["ansur_subject_id"] for s in subjects.values()})

@@ -8,7 +8,8 @@ import pytest
 from perception.datasets import read_keypoint_csv
 from perception.errors import InputError
 from perception.keypoints import ID_INDICES, KP
-from perception.synth import PRESETS, SynthConfig, choose_subjects, generate, preset_config, with_noise
+from perception.synth import (PRESETS, TRAIN_SETUPS, SynthConfig, choose_subjects, generate, preset_config,
+                              training_sessions, with_noise)
 
 SMALL = SynthConfig(train_frames=300, test_frames=150)
 
@@ -47,13 +48,14 @@ def test_subjects_roles_labels_and_ansur_ids(small):
     for data in small:
         for label, sid in ids.items():
             assert set(data.extra["ansur_subject_id"][data.subject == label]) == {sid}
-    frames = train.frame[train.subject == "diver_1"]  # counted within each of the 3 sessions
-    assert (frames == np.concatenate([np.arange(100)] * 3)).all()
+    frames = train.frame[train.subject == "diver_1"]  # counted within each of the 6 sessions (days)
+    assert (frames == np.concatenate([np.arange(50)] * 6)).all()
 
 
 def test_train_and_test_come_from_different_sessions(small):
     train, test = small
-    assert set(train.session) == {"train1-720p-1-2.5m", "train2-720p-2-3.5m", "train3-720p-1.5-3.5m"}
+    assert set(train.session) == {f"train{day}-720p-{band}m" for day, band in
+                                  enumerate(["1-2.5", "2-3.5", "1.5-3.5"] * 2, start=1)}
     assert set(test.session) == {"test-1080p-3-6m"}
     assert set(train.width) == {1280} and set(test.width) == {1920}
     # Farther away, people fill less of the image despite the narrower lens.
@@ -208,10 +210,11 @@ def test_synth_command_preset_and_session_options(tmp_path, capsys):
 def test_more_training_sessions_share_the_same_frames_over_more_days(tmp_path, capsys):
     from mission.cli import main
 
-    from perception.synth import TRAIN_SESSIONS, training_sessions
+    from perception.synth import TRAIN_DAYS
 
-    assert training_sessions() == TRAIN_SESSIONS
-    assert training_sessions(5) == TRAIN_SESSIONS + TRAIN_SESSIONS[:2]
+    assert training_sessions(3) == TRAIN_SETUPS
+    assert training_sessions(5) == TRAIN_SETUPS + TRAIN_SETUPS[:2]
+    assert SynthConfig().train == training_sessions() == training_sessions(TRAIN_DAYS)
     config = preset_config("clean", n_divers=1, n_swimmers=1, train_frames=60, test_frames=6,
                            train=training_sessions(6))
     train, _ = generate(config)
@@ -224,3 +227,17 @@ def test_more_training_sessions_share_the_same_frames_over_more_days(tmp_path, c
                  "--test-frames", "2", "--train-sessions", "4"]) == 0
     first = capsys.readouterr().out.splitlines()[0]
     assert "train4-720p-1-2.5m" in first and "train5" not in first
+
+
+def test_three_calibration_folds_of_six_days_hold_out_one_day_of_each_set_up():
+    from perception.params import PaperParams
+    from perception.training import calibration_folds, extract_features
+
+    config = preset_config("clean", n_divers=2, n_swimmers=0, train_frames=60, test_frames=6,
+                           train=training_sessions(6))
+    feats = extract_features(generate(config)[0])
+    basis, folds = calibration_folds(feats, PaperParams())
+    held = [np.unique(feats.session[rows]).tolist() for _, rows in folds]
+    assert basis == "cross-session" and all(len(h) == 1 for h in held)
+    # train1 near, train3 lower, train5 farther: the held-out days cover all three set-ups
+    assert {h[0].split("-", 1)[1] for h in held} == {s.label("x").split("-", 1)[1] for s in TRAIN_SETUPS}
