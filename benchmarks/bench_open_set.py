@@ -73,7 +73,9 @@ def rules(seed: int = 0) -> dict[str, WindowNovelty]:
             variants[f"radius at quantile {quantile}"] = {**shipped, "quantile": quantile}
     if identify.novelty_camera_dims != 2:
         variants["2 camera directions ignored"] = {**shipped, "camera_dims": 2}
-    return {f"distance rule, {label} (quantile {v['quantile']}, camera_dims {v['camera_dims']})":
+    variants["plain leave-one-session-out"] = {**shipped, "twin_out": False}
+    return {f"distance rule, {label} (quantile {v['quantile']}, camera_dims {v['camera_dims']}"
+            + (", twin kept)" if not v.get("twin_out", True) else ")"):
             WindowNovelty(frames=identify.frames, windows_per_group=identify.window_samples, seed=seed,
                           max_frames=identify.max_frames, **v) for label, v in variants.items()}
 

@@ -21,7 +21,18 @@ centroid than their own training windows do, so the radius is calibrated
 **across sessions**: with training data from two or more sessions, each
 session is held out in turn, the centroids and covariance are fitted on the
 others, and the radius is the ``quantile`` of the held-out windows' distances
-(leave one session out). With one session only there is nothing to measure
+(leave one session out). A new dive is usually a new camera set-up as well
+as a new day, and footage filmed on several days with the same set-ups
+hides that: a held-out day whose twin (the day filmed alike) stays in the fit
+measures only the day's posture. So with four or more sessions each held-out
+session leaves its twin out of the fit too — the other session whose shift
+(its people's mean offset from their centroids) is nearest its own — as long
+as :data:`MIN_FIT_SESSIONS` remain (``twin_out``). On ``diverid synth``'s
+six days (three set-ups, each twice) the shipped models' radius grew by
+12 %: in the simulator's water, whose camera no training session shares, the
+plain leave-one-out radius put known divers at up to 1.02 radii after 50
+poses and the offline ``calm`` trials found 11 targets of 16 instead of 13
+(README, "Open set across camera set-ups"). With one session only there is nothing to measure
 the shift on; the radius is then the in-session quantile times
 :data:`SINGLE_SESSION_MARGIN`, a documented conservative rule, and
 :attr:`WindowNovelty.cross_session_` says so. A novelty above
@@ -71,6 +82,9 @@ ARRAY_KEYS = tuple(ARRAY_KINDS)
 MIN_SPLIT_FRAMES = 10
 """Fewest frames of a person for :meth:`WindowNovelty.in_water_radius` to split them."""
 
+MIN_FIT_SESSIONS = 2
+"""Fewest sessions a leave-out fit keeps when it also leaves out the held-out session's twin."""
+
 SINGLE_SESSION_MARGIN = 1.5
 """Radius multiplier when the training data has one session: on the synthetic
 presets the leave-one-session-out radius is 1.15–1.3 times the in-session one
@@ -115,16 +129,20 @@ class WindowNovelty:
             calibrated at the lengths :func:`window_lengths` gives up to it.
         camera_dims: most directions of the training sessions' common shift
             the distance ignores (see the module's docstring); 0 keeps them all.
+        twin_out: leave each held-out session's twin out of its fit too
+            (four or more sessions; see the module's docstring); False: plain
+            leave one session out.
     """
 
     def __init__(self, frames: int = 50, quantile: float = 0.99, windows_per_group: int = 100, seed: int = 0,
-                 max_frames: int | None = None, camera_dims: int = 0):
+                 max_frames: int | None = None, camera_dims: int = 0, twin_out: bool = True):
         self.frames = int(frames)
         self.quantile = float(quantile)
         self.windows_per_group = int(windows_per_group)
         self.seed = seed
         self.max_frames = max_frames
         self.camera_dims = int(camera_dims)
+        self.twin_out = bool(twin_out)
 
     # -- fitting ------------------------------------------------------------------------------
     def _windows(self, log_adrs, labels, sessions, rng, frames: int | None = None):
@@ -149,19 +167,36 @@ class WindowNovelty:
         dims = min(self.camera_dims, len(names) - 1)
         if dims < 1:
             return np.zeros((0, log_adrs.shape[1]))
+        shifts = self._session_shifts(log_adrs, labels, sessions, rng)
+        shifts = shifts - np.mean(shifts, axis=0)
+        _, singular, rows = np.linalg.svd(shifts, full_matrices=False)
+        keep = singular[:dims] > 1e-9 * max(singular[0], 1e-300)
+        return rows[:dims][keep]
+
+    def _session_shifts(self, log_adrs, labels, sessions, rng) -> np.ndarray:
+        """Each session's shift ``(S, d)``, sessions in sorted order: the mean, over its
+        people, of their windows' offset from their centroid over all sessions."""
         idx, _ = random_windows(group_keys(labels, sessions), self.frames, self.windows_per_group, rng)
         means, owners, where = window_mean(log_adrs[idx]), labels[idx[:, 0]], sessions[idx[:, 0]]
         people = np.unique(owners)
         centroids = {p: means[owners == p].mean(axis=0) for p in people}
         shifts = []
-        for name in names:
+        for name in np.unique(sessions):
             offsets = [means[(owners == p) & (where == name)].mean(axis=0) - centroids[p]
                        for p in people if np.any((owners == p) & (where == name))]
             shifts.append(np.mean(offsets, axis=0))
-        shifts = np.array(shifts) - np.mean(shifts, axis=0)
-        _, singular, rows = np.linalg.svd(shifts, full_matrices=False)
-        keep = singular[:dims] > 1e-9 * max(singular[0], 1e-300)
-        return rows[:dims][keep]
+        return np.array(shifts)
+
+    def _twins(self, log_adrs, labels, sessions, rng) -> dict:
+        """``{session: the other session most like it}`` (nearest shift), where leaving
+        both out of a fit keeps :data:`MIN_FIT_SESSIONS` in it; else ``{}``."""
+        names = np.unique(sessions)
+        if not self.twin_out or len(names) - 2 < MIN_FIT_SESSIONS:
+            return {}
+        shifts = self._session_shifts(log_adrs, labels, sessions, rng)
+        gaps = np.linalg.norm(shifts[:, None, :] - shifts[None, :, :], axis=2)
+        np.fill_diagonal(gaps, np.inf)
+        return {name: names[int(np.argmin(row))] for name, row in zip(names, gaps)}
 
     def _lengths(self) -> tuple[int, ...]:
         return window_lengths(self.frames, self.max_frames or self.frames)
@@ -205,8 +240,9 @@ class WindowNovelty:
         names = np.unique(sessions)
         held_distances: list[list[np.ndarray]] = [[] for _ in lengths]
         if len(names) >= 2:
+            twins = self._twins(L, labels, sessions, np.random.default_rng([self.seed, 2]))
             for name in names:
-                train_rows = sessions != name
+                train_rows = (sessions != name) & (sessions != twins.get(name, name))
                 m_train, o_train = self._windows(L[train_rows], labels[train_rows], sessions[train_rows], rng)
                 centroids, known, precision = self._centroids_and_precision(m_train, o_train, n_classes)
                 for k, n in enumerate(lengths):
@@ -252,7 +288,7 @@ class WindowNovelty:
         labels = np.asarray(labels, dtype=np.int64)
         means, owners = self._windows(L, labels, np.zeros(len(L), dtype=int), np.random.default_rng(self.seed))
         other = WindowNovelty(self.frames, self.quantile, self.windows_per_group, self.seed, self.max_frames,
-                              self.camera_dims)
+                              self.camera_dims, self.twin_out)
         other.camera_basis_ = self.camera_basis_
         other.centroids_, other.known_ = self._centroids(means, owners, n_classes)
         other.precision_ = self.precision_

@@ -390,16 +390,21 @@ class IdentifyParams:
     out), so 1 keeps ~99 % of known people's windows from a new session."""
     novelty_quantile: float = 0.99
     """Calibration radius of the distance rejection: this quantile of the
-    nearest-centroid distances of held-out F-frame windows."""
+    nearest-centroid distances of held-out F-frame windows. 0.95 rejects more
+    strangers on the shipped test session (realistic, six training days:
+    90.5 % of the swimmers' windows instead of 86.5 %) but 7.7 % of the known
+    divers' on a near, low camera and 7.8 % on a high one, where 0.99 rejects
+    none and 1.4 % (``benchmarks/bench_open_set.py``)."""
     novelty_camera_dims: int = 0
     """Directions of the training sessions' common shift (the camera's
     perspective, alike for everyone filmed in a session) the distance
     rejection ignores, at most one fewer than the sessions; 0 ignores none
-    (:mod:`perception.novelty`). 0 by default: ignoring 2 rejected 89 %
-    instead of 65 % of the unknown swimmers on the synthetic test sessions,
-    but in the simulator's water, whose camera and estimator no training
-    session shares, the known divers moved outside those directions (up to
-    1.06 radii instead of 0.80) and strangers came closer than them
+    (:mod:`perception.novelty`). 0 by default: with three training days
+    ignoring 2 rejected 89 % instead of 65 % of the unknown swimmers on the
+    synthetic test sessions, but in the simulator's water, whose camera and
+    estimator no training session shares, the known divers moved outside
+    those directions (up to 1.06 radii instead of 0.80) and strangers came
+    closer than them; with six days it gains nothing (86.7 % against 86.5 %)
     (``benchmarks/bench_open_set.py``; README, "Open set")."""
     max_frames: int = 200
     """Sequential decision (not in the paper, whose decision always takes F

@@ -59,6 +59,33 @@ def test_the_radius_is_calibrated_across_sessions():
     assert np.mean(in_session > 1.0) > 0.5  # the training session's own spread would reject them
 
 
+def test_days_filmed_alike_are_held_out_with_their_twin_so_a_new_set_up_stays_inside():
+    """Six days, three camera set-ups each filmed twice (a set-up's two days
+    share its shift, each day adds a little of its own). Leaving one day out
+    while its twin stays in the fit measures only the day: a dive filmed with
+    a fourth set-up then falls outside. Leaving the twin out too measures the
+    set-up, and keeps it inside; with three sessions there is no twin to leave."""
+    rng = np.random.default_rng(11)
+    centres = rng.normal(0, 0.3, (3, 45))
+    setups = [rng.normal(0, 0.03, 45) for _ in range(3)]
+    shifts = [setups[i % 3] + rng.normal(0, 0.005, 45) for i in range(6)]
+    X, y, sessions = sessions_of(rng, centres, 80, 0.1, shifts)
+    twin = WindowNovelty(frames=20).fit(X, y, 3, sessions)
+    plain = WindowNovelty(frames=20, twin_out=False).fit(X, y, 3, sessions)
+    assert twin._twins(np.log(X), y, sessions, rng) == {f"s{i}": f"s{(i + 3) % 6}" for i in range(6)}
+    assert twin.radius_ > 1.15 * plain.radius_
+    new_set_up, ny = clusters(100, centres, 0.1, rng, rng.normal(0, 0.03, 45))
+    windows = np.stack([new_set_up[ny == c][rng.choice(100, 20, replace=False)] for c in range(3) for _ in range(30)])
+    assert np.mean(twin.score(windows) > 1.0) < 0.1
+    assert np.mean(plain.score(windows) > 1.0) > 2 * max(np.mean(twin.score(windows) > 1.0), 0.05)
+    three = sessions != "s3"
+    three &= (sessions != "s4") & (sessions != "s5")
+    assert WindowNovelty(frames=20)._twins(np.log(X[three]), y[three], sessions[three], rng) == {}
+    alike = WindowNovelty(frames=20).fit(X[three], y[three], 3, sessions[three])
+    unlike = WindowNovelty(frames=20, twin_out=False).fit(X[three], y[three], 3, sessions[three])
+    assert alike.radius_ == unlike.radius_
+
+
 def test_the_cameras_common_shift_is_ignored_and_a_close_stranger_still_stands_out():
     """Sessions filmed from other distances and heights move everyone alike, along
     the camera's few directions. Ignoring them keeps a known person from a dive
