@@ -406,6 +406,12 @@ class IdentifyParams:
     those directions (up to 1.06 radii instead of 0.80) and strangers came
     closer than them; with six days it gains nothing (86.7 % against 86.5 %)
     (``benchmarks/bench_open_set.py``; README, "Open set")."""
+    novelty_twin_out: bool = True
+    """With four or more training sessions, each session held out of the
+    open-set calibration leaves its twin — the session filmed most alike —
+    out of the fit too, so the radius covers a camera set-up the fit has not
+    seen, not only a new day (:mod:`perception.novelty`); False: plain leave
+    one session out, a tighter radius."""
     max_frames: int = 200
     """Sequential decision (not in the paper, whose decision always takes F
     frames): when the first F frames leave the decision undecided (see
@@ -447,7 +453,7 @@ class IdentifyParams:
             "frames": _Number(1, MAX_FRAMES, integer=True), "reject_threshold": _Number(0, 1),
             "reject_novelty": _Optional(_Number(0, None, low_open=True)),
             "novelty_quantile": _Number(0, 1, low_open=True), "method": _Choice(_identify_methods),
-            "novelty_camera_dims": _Number(0, 44, integer=True),
+            "novelty_camera_dims": _Number(0, 44, integer=True), "novelty_twin_out": _Bool(),
             "max_frames": _Number(1, MAX_FRAMES, integer=True), "decisive_margin": _Number(0, 1),
             "window_samples": _Number(1, MAX_FRAMES, integer=True),
             "calibration_folds": _Number(1, 1000, integer=True),

@@ -93,7 +93,8 @@ def novelty_calibration(params: PaperParams, seed: int = 0) -> WindowNovelty:
     longer ones a sequential decision may gather, up to ``identify.max_frames``)."""
     return WindowNovelty(frames=params.identify.frames, quantile=params.identify.novelty_quantile,
                          windows_per_group=params.identify.window_samples, seed=seed,
-                         max_frames=params.identify.max_frames, camera_dims=params.identify.novelty_camera_dims)
+                         max_frames=params.identify.max_frames, camera_dims=params.identify.novelty_camera_dims,
+                         twin_out=params.identify.novelty_twin_out)
 
 
 def make_model(name: str, params: PaperParams, embedding: EmbeddingModel | None, seed: int = 0) -> ADRClassifier:

@@ -84,6 +84,10 @@ def test_days_filmed_alike_are_held_out_with_their_twin_so_a_new_set_up_stays_in
     alike = WindowNovelty(frames=20).fit(X[three], y[three], 3, sessions[three])
     unlike = WindowNovelty(frames=20, twin_out=False).fit(X[three], y[three], 3, sessions[three])
     assert alike.radius_ == unlike.radius_
+    from perception.params import PaperParams
+    from perception.training import novelty_calibration
+    assert novelty_calibration(PaperParams()).twin_out
+    assert not novelty_calibration(override(PaperParams(), ["identify.novelty_twin_out=false"])).twin_out
 
 
 def test_the_cameras_common_shift_is_ignored_and_a_close_stranger_still_stands_out():

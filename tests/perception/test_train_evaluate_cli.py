@@ -175,7 +175,7 @@ def test_synth_train_evaluate_end_to_end(tmp_path, capsys):
     result = json.loads((tmp_path / "eval.json").read_text())
     assert set(result["models"]) == set(MODEL_NAMES)
     assert result["models"]["All_NN_SVM"]["decision_accuracy"]["50"] is not None
-    assert result["calibration"] == "cross-session"  # synth's three training sessions
+    assert result["calibration"] == "cross-session"  # synth's six training days
     assert (tmp_path / "plots" / "tsne_embeddings.png").stat().st_size > 5000
 
 
