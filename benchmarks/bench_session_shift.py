@@ -16,8 +16,9 @@ shift is removed at a time:
    foreshortened by elbow flexion, the habit with the largest effect on a
    frontal view —, the thighs, the upper arms), to see which distances carry
    the session shift;
-4. the same training frames spread over 6 and 12 days instead of 3
-   (``diverid synth --train-sessions``): more days of posture habits.
+4. the same training frames spread over 3 and 12 days instead of the
+   shipped six (``diverid synth --train-sessions``): fewer or more days of
+   posture habits.
 
 It prints, per preset, the F = 50 window accuracy of the reference on the
 known people's test windows per seed and the median over seeds.
@@ -81,7 +82,7 @@ def variants(preset: str, seed: int) -> dict[str, float]:
         dataclasses.replace(with_habits(base, 0.0), test=(TRAINING_LIKE_TEST,)))
     for name, drop in DROPPED.items():
         out[f"without the {name}"] = reference_accuracy(base, drop)
-    for days in (6, 12):
+    for days in sorted({3, 6, 12} - {len(base.train)}):
         out[f"{days} training days"] = reference_accuracy(dataclasses.replace(base, train=training_sessions(days)))
     return out
 

@@ -391,10 +391,12 @@ class IdentifyParams:
     novelty_quantile: float = 0.99
     """Calibration radius of the distance rejection: this quantile of the
     nearest-centroid distances of held-out F-frame windows. 0.95 rejects more
-    strangers on the shipped test session (realistic, six training days:
-    90.5 % of the swimmers' windows instead of 86.5 %) but 7.7 % of the known
-    divers' on a near, low camera and 7.8 % on a high one, where 0.99 rejects
-    none and 1.4 % (``benchmarks/bench_open_set.py``)."""
+    strangers on the synthetic test sessions (realistic, six training days:
+    86.5 % of the swimmers' windows instead of 71.1 %, known divers kept),
+    but in the simulator's water it puts the known divers at up to 0.79
+    radii, the edge of the sequential decision's clear band, where whole
+    missions miss their target more often (``benchmarks/bench_open_set.py``;
+    README, "Open set across camera set-ups")."""
     novelty_camera_dims: int = 0
     """Directions of the training sessions' common shift (the camera's
     perspective, alike for everyone filmed in a session) the distance
