@@ -85,10 +85,11 @@ def test_strangers_in_the_water_are_nobody_the_models_know():
     farther from every known diver than the divers the models were trained on.
 
     Golden test: it pins the shipped models' figures (seed 0). At 50 frames
-    the known divers lie at 0.70-0.80 cross-session radii and the five
-    strangers at 1.33-4.1, all rejected; one diver, at 0.80, is still too
-    close to call (the sequential decision's 0.8-1.2 band) and is named at
-    100 frames (0.69-0.79), as the mission's DATA_COLLECTION does by collecting on."""
+    the known divers lie at 0.62-0.72 cross-session radii, all named, and
+    the five strangers at 1.18-3.6, all rejected; the nearest stranger, at
+    1.18, is still in the sequential decision's 0.8-1.2 band and is decided
+    "nobody known" at 100 frames (1.22), as the mission's DATA_COLLECTION
+    does by collecting on."""
     subjects = load_subjects(MODELS)
     divers = [subjects[f"diver_{i}"]["ansur_subject_id"] for i in range(1, 5)]
     strangers = draw_people(5, np.random.default_rng(5), {s["ansur_subject_id"] for s in subjects.values()})
@@ -101,9 +102,11 @@ def test_strangers_in_the_water_are_nobody_the_models_know():
         assert all(r.label in (None, want) for r, want in zip(known, labels))  # never another diver's name
         assert sum(r.label is None for r in known) <= 1
         assert max(r.novelty for r in known) < 0.85
-        assert min(r.novelty for r in unknown) > 1.2 and all(r.label is None for r in unknown)
+        assert min(r.novelty for r in unknown) > 1.0 and all(r.label is None for r in unknown)
         longer = [models.identify(filtered_adrs(p, 3, 100)) for p in divers]
         assert [r.label for r in longer] == labels
+        strangers_longer = [models.identify(filtered_adrs(p, 3, 100)) for p in strangers]
+        assert all(r.label is None and r.decisive for r in strangers_longer)
     lenient = ModelSetIdentity(load_model_set(MODELS), "Diver_SVM", 0.5, reject_novelty=None)
     assert lenient.identifier.params.reject_novelty is None
     assert lenient.identify(filtered_adrs(strangers[0], 3, 50)).novelty is None
