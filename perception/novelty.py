@@ -239,8 +239,10 @@ class WindowNovelty:
         self.in_session_radius_ = float(in_session_radii[0])
         names = np.unique(sessions)
         held_distances: list[list[np.ndarray]] = [[] for _ in lengths]
+        self.twins_ = {}
         if len(names) >= 2:
             twins = self._twins(L, labels, sessions, np.random.default_rng([self.seed, 2]))
+            self.twins_ = {str(k): str(v) for k, v in twins.items()}
             for name in names:
                 train_rows = (sessions != name) & (sessions != twins.get(name, name))
                 m_train, o_train = self._windows(L[train_rows], labels[train_rows], sessions[train_rows], rng)

@@ -317,8 +317,14 @@ def train_all(train: KeypointDataset, params: PaperParams = PaperParams(),
                   "sessions": sorted(set(feats.session.tolist())), **fitted}
     novelty = calibration_of(next(iter(models.values())))
     if novelty is not None:
-        info["novelty"] = {"cross_session": novelty.cross_session_, "sessions": novelty.sessions_}
-        say(f"open-set radius: {'cross-session (leave one of ' + str(novelty.sessions_) + ' sessions out)' if novelty.cross_session_ else f'one session only: in-session radius x {SINGLE_SESSION_MARGIN}'}")
+        twins = getattr(novelty, "twins_", {})
+        info["novelty"] = {"cross_session": novelty.cross_session_, "sessions": novelty.sessions_, "twins": twins}
+        if not novelty.cross_session_:
+            say(f"open-set radius: one session only: in-session radius x {SINGLE_SESSION_MARGIN}")
+        else:
+            say(f"open-set radius: cross-session (leave one of {novelty.sessions_} sessions out"
+                + (", each with its twin, the session filmed most alike: "
+                   + ", ".join(f"{a} with {b}" for a, b in twins.items()) if twins else "") + ")")
     if calibrate:
         info["calibration"] = calibrate_decisions(feats, models, params, schedule, seed, epochs, progress, say)
         if info["calibration"]["basis"] != "cross-session":

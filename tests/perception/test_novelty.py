@@ -74,6 +74,7 @@ def test_days_filmed_alike_are_held_out_with_their_twin_so_a_new_set_up_stays_in
     plain = WindowNovelty(frames=20, twin_out=False).fit(X, y, 3, sessions)
     assert twin._twins(np.log(X), y, sessions, rng) == {f"s{i}": f"s{(i + 3) % 6}" for i in range(6)}
     assert twin.radius_ > 1.15 * plain.radius_
+    assert twin.twins_ == {f"s{i}": f"s{(i + 3) % 6}" for i in range(6)} and plain.twins_ == {}
     new_set_up, ny = clusters(100, centres, 0.1, rng, rng.normal(0, 0.03, 45))
     windows = np.stack([new_set_up[ny == c][rng.choice(100, 20, replace=False)] for c in range(3) for _ in range(30)])
     assert np.mean(twin.score(windows) > 1.0) < 0.1

@@ -168,6 +168,11 @@ def test_synth_train_evaluate_end_to_end(tmp_path, capsys):
                              tmp_path / "models", "--epochs", "4", "--no-progress")
     assert code == 0, err
     assert "pose filter: kept" in out and "embedding All: train accuracy" in out
+    # six days filmed in three set-ups: each held-out day leaves its twin out of the open-set fit
+    assert "leave one of 6 sessions out, each with its twin" in out
+    twins = json.loads((tmp_path / "models" / "manifest.json").read_text())["info"]["novelty"]["twins"]
+    # (which day is most alike is measured: on 20 frames a day it may be a day of another set-up)
+    assert len(twins) == 6 and all(a != b and b in twins for a, b in twins.items())
     code, out, err = run_cli(capsys, "evaluate", "--models", tmp_path / "models", "--data",
                              tmp_path / "data" / "test.csv", "--json", tmp_path / "eval.json",
                              "--plots", tmp_path / "plots", "--tsne-samples", "60")
