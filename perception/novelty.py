@@ -32,7 +32,7 @@ six days (three set-ups, each twice) the shipped models' radius grew by
 12 %: in the simulator's water, whose camera no training session shares, the
 plain leave-one-out radius put known divers at up to 1.02 radii after 50
 poses and the offline ``calm`` trials found 11 targets of 16 instead of 13
-(README, "Open set across camera set-ups"). With one session only there is nothing to measure
+(README, "Six training days by default"). With one session only there is nothing to measure
 the shift on; the radius is then the in-session quantile times
 :data:`SINGLE_SESSION_MARGIN`, a documented conservative rule, and
 :attr:`WindowNovelty.cross_session_` says so. A novelty above

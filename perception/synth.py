@@ -103,10 +103,10 @@ TRAIN_SETUPS: tuple[SessionSpec, ...] = (
 )
 TRAIN_DAYS = 6
 """Training sessions (days) :class:`SynthConfig` films by default, cycling
-through :data:`TRAIN_SETUPS`. Six, not three: with each set-up filmed twice,
-a known person met on a new day is decided right more often and the
-open-set radius, calibrated by leaving one day out, is tighter (realistic,
-All_NN_SVM at F = 50, seeds 0–2: 93.8 → 100 %; README, "More training days")."""
+through :data:`TRAIN_SETUPS`. Six, not three: a person's centroid averages
+six days of posture habits, so a known person met on a new day is decided
+right more often (realistic, All_NN_SVM at F = 50, seeds 0–2: 93.8 → 96.6 %,
+known windows rejected 7.6 → 1.4 %; README, "Six training days by default")."""
 
 
 def training_sessions(count: int = TRAIN_DAYS) -> tuple[SessionSpec, ...]:
@@ -115,7 +115,7 @@ def training_sessions(count: int = TRAIN_DAYS) -> tuple[SessionSpec, ...]:
 
     More days of the same footage (the split's frames are shared among them)
     is what most helps a model meet a known person on a new day: see README,
-    "More training days".
+    "Six training days by default".
 
     Raises:
         InputError: ``count`` < 1.
