@@ -24,7 +24,9 @@ Prints, on the default synthetic dataset (``diverid synth`` defaults, or
    its chosen method, known divers' windows rejected, unknown swimmers
    rejected by the Diver models, the calibration error; beside the plain
    scikit-learn references on the same features in the same run: LDA on
-   log-ADRs with summed per-frame log-likelihoods, an RBF SVC on the
+   log-ADRs with summed per-frame log-likelihoods (its confidence also
+   calibrated across sessions as ``diverid train`` calibrates the models',
+   :func:`calibrated_lda_reference`), an RBF SVC on the
    median log-ADRs of random training windows, and for the open set the
    divers' Mahalanobis distance thresholded across held-out sessions
    (:func:`open_set_reference`). Medians over the seeds. ``--train-sessions
@@ -278,7 +280,45 @@ def sklearn_references(train_feats, test_feats, frames: int, seed: int) -> dict:
     return {"lda_frame": float(lda.score(Xte, test_feats.subject)),
             "lda_summed": float(np.mean(lda.classes_[summed.argmax(axis=1)] == owner)),
             "svc_window_median": float(svc.score(window_location(Xte[idx]), owner)),
+            **calibrated_lda_reference(train_feats, summed, owner, frames, seed),
             **open_set_reference(train_feats, test_feats, frames)}
+
+
+def calibrated_lda_reference(train_feats, summed, owner, frames: int, seed: int) -> dict:
+    """The LDA reference's confidence made a posterior as ``diverid train`` makes the
+    models': LDA fitted without each calibration fold's held-out day, one temperature
+    (:class:`perception.calibration.TemperatureScaling`) fitted on random F-frame
+    windows of the held-out days, applied to the test windows' summed log-likelihoods
+    ``summed`` ``(W, C)``. Reports the known people's windows rejected at
+    ``identify.reject_threshold``, the wrong names accepted and the calibration error,
+    to set beside the product's (the LDA knows no strangers: no open set)."""
+    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+
+    from perception.calibration import TemperatureScaling, expected_calibration_error, softmax
+    from perception.params import PaperParams
+    from perception.training import calibration_folds
+    from perception.windows import random_windows
+
+    params = PaperParams()
+    X = np.log(train_feats.adrs)
+    rng = np.random.default_rng(seed)
+    logits, truths = [], []
+    for fit_rows, held_rows in calibration_folds(train_feats, params)[1]:
+        lda = LinearDiscriminantAnalysis().fit(X[fit_rows], train_feats.subject[fit_rows])
+        idx, held_owner = random_windows(train_feats.subject[held_rows], frames,
+                                         params.identify.calibration_windows_per_subject, rng)
+        logits.append(lda.predict_log_proba(X[held_rows])[idx].sum(axis=1))
+        truths.append(np.searchsorted(lda.classes_, held_owner))
+    scaling = TemperatureScaling().fit(np.concatenate(logits), np.concatenate(truths))
+    posterior = softmax(summed / scaling.temperature_)
+    classes = np.unique(train_feats.subject)  # LDA's classes_ order
+    right = classes[posterior.argmax(axis=1)] == owner
+    confidence = posterior.max(axis=1)
+    accepted = confidence >= params.identify.reject_threshold
+    return {"lda_known_rejected": float(np.mean(~accepted)),
+            "lda_wrong_accepted": float(np.mean(accepted & ~right)),
+            "lda_ece": float(expected_calibration_error(confidence, right)),
+            "lda_temperature": float(scaling.temperature_)}
 
 
 def open_set_reference(train_feats, test_feats, frames: int) -> dict:
@@ -371,7 +411,9 @@ def bench_presets(args) -> int:
                   f"({run['method']}) {100 * run['decision']:.1f} % of {run['windows']} windows, known rejected "
                   f"{100 * run['known_rejected']:.1f} %, wrong accepted {100 * run['wrong_accepted']:.1f} %, ECE {100 * run['ece']:.1f} %; Diver models reject "
                   f"{100 * run['unknown_rejected_min']:.0f}-{100 * max(1e-9, run['unknown_rejected_median']):.0f} % "
-                  f"(min-median) of swimmers; sklearn LDA summed {100 * run['lda_summed']:.1f} %, window SVC "
+                  f"(min-median) of swimmers; sklearn LDA summed {100 * run['lda_summed']:.1f} % (calibrated "
+                  f"across sessions: known rejected {100 * run['lda_known_rejected']:.1f} %, wrong accepted "
+                  f"{100 * run['lda_wrong_accepted']:.1f} %, ECE {100 * run['lda_ece']:.1f} %), window SVC "
                   f"{100 * run['svc_window_median']:.1f} %; trained in {t_train:.0f} s", flush=True)
             print(f"   {'':<10}         open-set reference (divers' Mahalanobis, held-out sessions' 95th "
                   f"percentile): known rejected {100 * run['ref_open_known_rejected']:.1f} %, swimmers rejected "
@@ -381,7 +423,8 @@ def bench_presets(args) -> int:
                   f"wrong accepted {100 * run['seq_wrong_accepted']:.1f} %, {run['seq_frames']:.0f} frames; "
                   f"Diver models reject >= {100 * run['seq_unknown_rejected_min']:.0f} % of swimmers", flush=True)
     keys = ("frame", "decision", "known_rejected", "wrong_accepted", "ece", "unknown_rejected_min", "diver_known_rejected_max",
-            "auc_min", "mean_decision_all_models", "lda_frame", "lda_summed", "svc_window_median",
+            "auc_min", "mean_decision_all_models", "lda_frame", "lda_summed", "lda_known_rejected",
+            "lda_wrong_accepted", "lda_ece", "svc_window_median",
             "ref_open_known_rejected", "ref_open_unknown_rejected", "ref_open_auc", "seq_decision", "seq_known_rejected", "seq_wrong_accepted", "seq_unknown_rejected_min", "train_s")
     print(f"\n   medians over seeds {seeds}")
     width = {k: max(14, len(k) + 2) for k in keys}

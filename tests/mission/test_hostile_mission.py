@@ -384,3 +384,18 @@ def test_a_state_file_beside_the_mission_is_loaded_by_name_only(tmp_path):
     message = only_error(BASE, "states.TURN.class=failing_states.py:Boom", base_dir=tmp_path)
     assert message.endswith("expected a module that imports (failing_states.py failed: "
                             "ModuleNotFoundError: No module named 'no_such_module_here')")
+
+
+def test_a_bad_signing_key_is_one_located_error_and_a_good_key_file_loads(tmp_path):
+    """``vehicle.signing_key`` (the mavlink driver's): 64 hex digits or a key file
+    relative to the mission file; anything else is refused before anything moves."""
+    (tmp_path / "short.key").write_text("abcd")
+    (tmp_path / "vehicle.key").write_text("00" * 32)
+    text = BASE.replace("vehicle: {driver: scripted}", "vehicle:\n  driver: mavlink\n  signing_key: short.key")
+    message = only_error(text, base_dir=tmp_path)
+    assert message == ("m.yaml:8:16: vehicle.signing_key: found 'short.key', a file of 4 bytes that is not "
+                       "a key, expected 64 hex digits or 32 raw bytes")
+    assert only_error(text, "vehicle.signing_key=zz", base_dir=tmp_path).endswith(
+        "vehicle.signing_key: found 'zz', which does not exist, expected 64 hex digits or the path of a key file")
+    assert load_mission_text(text, source="m.yaml", overrides=["vehicle.signing_key=vehicle.key"],
+                             base_dir=tmp_path).vehicle.signing_key == "vehicle.key"
