@@ -280,16 +280,16 @@ def sklearn_references(train_feats, test_feats, frames: int, seed: int) -> dict:
     return {"lda_frame": float(lda.score(Xte, test_feats.subject)),
             "lda_summed": float(np.mean(lda.classes_[summed.argmax(axis=1)] == owner)),
             "svc_window_median": float(svc.score(window_location(Xte[idx]), owner)),
-            **calibrated_lda_reference(train_feats, summed, owner, frames, seed),
+            **calibrated_lda_reference(train_feats, summed, lda.classes_, owner, frames, seed),
             **open_set_reference(train_feats, test_feats, frames)}
 
 
-def calibrated_lda_reference(train_feats, summed, owner, frames: int, seed: int) -> dict:
+def calibrated_lda_reference(train_feats, summed, classes, owner, frames: int, seed: int) -> dict:
     """The LDA reference's confidence made a posterior as ``diverid train`` makes the
     models': LDA fitted without each calibration fold's held-out day, one temperature
     (:class:`perception.calibration.TemperatureScaling`) fitted on random F-frame
     windows of the held-out days, applied to the test windows' summed log-likelihoods
-    ``summed`` ``(W, C)``. Reports the known people's windows rejected at
+    ``summed`` ``(W, C)``, columns in ``classes`` order. Reports the known people's windows rejected at
     ``identify.reject_threshold``, the wrong names accepted and the calibration error,
     to set beside the product's (the LDA knows no strangers: no open set)."""
     from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
@@ -311,7 +311,6 @@ def calibrated_lda_reference(train_feats, summed, owner, frames: int, seed: int)
         truths.append(np.searchsorted(lda.classes_, held_owner))
     scaling = TemperatureScaling().fit(np.concatenate(logits), np.concatenate(truths))
     posterior = softmax(summed / scaling.temperature_)
-    classes = np.unique(train_feats.subject)  # LDA's classes_ order
     right = classes[posterior.argmax(axis=1)] == owner
     confidence = posterior.max(axis=1)
     accepted = confidence >= params.identify.reject_threshold

@@ -79,8 +79,7 @@ def test_days_filmed_alike_are_held_out_with_their_twin_so_a_new_set_up_stays_in
     windows = np.stack([new_set_up[ny == c][rng.choice(100, 20, replace=False)] for c in range(3) for _ in range(30)])
     assert np.mean(twin.score(windows) > 1.0) < 0.1
     assert np.mean(plain.score(windows) > 1.0) > 2 * max(np.mean(twin.score(windows) > 1.0), 0.05)
-    three = sessions != "s3"
-    three &= (sessions != "s4") & (sessions != "s5")
+    three = np.isin(sessions, ["s0", "s1", "s2"])
     assert WindowNovelty(frames=20)._twins(np.log(X[three]), y[three], sessions[three], rng) == {}
     alike = WindowNovelty(frames=20).fit(X[three], y[three], 3, sessions[three])
     unlike = WindowNovelty(frames=20, twin_out=False).fit(X[three], y[three], 3, sessions[three])
