@@ -32,6 +32,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from .embedding import EmbeddingModel, check_features, encode_labels
 from .features import NUM_ADRS
 from .kernels import SMALL_BATCH, NeighbourIndex, RBFExpansion, single_blas_thread, torch_threads
+from .gaussian import LinearGaussian
 from .novelty import WindowNovelty
 from .windows import group_keys, random_windows, window_statistics
 from .params import ClassifierParams
@@ -413,6 +414,10 @@ class ADRClassifier(ClassifierMixin, BaseEstimator):
             of ``window_frames``-frame windows of the head's features, drawn
             ``window_samples`` times per person and session; None: no
             ``"window"`` decision method.
+        gaussian: an unfitted :class:`~perception.gaussian.LinearGaussian`,
+            fitted by :meth:`fit` on the same training ADRs (the
+            ``"gaussian"`` decision method: a likelihood of the log-ADRs
+            that does not use the head); None: no such method.
         seed: of the window draw.
 
     After :func:`perception.training.calibrate_decisions`, ``temperatures``
@@ -432,7 +437,8 @@ class ADRClassifier(ClassifierMixin, BaseEstimator):
 
     def __init__(self, head: _Head, embedding: EmbeddingModel | None = None, name: str = "",
                  novelty: WindowNovelty | None = None, window_head: _Head | None = None,
-                 window_frames: int = 50, window_samples: int = 100, seed: int = 0):
+                 window_frames: int = 50, window_samples: int = 100, seed: int = 0,
+                 gaussian: LinearGaussian | None = None):
         self.head = head
         self.embedding = embedding
         self.name = name
@@ -441,6 +447,7 @@ class ADRClassifier(ClassifierMixin, BaseEstimator):
         self.window_frames = window_frames
         self.window_samples = window_samples
         self.seed = seed
+        self.gaussian = gaussian
 
     @property
     def classes_(self) -> np.ndarray:
@@ -472,6 +479,8 @@ class ADRClassifier(ClassifierMixin, BaseEstimator):
             rng = np.random.default_rng(self.seed)
             idx, _ = random_windows(group_keys(y, sessions), self.window_frames, self.window_samples, rng)
             self.window_head.fit(window_statistics(Z[idx]), y[idx[:, 0]])
+        if self.gaussian is not None:
+            self.gaussian.fit(X, y)
         if self.novelty is not None:
             _, yi = encode_labels(y)
             self.novelty.fit(X, yi, len(self.classes_), sessions)
@@ -494,6 +503,12 @@ class ADRClassifier(ClassifierMixin, BaseEstimator):
         stats = window_statistics(features)
         with single_blas_thread(len(stats) <= SMALL_BATCH):
             return self.window_head.predict_proba(stats)
+
+    def gaussian_window_logits(self, windows) -> np.ndarray:
+        """``(W, C)`` summed linear-Gaussian log-likelihoods of windows of ADRs ``(W, F, 45)``."""
+        if self.gaussian is None:
+            raise ValueError(f"model {self.name!r} has no linear-Gaussian likelihood")
+        return self.gaussian.window_log_likelihood(windows)
 
     def predict(self, X) -> np.ndarray:
         return self.classes_[np.argmax(self.predict_proba(X), axis=1)]

@@ -33,7 +33,7 @@ from .model_names import MODEL_SPECS
 from .datasets import KeypointDataset
 from .errors import InputError
 from .calibration import expected_calibration_error, reliability, softmax
-from .identify import AUTO, METHODS, Identifier, method_logits, resolve_method, temperature_of
+from .identify import AUTO, METHODS, Identifier, available_methods, method_logits, resolve_method, temperature_of
 from .models import ModelSet
 from .novelty import calibration_of
 from .training import FeatureSet, extract_features
@@ -189,7 +189,7 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
             chosen = resolve_method(model, method)
         except ValueError as exc:
             raise InputError(f"{exc} (model {name})", "--method") from None
-        methods = [m for m in METHODS if m != "window" or model.window_head is not None]
+        methods = available_methods(model)
         entry = {"train_accuracy": models.info.get("models", {}).get(name, {}).get("train_accuracy"),
                  "method": chosen, "frame_accuracy": None, "decision_accuracy": {},
                  "method_accuracy": {m: {} for m in methods}, "calibration": {}, "windows": {},

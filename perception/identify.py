@@ -1,6 +1,6 @@
 """Deciding who a person is from F filtered frames (paper §III-B, DATA COLLECTION → IDENTIFICATION).
 
-Five ways to turn F per-frame ADR vectors into one decision (:data:`METHODS`),
+Six ways to turn F per-frame ADR vectors into one decision (:data:`METHODS`),
 all vectorised over windows for evaluation. Each gives window *logits* (one
 per known person); the confidence is their calibrated softmax
 (:mod:`perception.calibration`), the probability that the decision is right:
@@ -15,13 +15,18 @@ per known person); the confidence is their calibrated softmax
   evidence of every frame kept;
 - ``"window"``: a head of the model's own kind (KNN, SVM, net) trained on
   window statistics — median and spread of the model's features over random
-  F-frame windows of the training frames (:mod:`perception.windows`).
+  F-frame windows of the training frames (:mod:`perception.windows`);
+- ``"gaussian"``: a linear-Gaussian likelihood of the frames' log-ADRs (one
+  mean per person, one shared covariance: LDA, :mod:`perception.gaussian`)
+  fitted on the model's training frames, summed over the window. It does not
+  use the model's head: a model that chooses it decides as the plain
+  reference of its training set does.
 
 ``diverid train`` calibrates a temperature per method on held-out sessions
 and picks each model's method by cross-session accuracy
 (:mod:`perception.training`); :attr:`IdentifyParams.method` ``"auto"`` (the
 default) uses that choice. A model without that calibration falls back to
-:data:`FALLBACK_METHOD`, temperature 1, and for ``"likelihood"`` a
+:data:`FALLBACK_METHOD`, temperature 1, and for the summed methods (:data:`SUMMED_METHODS`) a
 temperature of F (the window weighs as one frame: conservative).
 
 For the mission, :meth:`Identifier.evidence` accumulates frames as they are
@@ -47,8 +52,15 @@ from .features import NUM_ADRS
 from .novelty import calibration_of
 from .params import IdentifyParams
 
-METHODS: tuple[str, ...] = ("vote", "mean_proba", "aggregate", "likelihood", "window")
-"""The decision methods, the paper's reading first."""
+METHODS: tuple[str, ...] = ("vote", "mean_proba", "aggregate", "likelihood", "window", "gaussian")
+"""The decision methods, the paper's reading first (new ones go last: model files store
+one temperature per method in this order)."""
+SUMMED_METHODS: tuple[str, ...] = ("likelihood", "gaussian")
+"""Methods whose logits are a sum over frames (their temperature grows with the window)."""
+_PARTS = {"window": ("window_head", "window heads"), "gaussian": ("gaussian", "a linear-Gaussian likelihood")}
+"""The methods that need a part of the model besides its head: that part's attribute and name."""
+_NO_FRAME_PROBA = ("aggregate", "gaussian")
+"""Methods computed from the ADRs themselves, without per-frame probabilities."""
 AUTO = "auto"
 """Method name meaning "the one chosen for this model at training"."""
 FALLBACK_METHOD = "mean_proba"
@@ -89,14 +101,26 @@ class Identification:
         return self.label is not None
 
 
+def available(model, method: str) -> bool:
+    """Whether ``model`` has what ``method`` needs (a window head, a linear-Gaussian likelihood)."""
+    part = _PARTS.get(method)
+    return part is None or getattr(model, part[0], None) is not None
+
+
+def available_methods(model, methods=METHODS) -> list[str]:
+    """The methods of ``methods`` that ``model`` can use, in order."""
+    return [m for m in methods if available(model, m)]
+
+
 def resolve_method(model, method: str) -> str:
     """The concrete method ``method`` names for ``model`` (``"auto"`` → its chosen one)."""
     if method == AUTO:
         method = getattr(model, "method", None) or FALLBACK_METHOD
     if method not in METHODS:
         raise ValueError(f"unknown identification method {method!r}; expected {AUTO!r} or one of {METHODS}")
-    if method == "window" and getattr(model, "window_head", None) is None:
-        raise ValueError("method 'window' needs a model trained with window heads (retrain with 'diverid train')")
+    if not available(model, method):
+        raise ValueError(f"method {method!r} needs a model trained with {_PARTS[method][1]} "
+                         "(retrain with 'diverid train')")
     return method
 
 
@@ -110,16 +134,16 @@ def temperature_of(model, method: str, frames: int) -> float:
     lengths = getattr(model, "temperature_lengths", ()) or ()
     curve = (getattr(model, "length_temperatures", None) or {}).get(method)
     if curve is not None and len(lengths):
-        return temperature_at(lengths, curve, frames, additive=method == "likelihood")
+        return temperature_at(lengths, curve, frames, additive=method in SUMMED_METHODS)
     temperatures = getattr(model, "temperatures", None) or {}
     if method in temperatures:
         return float(temperatures[method])
-    return float(frames) if method == "likelihood" else 1.0
+    return float(frames) if method in SUMMED_METHODS else 1.0
 
 
 def frame_parts(model, windows: np.ndarray, method: str) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Per-frame probabilities ``(W, F, C)`` and features ``(W, F, d)`` a method needs (else None)."""
-    if method == "aggregate":
+    if method in _NO_FRAME_PROBA:
         return None, None
     w, f, _ = windows.shape
     flat = windows.reshape(w * f, NUM_ADRS)
@@ -134,6 +158,8 @@ def method_logits(model, method: str, windows: np.ndarray, proba=None, features=
     already computed, their per-frame probabilities ``(W, F, C)`` and features ``(W, F, d)``."""
     if method == "aggregate":
         return log_scores(model.predict_proba(np.median(windows, axis=1)))
+    if method == "gaussian":
+        return model.gaussian_window_logits(windows)
     if method == "window":
         if features is None:
             _, features = frame_parts(model, windows, method)
@@ -151,10 +177,10 @@ def method_logits(model, method: str, windows: np.ndarray, proba=None, features=
 def all_method_logits(model, windows: np.ndarray, methods=METHODS) -> dict[str, np.ndarray]:
     """``{method: (W, C) logits}``, the per-frame work done once for all methods."""
     windows = _check_windows(windows)
-    methods = [m for m in methods if m != "window" or getattr(model, "window_head", None) is not None]
+    methods = available_methods(model, methods)
     needs_features = "window" in methods
     proba = features = None
-    if any(m != "aggregate" for m in methods):
+    if any(m not in _NO_FRAME_PROBA for m in methods):
         proba, features = frame_parts(model, windows, "window" if needs_features else "mean_proba")
     return {m: method_logits(model, m, windows, proba, features) for m in methods}
 
@@ -170,9 +196,9 @@ def indexed_method_logits(model, adrs, windows, methods=METHODS) -> list[dict[st
     for idx in windows:
         if idx.ndim != 2 or idx.shape[1] < 1:
             raise ValueError(f"window indices must have shape (W, n>=1), got {idx.shape}")
-    methods = [m for m in methods if m != "window" or getattr(model, "window_head", None) is not None]
+    methods = available_methods(model, methods)
     rows_proba = rows_features = None
-    if any(m != "aggregate" for m in methods):
+    if any(m not in _NO_FRAME_PROBA for m in methods):
         rows_proba, rows_features = frame_parts(model, adrs[None], "window" if "window" in methods
                                                 else "mean_proba")
     out = []
@@ -329,7 +355,8 @@ class Evidence:
     :meth:`add` does the per-frame work (embedding, classification) as each
     frame arrives, so the final :meth:`identify` only combines stored
     results — microseconds for every method but ``aggregate`` (one more
-    classification). Same decision as :meth:`Identifier.identify` on all the
+    classification; ``"gaussian"`` is one product of the frames' summed
+    log-ADRs). Same decision as :meth:`Identifier.identify` on all the
     added frames.
     """
 
@@ -352,7 +379,7 @@ class Evidence:
             proba, features = model.predict_proba_and_features(adrs)
             self._features.append(features)
             self._proba.append(proba)
-        elif method != "aggregate":
+        elif method not in _NO_FRAME_PROBA:
             self._proba.append(model.predict_proba(adrs))
         self._adrs.append(adrs)
         self._count += len(adrs)

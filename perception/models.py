@@ -15,7 +15,10 @@ cannot execute code::
                              calibration (``novelty_*``, :mod:`perception.novelty`); the
                              manifest names the decision method chosen for it. Without
                              ``window_*`` or ``novelty_*`` a model loads without the
-                             ``window`` method or without rejection by distance.
+                             ``window`` method or without rejection by distance. Its
+                             linear-Gaussian likelihood of the log-ADRs (``gaussian_*``,
+                             :mod:`perception.gaussian`; without it, no ``gaussian``
+                             method).
 
 Arrays are read with numpy's ``.npy`` reader and ``allow_pickle=False``. Every
 name, type, shape and value is checked on load; a missing, corrupt or
@@ -66,7 +69,8 @@ from .classifiers import HEAD_TYPES, ADRClassifier
 from .embedding import EmbeddingModel, state_shapes
 from .errors import InputError
 from .features import NUM_ADRS
-from .identify import METHODS, Identifier
+from .gaussian import ARRAY_KINDS as GAUSSIAN_ARRAYS, LinearGaussian
+from .identify import METHODS, Identifier, available
 from .model_names import MODEL_SPECS, TRAINING_SETS
 from .novelty import ARRAY_KEYS as NOVELTY_ARRAYS, ARRAY_KINDS as NOVELTY_ARRAY_KINDS, WindowNovelty, \
     calibration_of
@@ -75,9 +79,13 @@ from .params import (MAX_FRAMES, ClassifierParams, EmbeddingParams, FilterParams
 
 MANIFEST = "manifest.json"
 FORMAT = "diverid-models"
-FORMAT_VERSION = 2
-"""2: window heads, temperatures, chosen methods and the log-ADR open-set calibration."""
+FORMAT_VERSION = 3
+"""2: window heads, temperatures, chosen methods and the log-ADR open-set calibration;
+3: the linear-Gaussian likelihood (``gaussian_*``) and its temperatures."""
+STORED_METHODS = {2: METHODS[:5], 3: METHODS}
+"""The decision methods whose temperatures a model file of each readable version stores, in order."""
 WINDOW_PREFIX = "window_"
+GAUSSIAN_PREFIX = "gaussian_"
 TEMPERATURES = "temperatures"
 TEMPERATURE_LENGTHS = "temperature_lengths"
 LENGTH_TEMPERATURES = "length_temperatures"
@@ -106,7 +114,8 @@ HEAD_ARRAYS = {
             "prob_b": "f", "gamma": "f", "C": "f", "classes": "U"},
     "net": {"W1": "f", "b1": "f", "W2": "f", "b2": "f", "classes": "U"},
 }
-MODEL_ARRAYS = {**NOVELTY_ARRAY_KINDS, TEMPERATURES: "f", TEMPERATURE_LENGTHS: "i", LENGTH_TEMPERATURES: "f"}
+MODEL_ARRAYS = {**NOVELTY_ARRAY_KINDS, TEMPERATURES: "f", TEMPERATURE_LENGTHS: "i", LENGTH_TEMPERATURES: "f",
+                **{GAUSSIAN_PREFIX + k: v for k, v in GAUSSIAN_ARRAYS.items()}}
 EMBEDDING_ARRAYS = {"mean": "f", "scale": "f", "centroids": "f", "classes": "U"}
 _NAN_MEANS_UNKNOWN = {"novelty_centroids", TEMPERATURES, LENGTH_TEMPERATURES}
 _KIND_NAMES = {"f": "float32 or float64 numbers", "i": "integers", "b": "booleans", "U": "text"}
@@ -213,6 +222,8 @@ class ModelSet:
                 arrays.update(model.novelty.to_arrays())
             if model.window_head is not None:
                 arrays.update({WINDOW_PREFIX + k: v for k, v in model.window_head.to_arrays().items()})
+            if model.gaussian is not None:
+                arrays.update({GAUSSIAN_PREFIX + k: v for k, v in model.gaussian.to_arrays().items()})
             arrays[TEMPERATURES] = np.array([model.temperatures.get(m, np.nan) for m in METHODS])
             if model.temperature_lengths:
                 arrays[TEMPERATURE_LENGTHS] = np.asarray(model.temperature_lengths, dtype=np.int64)
@@ -241,9 +252,11 @@ class ModelSet:
         if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
             raise InputError(f"'format' is {manifest.get('format') if isinstance(manifest, dict) else None!r} "
                              f"(expected {FORMAT!r})", where)
-        if manifest.get("version") != FORMAT_VERSION:
-            raise InputError(f"format version {manifest.get('version')!r} is not supported "
-                             f"(expected {FORMAT_VERSION}; retrain with 'diverid train')", where)
+        version = manifest.get("version")
+        if not isinstance(version, int) or isinstance(version, bool) or version not in STORED_METHODS:
+            raise InputError(f"format version {_short(version)} is not supported "
+                             f"(expected one of {sorted(STORED_METHODS)}; retrain with 'diverid train')", where)
+        stored_methods = STORED_METHODS[version]
         params = params_from_dict(manifest.get("params", {}), where)
         for key in ("embeddings", "models"):
             if not isinstance(manifest.get(key), dict):
@@ -297,15 +310,18 @@ class ModelSet:
                     raise InputError(f"{exc} (open-set calibration of {name})", str(path)) from None
             window_head = _window_head(arrays, kind, head, 2 * expected_dim, name, path)
             model = ADRClassifier(head, embeddings.get(emb_name), name, novelty, window_head,
-                                  params.identify.frames, params.identify.window_samples)
-            model.temperatures = _temperatures(arrays, name, path)
-            model.temperature_lengths, model.length_temperatures = _length_temperatures(arrays, name, path)
+                                  params.identify.frames, params.identify.window_samples,
+                                  gaussian=_gaussian(arrays, head, name, path))
+            model.temperatures = _temperatures(arrays, stored_methods, name, path)
+            model.temperature_lengths, model.length_temperatures = _length_temperatures(
+                arrays, stored_methods, name, path)
             method = entry.get("method")
-            if method is not None and method not in METHODS:
+            if method is not None and method not in stored_methods:
                 raise InputError(f"model {name!r} has decision method {_short(method)} (expected one of "
-                                 f"{METHODS} or null)", where)
-            if method == "window" and window_head is None:
-                raise InputError(f"model {name!r} chooses method 'window' but has no window head", where)
+                                 f"{stored_methods} or null)", where)
+            if method is not None and not available(model, method):
+                raise InputError(f"model {name!r} chooses method {method!r} but its file lacks what that "
+                                 "method needs", where)
             if novelty is not None and novelty.frames_ > MAX_FRAMES:
                 raise InputError(f"array 'novelty_frames' of {name} is {novelty.frames_} (expected at most "
                                  f"{MAX_FRAMES})", str(path))
@@ -334,15 +350,30 @@ def _window_head(arrays: dict, kind: str, head, n_features: int, name: str, path
     return window_head
 
 
-def _temperatures(arrays: dict, name: str, path: Path) -> dict[str, float]:
+def _gaussian(arrays: dict, head, name: str, path: Path) -> LinearGaussian | None:
+    """The linear-Gaussian likelihood stored under ``gaussian_*`` (None when absent), checked."""
+    parts = {k[len(GAUSSIAN_PREFIX):]: v for k, v in arrays.items() if k.startswith(GAUSSIAN_PREFIX)}
+    if not parts:
+        return None
+    try:
+        gaussian = LinearGaussian.from_arrays(parts)
+    except ValueError as exc:
+        raise InputError(f"{exc} (linear-Gaussian likelihood of {name})", str(path)) from None
+    if list(gaussian.classes_) != list(head.classes_):
+        raise InputError(f"the linear-Gaussian likelihood of {name!r} knows {list(gaussian.classes_)} "
+                         f"(expected the head's {list(head.classes_)})", str(path))
+    return gaussian
+
+
+def _temperatures(arrays: dict, methods: tuple[str, ...], name: str, path: Path) -> dict[str, float]:
     if TEMPERATURES not in arrays:
         return {}
     values = np.asarray(arrays[TEMPERATURES])
-    if values.shape != (len(METHODS),) or values.dtype.kind != "f":
+    if values.shape != (len(methods),) or values.dtype.kind != "f":
         raise InputError(f"array {TEMPERATURES!r} of {name} has shape {values.shape} and type {values.dtype} "
-                         f"(expected {len(METHODS)} floats, one per method {METHODS})", str(path))
+                         f"(expected {len(methods)} floats, one per method {methods})", str(path))
     known = _known_temperatures(values, TEMPERATURES, name, path)
-    return {m: float(v) for m, v, ok in zip(METHODS, values, known) if ok}
+    return {m: float(v) for m, v, ok in zip(methods, values, known) if ok}
 
 
 def _known_temperatures(values: np.ndarray, key: str, name: str, path: Path) -> np.ndarray:
@@ -353,7 +384,8 @@ def _known_temperatures(values: np.ndarray, key: str, name: str, path: Path) -> 
     return known
 
 
-def _length_temperatures(arrays: dict, name: str, path: Path) -> tuple[tuple[int, ...], dict]:
+def _length_temperatures(arrays: dict, methods: tuple[str, ...], name: str,
+                         path: Path) -> tuple[tuple[int, ...], dict]:
     """``(lengths, {method: temperatures})`` of a model calibrated per window length (else empty)."""
     present = [key in arrays for key in (TEMPERATURE_LENGTHS, LENGTH_TEMPERATURES)]
     if not any(present):
@@ -367,12 +399,12 @@ def _length_temperatures(arrays: dict, name: str, path: Path) -> tuple[tuple[int
             or (np.diff(lengths) <= 0).any()):
         raise InputError(f"array {TEMPERATURE_LENGTHS!r} of {name} is {_short(lengths.tolist())} (expected "
                          "increasing window lengths of at least 1 frame)", str(path))
-    if values.shape != (len(lengths), len(METHODS)) or values.dtype.kind != "f":
+    if values.shape != (len(lengths), len(methods)) or values.dtype.kind != "f":
         raise InputError(f"array {LENGTH_TEMPERATURES!r} of {name} has shape {values.shape} and type "
-                         f"{values.dtype} (expected {len(lengths)} x {len(METHODS)} floats: one row per "
-                         f"window length, one column per method {METHODS})", str(path))
+                         f"{values.dtype} (expected {len(lengths)} x {len(methods)} floats: one row per "
+                         f"window length, one column per method {methods})", str(path))
     known = _known_temperatures(values, LENGTH_TEMPERATURES, name, path)
-    curves = {m: tuple(float(v) for v in values[:, j]) for j, m in enumerate(METHODS) if known[:, j].all()}
+    curves = {m: tuple(float(v) for v in values[:, j]) for j, m in enumerate(methods) if known[:, j].all()}
     return tuple(int(n) for n in lengths), curves
 
 

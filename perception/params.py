@@ -432,8 +432,10 @@ class IdentifyParams:
     """How the F frames become one decision (:data:`perception.identify.METHODS`):
     ``"vote"`` (the paper's majority of per-frame predictions),
     ``"mean_proba"``, ``"aggregate"`` (median ADR classified once),
-    ``"likelihood"`` (summed calibrated per-frame log-probabilities) or
-    ``"window"`` (a head on window statistics); ``"auto"`` takes each model's
+    ``"likelihood"`` (summed calibrated per-frame log-probabilities),
+    ``"window"`` (a head on window statistics) or ``"gaussian"`` (a
+    linear-Gaussian likelihood of the log-ADRs summed over the window, not
+    using the model's head); ``"auto"`` takes each model's
     method chosen by cross-session accuracy at training (recorded in the
     models directory)."""
     window_samples: int = 100

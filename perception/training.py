@@ -23,6 +23,7 @@ from .embedding import EmbeddingModel, check_features, encode_labels
 from .errors import InputError
 from .features import NUM_ADRS, adr
 from .filtering import FilterReport, PoseFilter
+from .gaussian import LinearGaussian
 from .model_names import MODEL_NAMES, MODEL_SPECS, ONLINE_MODEL_NAMES
 from .models import ModelSet
 from .calibration import TemperatureScaling, expected_calibration_error, negative_log_likelihood
@@ -98,7 +99,7 @@ def novelty_calibration(params: PaperParams, seed: int = 0) -> WindowNovelty:
 
 
 def make_model(name: str, params: PaperParams, embedding: EmbeddingModel | None, seed: int = 0) -> ADRClassifier:
-    """Model ``name`` untrained: its per-frame head and window head.
+    """Model ``name`` untrained: its per-frame head, window head and linear-Gaussian likelihood.
 
     Its open-set calibration is set by the caller: fitted once per training
     set (:func:`novelty_calibration`), or carried over on-line.
@@ -107,7 +108,7 @@ def make_model(name: str, params: PaperParams, embedding: EmbeddingModel | None,
     return ADRClassifier(make_head(spec.head, params.classifier, seed), embedding, name,
                          window_head=make_head(spec.head, params.classifier, seed),
                          window_frames=params.identify.frames, window_samples=params.identify.window_samples,
-                         seed=seed)
+                         seed=seed, gaussian=LinearGaussian())
 
 
 def _fit_models(feats: FeatureSet, params: PaperParams, schedule, seed: int, epochs: int | None,

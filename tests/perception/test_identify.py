@@ -1,24 +1,36 @@
-"""Deciding an identity from F frames: the five methods, confidence, open-set rejection."""
+"""Deciding an identity from F frames: the six methods, confidence, open-set rejection."""
 
 import numpy as np
 import pytest
 
+from perception.gaussian import LinearGaussian
 from perception.identify import AUTO, FALLBACK_METHOD, METHODS, Identification, Identifier, window_posterior
 from perception.params import IdentifyParams
 
 
 class TableModel:
-    """A fake model: the class probabilities of a frame are stored in its first columns."""
+    """A fake model: the class probabilities of a frame are stored in its first columns.
+
+    ``gaussian``: a linear-Gaussian likelihood fitted on random table frames (the
+    ``"gaussian"`` method's part), when made with ``gaussian=True``."""
 
     classes_ = np.array(["alice", "bob", "carol"])
 
-    def __init__(self):
+    def __init__(self, gaussian: bool = False):
         self.calls = []
+        self.gaussian = None
+        if gaussian:
+            rng = np.random.default_rng(9)
+            X = np.exp(rng.normal(0, 0.1, (90, 45)) + np.repeat(rng.normal(0, 0.2, (3, 45)), 30, axis=0))
+            self.gaussian = LinearGaussian().fit(X, np.repeat(self.classes_, 30))
 
     def predict_proba(self, X):
         X = np.asarray(X)
         self.calls.append(len(X))
         return X[:, :3] / X[:, :3].sum(axis=1, keepdims=True)
+
+    def gaussian_window_logits(self, windows):
+        return self.gaussian.window_log_likelihood(windows)
 
 
 def frames(*probas):
@@ -30,8 +42,13 @@ def frames(*probas):
 FRAME_METHODS = tuple(m for m in METHODS if m != "window")  # the fake model has no window head
 
 
+def table_model(method: str) -> TableModel:
+    """The fake model, with the part ``method`` needs."""
+    return TableModel(gaussian=method == "gaussian")
+
+
 def test_methods_and_default():
-    assert METHODS == ("vote", "mean_proba", "aggregate", "likelihood", "window")
+    assert METHODS == ("vote", "mean_proba", "aggregate", "likelihood", "window", "gaussian")
     assert IdentifyParams().method == AUTO and IdentifyParams().frames == 50
     # a model without a chosen method falls back; one with a choice uses it
     assert Identifier(TableModel()).method == FALLBACK_METHOD
@@ -40,6 +57,8 @@ def test_methods_and_default():
     assert Identifier(chosen).method == "likelihood"
     with pytest.raises(ValueError, match="window heads"):
         Identifier(TableModel(), method="window")
+    with pytest.raises(ValueError, match="linear-Gaussian"):
+        Identifier(TableModel(), method="gaussian")
 
 
 def test_likelihood_is_the_normalised_product_tempered_by_the_calibration():
@@ -104,7 +123,7 @@ def test_labels_and_identification_type():
 def test_evidence_accumulated_frame_by_frame_decides_the_same(method):
     rng = np.random.default_rng(0)
     adrs = frames(*rng.dirichlet([1, 1, 1], size=50))
-    ident = Identifier(TableModel(), method=method)
+    ident = Identifier(table_model(method), method=method)
     ev = ident.evidence()
     for row in adrs[:20]:
         ev.add(row)
@@ -121,14 +140,14 @@ def test_evidence_accumulated_frame_by_frame_decides_the_same(method):
 def test_windows_are_vectorised_like_single_calls(method):
     rng = np.random.default_rng(1)
     windows = np.stack([frames(*rng.dirichlet([1, 1, 1], size=10)) for _ in range(4)])
-    ident = Identifier(TableModel(), method=method)
+    ident = Identifier(table_model(method), method=method)
     best, conf, accepted = ident.decide(windows)
     for w in range(4):
         single = ident.identify(windows[w])
         assert ident.labels[best[w]] == single.best
         assert conf[w] == pytest.approx(single.confidence)
         assert accepted[w] == single.known
-    posterior = window_posterior(TableModel(), windows, method)
+    posterior = window_posterior(ident.model, windows, method)
     np.testing.assert_allclose(posterior.sum(axis=1), 1.0)
     np.testing.assert_allclose(posterior.max(axis=1), conf)
 
@@ -156,7 +175,7 @@ class SklearnModel:
         return self.estimator.predict_proba(np.asarray(X))
 
 
-@pytest.mark.parametrize("method", FRAME_METHODS)
+@pytest.mark.parametrize("method", tuple(m for m in FRAME_METHODS if m != "gaussian"))
 def test_each_frame_method_against_a_scikit_learn_reference(method):
     from sklearn.linear_model import LogisticRegression
 
@@ -176,6 +195,53 @@ def test_each_frame_method_against_a_scikit_learn_reference(method):
     got = window_posterior(model, windows, method)
     want = np.maximum(expected[method], 1e-4) if method != "likelihood" else expected[method]
     np.testing.assert_allclose(got, want / want.sum(axis=1, keepdims=True), rtol=1e-6, atol=1e-12)
+
+
+def positive_clusters(rng, centres, n, spread=0.15):
+    """ADR-like positive data: log-normal around each centre (log-space centres ``(C, 45)``)."""
+    return np.exp(np.concatenate([c + spread * rng.normal(size=(n, 45)) for c in centres]))
+
+
+@pytest.mark.parametrize("people", [2, 4])
+def test_gaussian_is_scikit_learns_lda_on_log_adrs_summed_over_the_window(people):
+    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+
+    rng = np.random.default_rng(5)
+    centres = rng.normal(0, 0.05, (people, 45))
+    X = positive_clusters(rng, centres, 60)
+    y = np.repeat([f"p{i}" for i in range(people)], 60)
+    reference = LinearDiscriminantAnalysis(solver="lsqr", shrinkage="auto",
+                                           priors=np.full(people, 1 / people)).fit(np.log(X), y)
+    gaussian = LinearGaussian().fit(X, y)
+    test = positive_clusters(rng, centres, 20)
+    np.testing.assert_allclose(gaussian.predict_proba(test), reference.predict_proba(np.log(test)),
+                               rtol=1e-6, atol=1e-9)
+    assert (gaussian.predict(test) == reference.predict(np.log(test))).all()
+    # the window posterior at temperature 1: the normalised product of the frames' posteriors
+    windows = np.stack([positive_clusters(rng, centres[i:i + 1], 8) for i in range(people)])
+    model = TableModel()
+    model.classes_, model.gaussian, model.temperatures = gaussian.classes_, gaussian, {"gaussian": 1.0}
+    product = reference.predict_log_proba(np.log(windows).reshape(-1, 45)).reshape(people, 8, -1).sum(1)
+    want = np.exp(product - product.max(1, keepdims=True))
+    np.testing.assert_allclose(window_posterior(model, windows, "gaussian"), want / want.sum(1, keepdims=True),
+                               rtol=1e-6, atol=1e-12)
+    # stored as arrays and read back: the same likelihood
+    again = LinearGaussian.from_arrays(gaussian.to_arrays())
+    np.testing.assert_allclose(again.window_log_likelihood(windows), gaussian.window_log_likelihood(windows))
+
+
+def test_gaussian_refuses_what_it_cannot_learn():
+    rng = np.random.default_rng(6)
+    X = positive_clusters(rng, rng.normal(0, 0.05, (2, 45)), 5)
+    with pytest.raises(ValueError, match="at least 2 classes"):
+        LinearGaussian().fit(X, ["a"] * 10)
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        LinearGaussian().fit(X, ["a"] * 9 + ["b"])
+    arrays = LinearGaussian().fit(X, ["a"] * 5 + ["b"] * 5).to_arrays()
+    with pytest.raises(ValueError, match="'coef' has shape"):
+        LinearGaussian.from_arrays({**arrays, "coef": arrays["coef"][:, :44]})
+    with pytest.raises(ValueError, match="finite"):
+        LinearGaussian.from_arrays({**arrays, "intercept": np.array([np.nan, 0.0])})
 
 
 @pytest.mark.parametrize("confidence, novelty, frames, decisive", [

@@ -8,8 +8,8 @@ import pytest
 
 from perception.classifiers import MODEL_NAMES, ONLINE_MODEL_NAMES
 from perception.errors import InputError
-from perception.identify import Identification, temperature_of
-from perception.models import MANIFEST, ModelSet
+from perception.identify import METHODS, Identification, temperature_of
+from perception.models import GAUSSIAN_PREFIX, MANIFEST, ModelSet, write_hashes
 from perception.training import extract_features, train_all, train_online_models
 
 import learning_fakes as fakes
@@ -89,6 +89,37 @@ def test_bad_json_manifest(copy):
     with pytest.raises(InputError, match="not valid JSON") as err:
         ModelSet.load(copy)
     assert str(copy / MANIFEST) in str(err.value)
+
+
+def test_gaussian_likelihood_round_trips_and_a_version_2_directory_loads_without_it(trained, copy):
+    models, directory, test = trained
+    loaded = ModelSet.load(directory)
+    windows = test.adrs[:40].reshape(4, 10, -1)
+    for name in MODEL_NAMES:
+        np.testing.assert_array_equal(loaded[name].gaussian_window_logits(windows),
+                                      models[name].gaussian_window_logits(windows))
+    # a directory written before the linear-Gaussian likelihood: five temperatures per model, no gaussian_*
+    for name in MODEL_NAMES:
+        with np.load(copy / f"{name}.npz") as npz:
+            arrays = {k: npz[k] for k in npz.files if not k.startswith(GAUSSIAN_PREFIX)}
+        arrays["temperatures"] = arrays["temperatures"][:5]
+        arrays["length_temperatures"] = arrays["length_temperatures"][:, :5]
+        np.savez(copy / f"{name}.npz", **arrays)
+
+    def version_2(manifest):
+        manifest["version"] = 2
+        for entry in manifest["models"].values():
+            entry["method"] = None if entry["method"] == "gaussian" else entry["method"]
+    edit_manifest(copy, version_2)
+    write_hashes(copy)
+    old = ModelSet.load(copy)
+    assert old["All_NN_SVM"].gaussian is None and "gaussian" not in old["All_NN_SVM"].temperatures
+    assert old["All_NN_SVM"].temperatures["vote"] == models["All_NN_SVM"].temperatures["vote"]
+    with pytest.raises(ValueError, match="linear-Gaussian"):
+        old.identifier("All_NN_SVM", method="gaussian")
+    edit_manifest(copy, lambda m: m["models"]["All_KNN"].update(method="gaussian"))
+    with pytest.raises(InputError, match="decision method 'gaussian'"):
+        ModelSet.load(copy)
 
 
 def test_wrong_version_and_format(copy):
@@ -176,7 +207,13 @@ def test_online_training_of_the_six_models(trained, tmp_path):
     assert online["All_NN_SVM"].embedding is models.embeddings["All"]
     for name in online.names:
         assert list(online[name].classes_) == ["D0", "D1", "D2"]
+        # the linear-Gaussian likelihood learns the divers in the water too
+        assert list(online[name].gaussian.classes_) == ["D0", "D1", "D2"]
+        assert online[name].method == models[name].method
     back = ModelSet.load(online.save(tmp_path / "online"))
+    windows = test.adrs[divers][:30].reshape(3, 10, -1)
+    np.testing.assert_allclose(back["All_NN_SVM"].gaussian_window_logits(windows),
+                               online["All_NN_SVM"].gaussian_window_logits(windows))
     np.testing.assert_allclose(back["Diver_NN_KNN"].predict_proba(test.adrs[:20]),
                                online["Diver_NN_KNN"].predict_proba(test.adrs[:20]))
     with pytest.raises(ValueError, match="at least 2"):
@@ -252,8 +289,8 @@ def test_temperatures_per_window_length_are_calibrated_saved_and_carried_online(
 @pytest.mark.parametrize("change, message", [
     (lambda a: a.pop("temperature_lengths"), "only one of the arrays"),
     (lambda a: a.update(temperature_lengths=np.array([100, 50, 200])), "increasing window lengths"),
-    (lambda a: a.update(length_temperatures=np.ones((2, 5))), "expected 3 x 5 floats"),
-    (lambda a: a.update(length_temperatures=-np.ones((3, 5))), "positive numbers"),
+    (lambda a: a.update(length_temperatures=np.ones((2, len(METHODS)))), f"expected 3 x {len(METHODS)} floats"),
+    (lambda a: a.update(length_temperatures=-np.ones((3, len(METHODS)))), "positive numbers"),
 ])
 def test_bad_temperatures_per_length_are_named(copy, change, message):
     with np.load(copy / "Diver_SVM.npz") as npz:

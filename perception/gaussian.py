@@ -1,0 +1,125 @@
+"""A linear-Gaussian per-frame likelihood of the log-ADRs (the ``"gaussian"`` decision method).
+
+Each known person's log-ADRs are modelled as a Gaussian with their own mean
+and a covariance shared by everyone — linear discriminant analysis, fitted by
+scikit-learn (:class:`~sklearn.discriminant_analysis.LinearDiscriminantAnalysis`,
+least-squares solver, Ledoit–Wolf shrinkage of the covariance so a few dozen
+frames per diver on-line still give a well-conditioned one) with equal
+priors: a decision must not favour whoever the training footage filmed most.
+
+A frame's class log-likelihood is then linear in its log-ADRs,
+``log p(x | c) = x·w_c + b_c`` up to a term the classes share, so a window's
+summed log-likelihood is ``(Σ_f x_f)·w_c + F·b_c``: the evidence of every
+frame, kept, at the cost of one product per decision. Frames of one person
+are not independent (their posture and the camera stay the same through a
+window), so the sum is overconfident by a factor that
+:func:`perception.training.calibrate_decisions` measures across sessions as
+the method's temperature.
+
+Why log-ADRs rather than a model's own features: identity lives there and
+nothing was learned away (as for the open set, :mod:`perception.novelty`).
+On the realistic preset (six training days, the robot's test session; seeds
+0–4, medians) this likelihood summed over 50 frames decided 98.6 % of the
+windows right where the same likelihood on the All embedding's 16-d output
+decided 95.9 %.
+
+Stored as plain arrays (``coef``, ``intercept``, ``classes``): inference is
+numpy, and a model file loads without executing code.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from sklearn.base import BaseEstimator, ClassifierMixin
+
+from .embedding import check_features, encode_labels
+from .features import NUM_ADRS
+
+ARRAY_KINDS = {"coef": "f", "intercept": "f", "classes": "U"}
+"""The arrays :meth:`LinearGaussian.to_arrays` writes, with their numpy dtype kinds."""
+
+
+def log_adrs(adrs) -> np.ndarray:
+    """``log`` of ADRs ``(..., 45)``, which are ratios of positive distances."""
+    return np.log(np.asarray(adrs, dtype=np.float64))
+
+
+class LinearGaussian(ClassifierMixin, BaseEstimator):
+    """Shared-covariance Gaussian class model of log-ADRs (LDA with equal priors).
+
+    Takes ADRs ``(N, 45)`` (their logs are taken inside), like every model.
+
+    Attributes:
+        classes_: the known people, sorted.
+        coef_: ``(C, 45)`` ``Σ⁻¹ μ_c``.
+        intercept_: ``(C,)`` ``-½ μ_cᵀ Σ⁻¹ μ_c``.
+    """
+
+    def fit(self, X, y) -> "LinearGaussian":
+        from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+
+        X = check_features(X, NUM_ADRS, "ADRs")
+        self.classes_, yi = encode_labels(np.asarray(y).astype(str))
+        if len(yi) != len(X):
+            raise ValueError(f"got {len(X)} samples but {len(yi)} labels")
+        c = len(self.classes_)
+        if c < 2:
+            raise ValueError(f"need at least 2 classes, got {list(self.classes_)}")
+        if np.bincount(yi, minlength=c).min() < 2:
+            raise ValueError("every class needs at least 2 samples to estimate its mean and spread")
+        lda = LinearDiscriminantAnalysis(solver="lsqr", shrinkage="auto", priors=np.full(c, 1.0 / c))
+        lda.fit(log_adrs(X), yi)
+        # sklearn keeps a single discriminant for two classes; the per-class form serves any number
+        means = lda.means_
+        self.coef_ = np.linalg.lstsq(lda.covariance_, means.T, rcond=None)[0].T
+        self.intercept_ = -0.5 * np.sum(means * self.coef_, axis=1)
+        self.n_features_in_ = X.shape[1]
+        return self
+
+    def frame_log_likelihood(self, X) -> np.ndarray:
+        """``(N, C)`` class log-likelihoods of each frame, up to a constant the classes share."""
+        X = check_features(X, NUM_ADRS, "ADRs")
+        return log_adrs(X) @ self.coef_.T + self.intercept_
+
+    def window_log_likelihood(self, windows) -> np.ndarray:
+        """``(W, C)`` log-likelihoods of windows of frames ``(W, F, 45)``, summed over the frames."""
+        windows = np.asarray(windows, dtype=np.float64)
+        frames = windows.shape[1]
+        return log_adrs(windows).sum(axis=1) @ self.coef_.T + frames * self.intercept_
+
+    def predict_proba(self, X) -> np.ndarray:
+        """Per-frame posterior with equal priors (scikit-learn's ``predict_proba``)."""
+        logits = self.frame_log_likelihood(X)
+        logits -= logits.max(axis=1, keepdims=True)
+        e = np.exp(logits)
+        return e / e.sum(axis=1, keepdims=True)
+
+    def predict(self, X) -> np.ndarray:
+        return self.classes_[np.argmax(self.frame_log_likelihood(X), axis=1)]
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        return {"coef": self.coef_, "intercept": self.intercept_, "classes": self.classes_.astype(str)}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict) -> "LinearGaussian":
+        for key in ARRAY_KINDS:
+            if key not in arrays:
+                raise ValueError(f"missing array {key!r}")
+        classes = np.asarray(arrays["classes"]).astype(str)
+        coef, intercept = np.asarray(arrays["coef"]), np.asarray(arrays["intercept"])
+        c = len(classes)
+        if classes.ndim != 1 or c < 2:
+            raise ValueError(f"array 'classes' has shape {classes.shape} (expected at least 2 labels)")
+        if coef.shape != (c, NUM_ADRS):
+            raise ValueError(f"array 'coef' has shape {coef.shape} (expected ({c}, {NUM_ADRS}))")
+        if intercept.shape != (c,):
+            raise ValueError(f"array 'intercept' has shape {intercept.shape} (expected ({c},))")
+        for key, values in (("coef", coef), ("intercept", intercept)):
+            if values.dtype.kind != "f" or not np.isfinite(values).all():
+                raise ValueError(f"array {key!r} must hold finite floats")
+        model = cls()
+        model.classes_ = classes
+        model.coef_ = coef.astype(np.float64)
+        model.intercept_ = intercept.astype(np.float64)
+        model.n_features_in_ = NUM_ADRS
+        return model
