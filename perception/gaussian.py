@@ -19,9 +19,16 @@ the method's temperature.
 Why log-ADRs rather than a model's own features: identity lives there and
 nothing was learned away (as for the open set, :mod:`perception.novelty`).
 On the realistic preset (six training days, the robot's test session; seeds
-0–4, medians) this likelihood summed over 50 frames decided 98.6 % of the
-windows right where the same likelihood on the All embedding's 16-d output
-decided 95.9 %.
+0–2, medians) scikit-learn's LDA summed over 50 frames decided 98.6 % of the
+windows right on log-ADRs and 95.9 % on the All embedding's 16-d output.
+
+Why equal priors: scikit-learn's default prior is each person's share of the
+training frames, and summed over F frames it counts F times, favouring the
+people whose poses passed the filter most often in training — nothing to do
+with who stands before the robot. Against equal priors it was worth 1.4 and
+3.4 points to the reference on seeds 1 and 2 of the realistic preset (none
+on seed 0), and cost it 5 points on the harsh preset (88.3 against 93.5 %,
+seeds 0–2; ``benchmarks/bench_perception.py`` prints both).
 
 Stored as plain arrays (``coef``, ``intercept``, ``classes``): inference is
 numpy, and a model file loads without executing code.
@@ -40,8 +47,17 @@ ARRAY_KINDS = {"coef": "f", "intercept": "f", "classes": "U"}
 
 
 def log_adrs(adrs) -> np.ndarray:
-    """``log`` of ADRs ``(..., 45)``, which are ratios of positive distances."""
-    return np.log(np.asarray(adrs, dtype=np.float64))
+    """``log`` of ADRs ``(..., 45)``, which are ratios of positive distances.
+
+    Raises:
+        ValueError: a ratio that is not positive (a zero distance: the pose
+            filter removes such poses) would give an infinite log.
+    """
+    adrs = np.asarray(adrs, dtype=np.float64)
+    if not (adrs > 0).all():
+        raise ValueError("ADRs must be positive ratios of distances (a zero or negative one has no log; "
+                         "filter poses with PoseFilter before computing ADRs)")
+    return np.log(adrs)
 
 
 class LinearGaussian(ClassifierMixin, BaseEstimator):

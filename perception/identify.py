@@ -1,6 +1,6 @@
 """Deciding who a person is from F filtered frames (paper §III-B, DATA COLLECTION → IDENTIFICATION).
 
-Six ways to turn F per-frame ADR vectors into one decision (:data:`METHODS`),
+Seven ways to turn F per-frame ADR vectors into one decision (:data:`METHODS`),
 all vectorised over windows for evaluation. Each gives window *logits* (one
 per known person); the confidence is their calibrated softmax
 (:mod:`perception.calibration`), the probability that the decision is right:
@@ -20,7 +20,11 @@ per known person); the confidence is their calibrated softmax
   mean per person, one shared covariance: LDA, :mod:`perception.gaussian`)
   fitted on the model's training frames, summed over the window. It does not
   use the model's head: a model that chooses it decides as the plain
-  reference of its training set does.
+  reference of its training set does;
+- ``"combined"``: the calibrated posteriors of ``"likelihood"`` (the model's
+  head) and ``"gaussian"`` (the log-ADRs) multiplied, as two experts that
+  see the frames differently and err on different windows, then calibrated
+  once more.
 
 ``diverid train`` calibrates a temperature per method on held-out sessions
 and picks each model's method by cross-session accuracy
@@ -52,12 +56,16 @@ from .features import NUM_ADRS
 from .novelty import calibration_of
 from .params import IdentifyParams
 
-METHODS: tuple[str, ...] = ("vote", "mean_proba", "aggregate", "likelihood", "window", "gaussian")
+METHODS: tuple[str, ...] = ("vote", "mean_proba", "aggregate", "likelihood", "window", "gaussian", "combined")
 """The decision methods, the paper's reading first (new ones go last: model files store
 one temperature per method in this order)."""
 SUMMED_METHODS: tuple[str, ...] = ("likelihood", "gaussian")
 """Methods whose logits are a sum over frames (their temperature grows with the window)."""
-_PARTS = {"window": ("window_head", "window heads"), "gaussian": ("gaussian", "a linear-Gaussian likelihood")}
+COMBINED = "combined"
+COMBINED_OF: tuple[str, ...] = ("likelihood", "gaussian")
+"""The methods whose calibrated posteriors ``"combined"`` multiplies."""
+_PARTS = {"window": ("window_head", "window heads"), "gaussian": ("gaussian", "a linear-Gaussian likelihood"),
+          COMBINED: ("gaussian", "a linear-Gaussian likelihood")}
 """The methods that need a part of the model besides its head: that part's attribute and name."""
 _NO_FRAME_PROBA = ("aggregate", "gaussian")
 """Methods computed from the ADRs themselves, without per-frame probabilities."""
@@ -160,6 +168,11 @@ def method_logits(model, method: str, windows: np.ndarray, proba=None, features=
         return log_scores(model.predict_proba(np.median(windows, axis=1)))
     if method == "gaussian":
         return model.gaussian_window_logits(windows)
+    if method == COMBINED:
+        if proba is None:
+            proba, _ = frame_parts(model, windows, method)
+        return combine(model, {"likelihood": log_scores(proba).sum(axis=1),
+                               "gaussian": model.gaussian_window_logits(windows)}, windows.shape[1])
     if method == "window":
         if features is None:
             _, features = frame_parts(model, windows, method)
@@ -172,6 +185,19 @@ def method_logits(model, method: str, windows: np.ndarray, proba=None, features=
         return log_scores(proba).sum(axis=1)
     winners = np.argmax(proba, axis=2)  # vote
     return log_scores((winners[..., None] == np.arange(proba.shape[2])).mean(axis=1))
+
+
+def combine(model, logits: dict[str, np.ndarray], frames: int, temperatures: dict[str, float] | None = None):
+    """``"combined"``'s logits: the sum of the log-posteriors of :data:`COMBINED_OF`'s
+    logits ``{method: (W, C)}``, each at its temperature for ``frames`` frames
+    (the model's calibration unless ``temperatures`` gives them)."""
+    total = 0.0
+    for method in COMBINED_OF:
+        t = temperatures[method] if temperatures is not None else temperature_of(model, method, frames)
+        z = logits[method] / t
+        z = z - z.max(axis=1, keepdims=True)
+        total = total + z - np.log(np.exp(z).sum(axis=1, keepdims=True))
+    return total
 
 
 def all_method_logits(model, windows: np.ndarray, methods=METHODS) -> dict[str, np.ndarray]:

@@ -15,10 +15,10 @@ cannot execute code::
                              calibration (``novelty_*``, :mod:`perception.novelty`); the
                              manifest names the decision method chosen for it. Without
                              ``window_*`` or ``novelty_*`` a model loads without the
-                             ``window`` method or without rejection by distance. Its
-                             linear-Gaussian likelihood of the log-ADRs (``gaussian_*``,
-                             :mod:`perception.gaussian`; without it, no ``gaussian``
-                             method).
+                             ``window`` method or without rejection by distance. The
+                             linear-Gaussian likelihood of the log-ADRs is stored as
+                             ``gaussian_*`` (:mod:`perception.gaussian`); without it the
+                             model loads without the ``gaussian`` method.
 
 Arrays are read with numpy's ``.npy`` reader and ``allow_pickle=False``. Every
 name, type, shape and value is checked on load; a missing, corrupt or

@@ -433,9 +433,10 @@ class IdentifyParams:
     ``"vote"`` (the paper's majority of per-frame predictions),
     ``"mean_proba"``, ``"aggregate"`` (median ADR classified once),
     ``"likelihood"`` (summed calibrated per-frame log-probabilities),
-    ``"window"`` (a head on window statistics) or ``"gaussian"`` (a
+    ``"window"`` (a head on window statistics), ``"gaussian"`` (a
     linear-Gaussian likelihood of the log-ADRs summed over the window, not
-    using the model's head); ``"auto"`` takes each model's
+    using the model's head) or ``"combined"`` (the calibrated posteriors of
+    ``"likelihood"`` and ``"gaussian"`` multiplied); ``"auto"`` takes each model's
     method chosen by cross-session accuracy at training (recorded in the
     models directory)."""
     window_samples: int = 100

@@ -27,7 +27,7 @@ from .gaussian import LinearGaussian
 from .model_names import MODEL_NAMES, MODEL_SPECS, ONLINE_MODEL_NAMES
 from .models import ModelSet
 from .calibration import TemperatureScaling, expected_calibration_error, negative_log_likelihood
-from .identify import indexed_method_logits
+from .identify import COMBINED, COMBINED_OF, METHODS, combine, indexed_method_logits
 from .novelty import SINGLE_SESSION_MARGIN, WindowNovelty, calibration_of, window_lengths
 from .windows import random_windows
 from .params import PaperParams, TrainingSchedule
@@ -205,7 +205,9 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
     may reach (:func:`perception.novelty.window_lengths` up to
     ``identify.max_frames``) — and the pooled scores fit one temperature per
     model, method and window length
-    (:class:`~perception.calibration.TemperatureScaling`). A model's method is
+    (:class:`~perception.calibration.TemperatureScaling`); ``"combined"`` is
+    then made from its parts' held-out logits at their fitted temperatures
+    and gets a temperature of its own. A model's method is
     the one most often right on the held-out F-frame windows (ties: the lowest
     negative log-likelihood). Sets ``temperatures``, ``temperature_lengths``,
     ``length_temperatures`` and ``method`` of every model in ``models``;
@@ -231,7 +233,9 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
         for name, model in fold_models.items():
             known = {n: np.isin(owner, model.classes_) for n, (_, owner) in draws.items()}
             scored = [n for n in lengths if known[n].any()]
-            logits = indexed_method_logits(model, held.adrs, [draws[n][0][known[n]] for n in scored])
+            # "combined" is made from its parts' calibrated logits below, once their temperatures are known
+            logits = indexed_method_logits(model, held.adrs, [draws[n][0][known[n]] for n in scored],
+                                           [m for m in METHODS if m != COMBINED])
             for n, by_method in zip(scored, logits):
                 truths[name][n].append(np.searchsorted(model.classes_, draws[n][1][known[n]]))
                 for method, values in by_method.items():
@@ -243,21 +247,15 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
     for name, model in models.items():
         if not truths[name][ident.frames]:
             continue
+        rows = {method: {n: _calibrated(by_length[n], truths[name][n]) for n in lengths}
+                for method, by_length in pooled[name].items()}
+        if all(part in rows for part in COMBINED_OF):
+            rows[COMBINED] = {n: _calibrated(
+                [combine(model, {part: pooled[name][part][n][k] for part in COMBINED_OF}, n,
+                         {part: rows[part][n]["temperature"] for part in COMBINED_OF})
+                 for k in range(len(truths[name][n]))], truths[name][n]) for n in lengths}
         table = {}
-        for method, by_length in pooled[name].items():
-            row = {}
-            for n in lengths:
-                parts, fold_truths = by_length[n], truths[name][n]
-                logits, truth = np.concatenate(parts), np.concatenate(fold_truths)
-                scaling = TemperatureScaling().fit(logits, truth)
-                posterior = scaling.predict_proba(logits)
-                correct = np.argmax(posterior, axis=1) == truth
-                row[n] = {"accuracy": float(correct.mean()), "temperature": scaling.temperature_,
-                          "nll": negative_log_likelihood(logits, truth, scaling.temperature_),
-                          "ece": expected_calibration_error(posterior.max(axis=1), correct),
-                          "windows": int(len(truth)),
-                          "fold_temperatures": [TemperatureScaling().fit(part, t).temperature_
-                                                for part, t in zip(parts, fold_truths)]}
+        for method, row in rows.items():
             at_f = row[ident.frames]
             table[method] = {**{key: at_f[key] for key in ("accuracy", "temperature", "fold_temperatures",
                                                            "nll", "ece")},
@@ -277,6 +275,20 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
             + (f"; {100 * longest['accuracy']:.1f} % at {lengths[-1]} frames, temperature "
                f"{longest['temperature']:.2f})" if len(lengths) > 1 else ")"))
     return report
+
+
+def _calibrated(parts: list[np.ndarray], fold_truths: list[np.ndarray]) -> dict:
+    """One method's temperature and figures at one window length, from its held-out logits per fold."""
+    logits, truth = np.concatenate(parts), np.concatenate(fold_truths)
+    scaling = TemperatureScaling().fit(logits, truth)
+    posterior = scaling.predict_proba(logits)
+    correct = np.argmax(posterior, axis=1) == truth
+    return {"accuracy": float(correct.mean()), "temperature": scaling.temperature_,
+            "nll": negative_log_likelihood(logits, truth, scaling.temperature_),
+            "ece": expected_calibration_error(posterior.max(axis=1), correct),
+            "windows": int(len(truth)),
+            "fold_temperatures": [TemperatureScaling().fit(part, t).temperature_
+                                  for part, t in zip(parts, fold_truths)]}
 
 
 def train_all(train: KeypointDataset, params: PaperParams = PaperParams(),

@@ -1,10 +1,11 @@
-"""Deciding an identity from F frames: the six methods, confidence, open-set rejection."""
+"""Deciding an identity from F frames: the seven methods, confidence, open-set rejection."""
 
 import numpy as np
 import pytest
 
 from perception.gaussian import LinearGaussian
-from perception.identify import AUTO, FALLBACK_METHOD, METHODS, Identification, Identifier, window_posterior
+from perception.identify import (AUTO, COMBINED, FALLBACK_METHOD, METHODS, Identification, Identifier,
+                                  window_posterior)
 from perception.params import IdentifyParams
 
 
@@ -44,11 +45,11 @@ FRAME_METHODS = tuple(m for m in METHODS if m != "window")  # the fake model has
 
 def table_model(method: str) -> TableModel:
     """The fake model, with the part ``method`` needs."""
-    return TableModel(gaussian=method == "gaussian")
+    return TableModel(gaussian=method in ("gaussian", COMBINED))
 
 
 def test_methods_and_default():
-    assert METHODS == ("vote", "mean_proba", "aggregate", "likelihood", "window", "gaussian")
+    assert METHODS == ("vote", "mean_proba", "aggregate", "likelihood", "window", "gaussian", "combined")
     assert IdentifyParams().method == AUTO and IdentifyParams().frames == 50
     # a model without a chosen method falls back; one with a choice uses it
     assert Identifier(TableModel()).method == FALLBACK_METHOD
@@ -57,8 +58,9 @@ def test_methods_and_default():
     assert Identifier(chosen).method == "likelihood"
     with pytest.raises(ValueError, match="window heads"):
         Identifier(TableModel(), method="window")
-    with pytest.raises(ValueError, match="linear-Gaussian"):
-        Identifier(TableModel(), method="gaussian")
+    for needs_gaussian in ("gaussian", COMBINED):
+        with pytest.raises(ValueError, match="linear-Gaussian"):
+            Identifier(TableModel(), method=needs_gaussian)
 
 
 def test_likelihood_is_the_normalised_product_tempered_by_the_calibration():
@@ -175,7 +177,7 @@ class SklearnModel:
         return self.estimator.predict_proba(np.asarray(X))
 
 
-@pytest.mark.parametrize("method", tuple(m for m in FRAME_METHODS if m != "gaussian"))
+@pytest.mark.parametrize("method", tuple(m for m in FRAME_METHODS if m not in ("gaussian", COMBINED)))
 def test_each_frame_method_against_a_scikit_learn_reference(method):
     from sklearn.linear_model import LogisticRegression
 
@@ -230,6 +232,26 @@ def test_gaussian_is_scikit_learns_lda_on_log_adrs_summed_over_the_window(people
     np.testing.assert_allclose(again.window_log_likelihood(windows), gaussian.window_log_likelihood(windows))
 
 
+def test_combined_multiplies_the_calibrated_posteriors_of_the_head_and_the_gaussian():
+    from sklearn.linear_model import LogisticRegression
+
+    rng = np.random.default_rng(7)
+    centres = rng.normal(0, 0.05, (3, 45))
+    X = positive_clusters(rng, centres, 60)
+    y = np.repeat(["a", "b", "c"], 60)
+    model = SklearnModel(LogisticRegression(max_iter=500).fit(np.log(X), y))
+    model.predict_proba = lambda A: model.estimator.predict_proba(np.log(np.asarray(A)))
+    model.gaussian = LinearGaussian().fit(X, y)
+    model.gaussian_window_logits = model.gaussian.window_log_likelihood
+    windows = np.stack([positive_clusters(rng, centres[i % 3:i % 3 + 1], 10) for i in range(6)])
+    model.temperatures = {"likelihood": 4.0, "gaussian": 2.5, COMBINED: 1.5}
+    head = window_posterior(model, windows, "likelihood")
+    gauss = window_posterior(model, windows, "gaussian")
+    want = (head * gauss) ** (1 / 1.5)
+    np.testing.assert_allclose(window_posterior(model, windows, COMBINED), want / want.sum(1, keepdims=True),
+                               rtol=1e-6, atol=1e-12)
+
+
 def test_gaussian_refuses_what_it_cannot_learn():
     rng = np.random.default_rng(6)
     X = positive_clusters(rng, rng.normal(0, 0.05, (2, 45)), 5)
@@ -237,7 +259,14 @@ def test_gaussian_refuses_what_it_cannot_learn():
         LinearGaussian().fit(X, ["a"] * 10)
     with pytest.raises(ValueError, match="at least 2 samples"):
         LinearGaussian().fit(X, ["a"] * 9 + ["b"])
-    arrays = LinearGaussian().fit(X, ["a"] * 5 + ["b"] * 5).to_arrays()
+    fitted = LinearGaussian().fit(X, ["a"] * 5 + ["b"] * 5)
+    bad = X.copy()
+    bad[3, 7] = 0.0  # a zero distance: no log
+    with pytest.raises(ValueError, match="positive"):
+        fitted.window_log_likelihood(bad[None])
+    with pytest.raises(ValueError, match="positive"):
+        LinearGaussian().fit(bad, ["a"] * 5 + ["b"] * 5)
+    arrays = fitted.to_arrays()
     with pytest.raises(ValueError, match="'coef' has shape"):
         LinearGaussian.from_arrays({**arrays, "coef": arrays["coef"][:, :44]})
     with pytest.raises(ValueError, match="finite"):

@@ -109,11 +109,12 @@ def test_gaussian_likelihood_round_trips_and_a_version_2_directory_loads_without
     def version_2(manifest):
         manifest["version"] = 2
         for entry in manifest["models"].values():
-            entry["method"] = None if entry["method"] == "gaussian" else entry["method"]
+            entry["method"] = None if entry["method"] in ("gaussian", "combined") else entry["method"]
     edit_manifest(copy, version_2)
     write_hashes(copy)
     old = ModelSet.load(copy)
     assert old["All_NN_SVM"].gaussian is None and "gaussian" not in old["All_NN_SVM"].temperatures
+    assert "combined" not in old["All_NN_SVM"].temperatures
     assert old["All_NN_SVM"].temperatures["vote"] == models["All_NN_SVM"].temperatures["vote"]
     with pytest.raises(ValueError, match="linear-Gaussian"):
         old.identifier("All_NN_SVM", method="gaussian")

@@ -10,6 +10,7 @@ import pytest
 from perception.cli import main
 from perception.classifiers import MODEL_NAMES
 from perception.datasets import write_keypoint_csv
+from perception.identify import METHODS
 
 import learning_fakes as fakes
 
@@ -57,7 +58,7 @@ def test_evaluate_prints_tables_and_writes_json_and_plots(workspace, capsys):
         assert set(entry["decision_accuracy"]) == {"1", "10", "25", "50", "100"}
         assert entry["decision_accuracy"]["50"] is not None
         assert entry["decision_accuracy"]["100"] is None  # 60 test frames per subject: no window of 100
-        assert set(entry["method_accuracy"]) == {"vote", "mean_proba", "aggregate", "likelihood", "window", "gaussian"}
+        assert set(entry["method_accuracy"]) == set(METHODS)
         assert entry["method"] in entry["method_accuracy"]  # chosen at training ("auto")
         assert entry["decision_accuracy"] == entry["method_accuracy"][entry["method"]]
         assert 0.0 <= entry["calibration"][entry["method"]]["ece"] <= 1.0
