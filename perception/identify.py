@@ -23,8 +23,7 @@ per known person); the confidence is their calibrated softmax
   reference of its training set does;
 - ``"combined"``: the calibrated posteriors of ``"likelihood"`` (the model's
   head) and ``"gaussian"`` (the log-ADRs) multiplied, as two experts that
-  see the frames differently and err on different windows, then calibrated
-  once more.
+  see the frames differently, then calibrated once more.
 
 ``diverid train`` calibrates a temperature per method on held-out sessions
 and picks each model's method by cross-session accuracy
@@ -169,10 +168,8 @@ def method_logits(model, method: str, windows: np.ndarray, proba=None, features=
     if method == "gaussian":
         return model.gaussian_window_logits(windows)
     if method == COMBINED:
-        if proba is None:
-            proba, _ = frame_parts(model, windows, method)
-        return combine(model, {"likelihood": log_scores(proba).sum(axis=1),
-                               "gaussian": model.gaussian_window_logits(windows)}, windows.shape[1])
+        return combine(model, {m: method_logits(model, m, windows, proba, features) for m in COMBINED_OF},
+                       windows.shape[1])
     if method == "window":
         if features is None:
             _, features = frame_parts(model, windows, method)

@@ -81,7 +81,8 @@ MANIFEST = "manifest.json"
 FORMAT = "diverid-models"
 FORMAT_VERSION = 3
 """2: window heads, temperatures, chosen methods and the log-ADR open-set calibration;
-3: the linear-Gaussian likelihood (``gaussian_*``) and its temperatures."""
+3: the linear-Gaussian likelihood (``gaussian_*``) and the temperatures of the ``gaussian`` and
+``combined`` methods."""
 STORED_METHODS = {2: METHODS[:5], 3: METHODS}
 """The decision methods whose temperatures a model file of each readable version stores, in order."""
 WINDOW_PREFIX = "window_"

@@ -275,6 +275,12 @@ def test_temperatures_per_window_length_are_calibrated_saved_and_carried_online(
     assert temperature_of(model, "likelihood", 400) == pytest.approx(2 * likelihood[2])
     table = models.info["calibration"]["models"]["All_NN_SVM"]["methods"]["likelihood"]["by_length"]
     assert sorted(table, key=int) == ["50", "100", "200"]
+    # every method is calibrated at every length, "combined" too (from its parts at their temperatures)
+    assert set(model.length_temperatures) == set(METHODS)
+    assert all(t > 0 for t in model.length_temperatures["combined"])
+    # the summed Gaussian's temperature grows with the length, as the head's likelihood's does
+    gaussian = model.length_temperatures["gaussian"]
+    assert gaussian[0] < gaussian[1] < gaussian[2]
     loaded = ModelSet.load(directory)["All_NN_SVM"]
     assert loaded.temperature_lengths == model.temperature_lengths
     assert set(loaded.length_temperatures) == set(model.length_temperatures)
