@@ -39,6 +39,7 @@ from __future__ import annotations
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
 
+from .calibration import softmax
 from .embedding import check_features, encode_labels
 from .features import NUM_ADRS
 
@@ -105,10 +106,7 @@ class LinearGaussian(ClassifierMixin, BaseEstimator):
 
     def predict_proba(self, X) -> np.ndarray:
         """Per-frame posterior with equal priors (scikit-learn's ``predict_proba``)."""
-        logits = self.frame_log_likelihood(X)
-        logits -= logits.max(axis=1, keepdims=True)
-        e = np.exp(logits)
-        return e / e.sum(axis=1, keepdims=True)
+        return softmax(self.frame_log_likelihood(X))
 
     def predict(self, X) -> np.ndarray:
         return self.classes_[np.argmax(self.frame_log_likelihood(X), axis=1)]

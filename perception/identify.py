@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .calibration import log_scores, softmax, temperature_at
+from .calibration import log_scores, log_softmax, softmax, temperature_at
 from .embedding import check_features
 from .features import NUM_ADRS
 from .novelty import calibration_of
@@ -188,13 +188,8 @@ def combine(model, logits: dict[str, np.ndarray], frames: int, temperatures: dic
     """``"combined"``'s logits: the sum of the log-posteriors of :data:`COMBINED_OF`'s
     logits ``{method: (W, C)}``, each at its temperature for ``frames`` frames
     (the model's calibration unless ``temperatures`` gives them)."""
-    total = 0.0
-    for method in COMBINED_OF:
-        t = temperatures[method] if temperatures is not None else temperature_of(model, method, frames)
-        z = logits[method] / t
-        z = z - z.max(axis=1, keepdims=True)
-        total = total + z - np.log(np.exp(z).sum(axis=1, keepdims=True))
-    return total
+    return sum(log_softmax(logits[m] / (temperatures[m] if temperatures is not None
+                                        else temperature_of(model, m, frames))) for m in COMBINED_OF)
 
 
 def all_method_logits(model, windows: np.ndarray, methods=METHODS) -> dict[str, np.ndarray]:
