@@ -100,3 +100,18 @@ def adr(features) -> np.ndarray:
         raise ValueError(f"expected (N, 17, 3) keypoints or (N, {NUM_ADS}) distances, got {arr.shape}")
     with np.errstate(divide="ignore", invalid="ignore"):
         return ads[:, _PAIR_I] / ads[:, _PAIR_J]
+
+
+def log_adrs(adrs) -> np.ndarray:
+    """``log`` of ADRs ``(..., 45)``, which are ratios of positive distances (where the open set
+    and the linear-Gaussian likelihood measure them).
+
+    Raises:
+        ValueError: a ratio that is not positive (a zero distance: the pose
+            filter removes such poses) would give an infinite log.
+    """
+    adrs = np.asarray(adrs, dtype=np.float64)
+    if not (adrs > 0).all():
+        raise ValueError("ADRs must be positive ratios of distances (a zero or negative one has no log; "
+                         "filter poses with PoseFilter before computing ADRs)")
+    return np.log(adrs)

@@ -41,24 +41,10 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 
 from .calibration import softmax
 from .embedding import check_features, encode_labels
-from .features import NUM_ADRS
+from .features import NUM_ADRS, log_adrs
 
 ARRAY_KINDS = {"coef": "f", "intercept": "f", "classes": "U"}
 """The arrays :meth:`LinearGaussian.to_arrays` writes, with their numpy dtype kinds."""
-
-
-def log_adrs(adrs) -> np.ndarray:
-    """``log`` of ADRs ``(..., 45)``, which are ratios of positive distances.
-
-    Raises:
-        ValueError: a ratio that is not positive (a zero distance: the pose
-            filter removes such poses) would give an infinite log.
-    """
-    adrs = np.asarray(adrs, dtype=np.float64)
-    if not (adrs > 0).all():
-        raise ValueError("ADRs must be positive ratios of distances (a zero or negative one has no log; "
-                         "filter poses with PoseFilter before computing ADRs)")
-    return np.log(adrs)
 
 
 class LinearGaussian(ClassifierMixin, BaseEstimator):

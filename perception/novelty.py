@@ -70,6 +70,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .features import log_adrs
 from .windows import group_keys, random_windows
 
 ARRAY_KINDS = {"novelty_centroids": "f", "novelty_precision": "f", "novelty_radius": "f", "novelty_frames": "i",
@@ -106,10 +107,6 @@ def calibration_of(model) -> "WindowNovelty | None":
     """``model``'s fitted open-set calibration (its ``novelty`` attribute), or None."""
     novelty = getattr(model, "novelty", None)
     return novelty if novelty is not None and hasattr(novelty, "radius_") else None
-
-
-def _log_adrs(adrs) -> np.ndarray:
-    return np.log(np.asarray(adrs, dtype=np.float64))
 
 
 def window_mean(log_adrs: np.ndarray) -> np.ndarray:
@@ -224,7 +221,7 @@ class WindowNovelty:
             sessions: ``(N,)`` session of every row; two or more sessions make
                 the radius cross-session (leave one session out).
         """
-        L = _log_adrs(adrs)
+        L = log_adrs(adrs)
         labels = np.asarray(labels, dtype=np.int64)
         sessions = np.zeros(len(L), dtype=int) if sessions is None else np.asarray(sessions).astype(str)
         self.camera_basis_ = self._camera_basis(L, labels, sessions, np.random.default_rng([self.seed, 1]))
@@ -286,7 +283,7 @@ class WindowNovelty:
             adrs: ``(M, 45)`` ADRs, each person's rows in the order they were
                 collected (the in-water radius splits them in time).
         """
-        L = _log_adrs(adrs)
+        L = log_adrs(adrs)
         labels = np.asarray(labels, dtype=np.int64)
         means, owners = self._windows(L, labels, np.zeros(len(L), dtype=int), np.random.default_rng(self.seed))
         other = WindowNovelty(self.frames, self.quantile, self.windows_per_group, self.seed, self.max_frames,
@@ -359,7 +356,7 @@ class WindowNovelty:
     def score(self, adrs: np.ndarray) -> np.ndarray:
         """Novelty ``(W,)`` of windows of ADRs ``(W, n, 45)``, against the radius at n frames."""
         adrs = np.asarray(adrs)
-        return self.score_means(window_mean(_log_adrs(adrs)), adrs.shape[-2])
+        return self.score_means(window_mean(log_adrs(adrs)), adrs.shape[-2])
 
     # -- persistence --------------------------------------------------------------------------
     def to_arrays(self) -> dict[str, np.ndarray]:

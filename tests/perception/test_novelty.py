@@ -153,6 +153,10 @@ def test_arrays_round_trip_and_bad_arrays_are_named():
         WindowNovelty.from_arrays({**arrays, "novelty_radius": np.array(0.0)}, 45, 2)
     with pytest.raises(ValueError, match="NaN"):
         WindowNovelty.from_arrays({**arrays, "novelty_precision": np.full((45, 45), np.nan)}, 45, 2)
+    zero = windows.copy()
+    zero[1, 2, 3] = 0.0  # a zero distance has no log: refused by name, not scored as infinitely far
+    with pytest.raises(ValueError, match="positive ratios"):
+        nov.score(zero)
 
 
 @pytest.fixture(scope="module")
