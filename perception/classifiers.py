@@ -29,7 +29,7 @@ from types import MappingProxyType
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
 
-from .embedding import EmbeddingModel, check_features, encode_labels
+from .embedding import EmbeddingModel, check_features, check_labels, encode_labels
 from .features import NUM_ADRS
 from .kernels import SMALL_BATCH, NeighbourIndex, RBFExpansion, single_blas_thread, torch_threads
 from .gaussian import LinearGaussian
@@ -38,15 +38,6 @@ from .windows import group_keys, random_windows, window_statistics
 from .params import ClassifierParams
 from .model_names import (HEAD_KINDS, MODEL_NAMES, MODEL_SPECS, ONLINE_MODEL_NAMES,  # noqa: F401
                           TRAINING_SETS, ModelSpec)
-
-
-def _check_labels(y, n: int) -> tuple[np.ndarray, np.ndarray]:
-    classes, yi = encode_labels(y)
-    if len(yi) != n:
-        raise ValueError(f"got {n} samples but {len(yi)} labels")
-    if len(classes) < 2:
-        raise ValueError(f"need at least 2 classes to train a classifier, got {list(classes)}")
-    return classes, yi
 
 
 def _require(arrays: dict, shapes: dict[str, tuple]) -> None:
@@ -89,7 +80,7 @@ class KNNClassifier(_Head):
 
     def fit(self, X, y) -> "KNNClassifier":
         X = check_features(X, np.asarray(X).shape[-1])
-        self.classes_, self.labels_ = _check_labels(y, len(X))
+        self.classes_, self.labels_ = check_labels(y, len(X))
         self.X_ = X.astype(np.float32)
         self.n_features_in_ = X.shape[1]
         self._prepare()
@@ -196,7 +187,7 @@ class SVMClassifier(_Head):
 
     def fit(self, X, y) -> "SVMClassifier":
         X = check_features(X, np.asarray(X).shape[-1])
-        self.classes_, yi = _check_labels(y, len(X))
+        self.classes_, yi = check_labels(y, len(X))
         if np.bincount(yi).min() < 2:
             raise ValueError("every class needs at least 2 samples for the SVM's probability calibration")
         svc = self._svc(self.gamma).fit(X, yi)
@@ -333,7 +324,7 @@ class SoftmaxNetClassifier(_Head):
         from torch import nn
 
         X = check_features(X, np.asarray(X).shape[-1])
-        self.classes_, yi = _check_labels(y, len(X))
+        self.classes_, yi = check_labels(y, len(X))
         self.n_features_in_ = X.shape[1]
         rng = np.random.default_rng(self.seed)
         with torch.random.fork_rng(devices=[]), torch_threads(1):

@@ -56,6 +56,17 @@ def encode_labels(y) -> tuple[np.ndarray, np.ndarray]:
     return classes, idx
 
 
+def check_labels(y, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`encode_labels` of the ``n`` labels a classifier is fitted on, else ValueError
+    (another count than ``n``, or fewer than 2 classes)."""
+    classes, yi = encode_labels(y)
+    if len(yi) != n:
+        raise ValueError(f"got {n} samples but {len(yi)} labels")
+    if len(classes) < 2:
+        raise ValueError(f"need at least 2 classes to train a classifier, got {list(classes)}")
+    return classes, yi
+
+
 def stratified_split(labels: np.ndarray, fraction: float, rng: np.random.Generator):
     """Indices ``(train, held_out)`` with ``fraction`` of every class held out (≥ 1 each)."""
     train, held = [], []

@@ -40,7 +40,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
 
 from .calibration import softmax
-from .embedding import check_features, encode_labels
+from .embedding import check_features, check_labels
 from .features import NUM_ADRS, log_adrs
 
 ARRAY_KINDS = {"coef": "f", "intercept": "f", "classes": "U"}
@@ -62,12 +62,8 @@ class LinearGaussian(ClassifierMixin, BaseEstimator):
         from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 
         X = check_features(X, NUM_ADRS, "ADRs")
-        self.classes_, yi = encode_labels(np.asarray(y).astype(str))
-        if len(yi) != len(X):
-            raise ValueError(f"got {len(X)} samples but {len(yi)} labels")
+        self.classes_, yi = check_labels(y, len(X))
         c = len(self.classes_)
-        if c < 2:
-            raise ValueError(f"need at least 2 classes, got {list(self.classes_)}")
         if np.bincount(yi, minlength=c).min() < 2:
             raise ValueError("every class needs at least 2 samples to estimate its mean and spread")
         lda = LinearDiscriminantAnalysis(solver="lsqr", shrinkage="auto", priors=np.full(c, 1.0 / c))

@@ -345,10 +345,15 @@ def _window_head(arrays: dict, kind: str, head, n_features: int, name: str, path
     if window_head.n_features_in_ != n_features:
         raise InputError(f"window head of {name!r} takes {window_head.n_features_in_} features "
                          f"(expected {n_features}: location and spread)", str(path))
-    if list(window_head.classes_) != list(head.classes_):
-        raise InputError(f"window head of {name!r} knows {list(window_head.classes_)} "
-                         f"(expected the head's {list(head.classes_)})", str(path))
+    _same_people(window_head, head, f"window head of {name!r}", path)
     return window_head
+
+
+def _same_people(part, head, what: str, path: Path) -> None:
+    """InputError unless a model's extra part (window head, linear Gaussian) knows the head's people."""
+    if list(part.classes_) != list(head.classes_):
+        raise InputError(f"{what} knows {list(part.classes_)} (expected the head's {list(head.classes_)})",
+                         str(path))
 
 
 def _gaussian(arrays: dict, head, name: str, path: Path) -> LinearGaussian | None:
@@ -360,9 +365,7 @@ def _gaussian(arrays: dict, head, name: str, path: Path) -> LinearGaussian | Non
         gaussian = LinearGaussian.from_arrays(parts)
     except ValueError as exc:
         raise InputError(f"{exc} (linear-Gaussian likelihood of {name})", str(path)) from None
-    if list(gaussian.classes_) != list(head.classes_):
-        raise InputError(f"the linear-Gaussian likelihood of {name!r} knows {list(gaussian.classes_)} "
-                         f"(expected the head's {list(head.classes_)})", str(path))
+    _same_people(gaussian, head, f"the linear-Gaussian likelihood of {name!r}", path)
     return gaussian
 
 
