@@ -87,7 +87,7 @@ def register_builtins(catalog: Catalog) -> Catalog:
                            sections=WORLD_SECTION,
                            doc="the scripted test world's ADRs")
 
-    for check in ("available", "models", "camera", "simulator_divers", "subjects"):
+    for check in ("available", "models", "camera", "signing_key", "simulator_divers", "subjects"):
         catalog.add_check(f"mission.preflight:check_{check}")
     return catalog
 

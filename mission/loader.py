@@ -44,21 +44,6 @@ from .fields import (INVALID, MAX_DEPTH, MAX_FILE_CHARS, REPORTED_TAG, Checker, 
 from .guards import GUARD_KINDS, GuardSpec
 from .preflight import model_check_for, preflight
 
-def _check_signing_key(vehicle: VehicleSpec, root: Node, ck: Checker, base_dir: Path) -> None:
-    """``vehicle.signing_key`` must give a 32-byte key (a key file must exist and hold one)."""
-    if getattr(vehicle, "signing_key", None) is None:  # the mavlink driver's key
-        return
-    from drivers.signing import read_signing_key  # no MAVLink stack: a plain file and hex check
-
-    try:
-        read_signing_key(vehicle.signing_key, base_dir)
-    except ValueError as exc:
-        found, _, expected = str(exc).rpartition(", expected ")
-        ck.error(_find(root, "vehicle", "signing_key") or _find(root, "vehicle") or root,
-                 "vehicle.signing_key", found or str(exc), expected or "a 32-byte key")
-
-
-
 #: ``model_check`` default: the perception backend's check from the catalog,
 #: and the catalog's checks of everything building the parts would refuse.
 CATALOG_CHECKS: Any = object()
@@ -1270,7 +1255,6 @@ def _build(doc: _Document, root: Node, ck: Checker, source: str, base_dir: Path,
     sections = {key: getattr(doc, key) for key, _ in catalog.mission_sections()}
     for key, section in sections.items():
         _check_section(key, section, root, ck)
-    _check_signing_key(doc.vehicle, root, ck, base_dir)
     spec = MissionSpec(doc.mission, doc.framework, doc.description, p, doc.vehicle,
                        doc.perception, doc.control, doc.events, initial or "",
                        states, source, base_dir, _locations(root, ck), sections,

@@ -10,7 +10,8 @@ each is ``check(spec, catalog) -> [InputError, ...]``.
 
 They read files and import :mod:`perception` where they need it, never a
 driver or integration module (except ``drivers.camera``'s device-name parser
-for a camera backend).
+for a camera backend and ``drivers.signing``'s key reader, plain text and
+file checks without the MAVLink stack).
 """
 
 from __future__ import annotations
@@ -287,6 +288,23 @@ def check_camera(spec: MissionSpec, catalog: Catalog) -> list[InputError]:
                                  "cameras and pose estimation)",
                                  spec.where("perception.backend")))
     return errors
+
+
+def check_signing_key(spec: MissionSpec, catalog: Catalog) -> list[InputError]:
+    """``vehicle.signing_key`` (the mavlink driver's) gives a 32-byte key: 64 hex
+    digits, or a key file (relative to the mission file) that holds one."""
+    key = getattr(spec.vehicle, "signing_key", None)
+    if key is None:
+        return []
+    from drivers.signing import read_signing_key
+
+    try:
+        read_signing_key(key, spec.base_dir)
+    except ValueError as exc:
+        found, _, expected = str(exc).rpartition(", expected ")
+        return [InputError(f"found {found or exc}, expected {expected or 'a 32-byte key'}",
+                           spec.where("vehicle.signing_key"))]
+    return []
 
 
 def check_simulator_divers(spec: MissionSpec, catalog: Catalog) -> list[InputError]:
