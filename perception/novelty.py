@@ -274,10 +274,21 @@ class WindowNovelty:
         For the on-line models: a few dozen frames per diver in one session
         give their centroids, and the shape of the spread of windows around a
         person — the camera's and the estimator's, not the person's — carries
-        over from the pre-trained calibration. Its size may not: the water is
-        another session, often noisier than the training one, and a centroid
-        from F frames is itself uncertain. So the radius is the larger of the
-        pre-trained one and :meth:`in_water_radius`, measured on ``adrs``.
+        over from the pre-trained calibration. Its size may not, for two reasons.
+
+        - A centroid from one visit of a few seconds is itself a window: the
+          diver met again (another visit, another heading, another posture)
+          lies at the distance of one window from another, not from a
+          centroid of many sessions. So the pre-trained radius at n frames is
+          combined in quadrature with the pre-trained radius at the frames
+          each centroid was made from (the fewest any diver has;
+          :attr:`centroid_radius_`): two independent deviations, each within
+          its own radius. In the simulated water (``diverid trials
+          --framework online``, ``calm``, seed 1) the plain pre-trained radius
+          left the first diver met, whose centroid is the oldest, at 1.3–1.6
+          radii after 100 frames in 5 trials of 16 (README, "What the trials give").
+        - The water is another session, often noisier than the training one:
+          :meth:`in_water_radius`, measured on ``adrs``, is the floor.
 
         Args:
             adrs: ``(M, 45)`` ADRs, each person's rows in the order they were
@@ -293,7 +304,9 @@ class WindowNovelty:
         other.precision_ = self.precision_
         other.lengths_ = self.lengths_
         other.water_radii_ = np.array([self.in_water_radius(L, labels, n) for n in self.lengths_])
-        other.radii_ = np.maximum(self.radii_, other.water_radii_)
+        collected = np.bincount(labels, minlength=n_classes)
+        other.centroid_radius_ = self.radius_at(int(collected[collected > 0].min()))
+        other.radii_ = np.maximum(np.hypot(self.radii_, other.centroid_radius_), other.water_radii_)
         other.water_radius_ = float(other.water_radii_[0])
         other.radius_ = float(other.radii_[0])
         other.in_session_radius_ = self.in_session_radius_

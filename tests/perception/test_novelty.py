@@ -131,8 +131,11 @@ def test_a_few_frames_per_person_still_calibrate_and_online_centroids_keep_the_r
     others = rng.normal(0, 0.3, (2, 45))
     Xo, yo = clusters(60, others, 0.05, rng)
     online = nov.with_centroids(Xo, yo, 2)
-    # the larger of the pre-trained radius and the one this dive's own frames need
-    assert online.radius_ == max(nov.radius_, online.water_radius_) and online.precision_ is nov.precision_
+    # the larger of the pre-trained radius, widened by the centroid's own (60 frames: the radius at
+    # F), and the one this dive's own frames need
+    assert online.centroid_radius_ == nov.radius_at(60) == nov.radius_
+    assert online.radius_ == max(np.hypot(nov.radius_, nov.radius_), online.water_radius_)
+    assert online.precision_ is nov.precision_
     assert online.water_radius_ == pytest.approx(nov.radius_, rel=0.25)  # same noise, alike
     assert online.score(Xo[yo == 1][None, :50]).item() < 1.0
     assert nov.score(Xo[yo == 1][None, :50]).item() > 1.0
@@ -294,7 +297,32 @@ def test_in_water_radius_needs_enough_frames_to_split():
     nov = WindowNovelty(frames=50).fit(X, y, 2)
     few, fy = clusters(4, centres, 0.05, rng)
     assert nov.in_water_radius(np.log(few), fy) == 0.0
-    assert nov.with_centroids(few, fy, 2).radius_ == nov.radius_
+    assert nov.with_centroids(few, fy, 2).radius_ == pytest.approx(np.sqrt(2) * nov.radius_)
+
+
+def test_a_diver_met_again_on_another_visit_stays_inside_the_online_radius():
+    """The on-line centroid is one visit's window: a later visit (its own shift, like a new
+    session's) lies one window from it, not one window from the person's mean."""
+    rng = np.random.default_rng(6)
+    centres = rng.normal(0, 0.3, (3, 45))
+    shifts = [rng.normal(0, 0.02, 45) for _ in range(6)]
+    X, y, sessions = sessions_of(rng, centres, 150, 0.1, shifts)
+    nov = WindowNovelty(frames=50).fit(X, y, 3, sessions)
+    divers = rng.normal(0, 0.3, (3, 45))
+
+    def visit(c, frames):  # one visit: the diver's own shift for it, then the frames' noise
+        return np.exp(divers[c] + rng.normal(0, 0.02, 45) + 0.1 * rng.normal(size=(frames, 45)))
+
+    collected = np.concatenate([visit(c, 50) for c in range(3)])
+    online = nov.with_centroids(collected, np.repeat(np.arange(3), 50), 3)
+    later = np.stack([visit(c, 50) for c in range(3) for _ in range(40)])
+    assert np.mean(online.score(later) > 1.0) <= 0.05
+    # clearly known (at most 0.8 radii, IdentifyParams.decisive_margin), where the plain pre-trained
+    # radius left most of them too close to call
+    plain_radius = max(nov.radius_, online.water_radius_)
+    assert np.median(online.score(later)) < 0.8 < np.median(online.score(later) * online.radius_ / plain_radius)
+    stranger = np.exp(rng.normal(0, 0.3, (20, 1, 45)) + 0.1 * rng.normal(size=(20, 50, 45)))
+    assert np.min(online.score(stranger)) > 1.0
 
 
 def test_the_radius_is_calibrated_at_longer_windows_and_a_known_person_shrinks_while_a_stranger_stays():
