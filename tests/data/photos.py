@@ -97,11 +97,15 @@ def panned_video(image, frames: int = 60, *, step: float = 3.0, height: int = 72
 
 def person_at(name: str, box, scale: float, shift: float) -> str:
     """Which person of photo ``name`` a frame's box ``(x0, y0, x1, y1)`` is:
-    the one whose span (:data:`PEOPLE_SPANS`) overlaps it most in the photo."""
+    the one whose span (:data:`PEOPLE_SPANS`) overlaps it most in the photo,
+    or, for a box overlapping no span (a sliver in :func:`panned_video`'s
+    padding, the edge person's pixels repeated), the nearest span."""
     x0, x1 = ((float(box[0]) - shift) / scale, (float(box[2]) - shift) / scale)
 
     def overlap(span):
-        return (min(x1, span[1]) - max(x0, span[0])) / max(x1 - x0, span[1] - span[0], 1e-9)
+        common = min(x1, span[1]) - max(x0, span[0])
+        # a gap is compared in pixels: normalised, a wide span far away would beat a narrow one beside
+        return common / max(x1 - x0, span[1] - span[0], 1e-9) if common > 0 else common
 
     return max(PEOPLE_SPANS[name], key=lambda person: overlap(PEOPLE_SPANS[name][person]))
 

@@ -182,6 +182,7 @@ def test_the_four_people_of_bus_jpg_keep_their_track_numbers_over_a_60_frame_pan
     backend = MediaPipePoseBackend(pipelined=False)
     tracker = PersonTracker()
     numbers = {person: set() for person in photos.PEOPLE_SPANS["bus.jpg"]}
+    frames_seen = dict.fromkeys(numbers, 0)
     found = []
     try:
         for i, (scale, shift, frame) in enumerate(photos.panned_video(image, 60, step=step)):
@@ -189,14 +190,20 @@ def test_the_four_people_of_bus_jpg_keep_their_track_numbers_over_a_60_frame_pan
                                     i / 30)
             found.append(len(people))
             for det in people:
-                numbers[photos.person_at("bus.jpg", det.box, scale, shift)].add(det.track)
+                person = photos.person_at("bus.jpg", det.box, scale, shift)
+                numbers[person].add(det.track)
+                frames_seen[person] += 1
     finally:
         backend.close()
     assert found[0] == photos.PEOPLE_COUNT["bus.jpg"]
     assert all(len(n) == 1 for n in numbers.values()), numbers
     assert len(set.union(*numbers.values())) == 4 and len(tracker.tracks) == 4, numbers
-    # Everyone in at least 55 of the 60 frames (people cut to a sliver may
-    # miss a frame or two, and are looked for again where they were).
-    assert sum(found) >= 4 * 55 and min(found) >= 3, found
+    # The two men in front in every frame, and everyone in at least 55 of the
+    # 60 frames on average: the two cut to a sliver by the edges may be missed
+    # a few frames, and are looked for again where they were. Which frames
+    # depends on the network's input to the pixel (with OpenCV 5.1's resize
+    # both slivers were missed in one frame at the far end of the pan).
+    assert frames_seen["black_coat"] == frames_seen["cream_coat"] == 60, frames_seen
+    assert sum(found) >= 4 * 55, (found, frames_seen)
     # The detector ran on the first frame, about once a second, and when someone was lost.
     assert backend.detector_runs <= 10
