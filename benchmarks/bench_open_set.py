@@ -11,6 +11,13 @@ and of unknown swimmers' windows it rejects, for:
 
 - the rule as shipped (``camera_dims`` 0) and ignoring 2 camera directions,
   fitted on the divers of the training set (the Diver models' calibration);
+- a candidate not in the product: the rule as shipped fitted on training
+  rows with their session's shift removed (the shift the other people of the
+  session show, ``bench_session_shift.training_session_shifts``), scoring
+  windows corrected by the shift the *other* people of the test session show
+  (everyone else's windows that the rule as shipped takes for a known diver,
+  swimmers' included, each against the diver a plain LDA predicts it to be:
+  ``bench_session_shift.shift_from_others``);
 - the plain reference in the same run: the squared Mahalanobis distance of the
   window's mean to the nearest diver under scikit-learn's Ledoit–Wolf
   covariance of frames, thresholded at the 95th percentile of held-out
@@ -46,6 +53,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_perception import open_set_reference  # noqa: E402
+from bench_session_shift import estimate_shifts, training_session_shifts  # noqa: E402
 from perception.evaluation import window_indices  # noqa: E402
 from perception.novelty import WindowNovelty  # noqa: E402
 from perception.params import IdentifyParams  # noqa: E402
@@ -80,6 +88,30 @@ def rules(seed: int = 0) -> dict[str, WindowNovelty]:
                           max_frames=identify.max_frames, **v) for label, v in variants.items()}
 
 
+SHIFT_REMOVED = "session shift from the other people removed (candidate)"
+
+
+def shift_removed_scores(divers, windows: np.ndarray, owner: np.ndarray, shipped: WindowNovelty,
+                         seed: int = 0) -> np.ndarray:
+    """Novelty ``(W,)`` of ADR windows ``(W, F, 45)`` under the shipped rule fitted on the
+    divers' training rows with their session's shift removed, each window corrected by
+    the shift the other owners' windows show (those ``shipped``, the rule as shipped
+    fitted on the divers, accepts; each against the diver LDA predicts)."""
+    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+
+    names = np.unique(divers.subject)
+    L = np.log(divers.adrs)
+    rule = next(iter(rules(seed).values()))  # as shipped
+    rule.fit(np.exp(L - training_session_shifts(L, divers.subject, divers.session)),
+             np.searchsorted(names, divers.subject), len(names), divers.session)
+    lda = LinearDiscriminantAnalysis().fit(L, divers.subject)
+    means = np.stack([L[divers.subject == c].mean(axis=0) for c in lda.classes_])
+    W = np.log(windows)
+    # only windows the plain rule takes for a known diver tell the session's shift
+    shift, _ = estimate_shifts(lda, means, W, owner, shipped.score(windows) <= IdentifyParams().reject_novelty)
+    return rule.score(np.exp(W - shift[:, None]))
+
+
 def rejection_rates(preset: str, seed: int, test_session, train_sessions: int) -> dict[str, tuple[float, float]]:
     """``{rule: (known divers' windows rejected, swimmers' windows rejected)}`` for one seed."""
     identify = IdentifyParams()
@@ -92,10 +124,14 @@ def rejection_rates(preset: str, seed: int, test_session, train_sessions: int) -
     idx, owner = window_indices(te, np.arange(len(te)), frames)
     known = np.isin(owner, names)
     out = {}
-    for label, rule in rules(seed).items():
+    fitted = rules(seed)
+    for label, rule in fitted.items():
         rule.fit(divers.adrs, np.searchsorted(names, divers.subject), len(names), divers.session)
         rejected = rule.score(te.adrs[idx]) > identify.reject_novelty
         out[label] = (float(rejected[known].mean()), float(rejected[~known].mean()))
+    shipped = next(iter(fitted.values()))
+    rejected = shift_removed_scores(divers, te.adrs[idx], owner, shipped, seed) > identify.reject_novelty
+    out[SHIFT_REMOVED] = (float(rejected[known].mean()), float(rejected[~known].mean()))
     ref = open_set_reference(tr, te, frames)
     out["plain reference (Ledoit-Wolf Mahalanobis, 95th pct)"] = (ref["ref_open_known_rejected"],
                                                                  ref["ref_open_unknown_rejected"])
@@ -139,13 +175,21 @@ def simulator_water(seeds: tuple[int, ...] = (3, 5, 7)) -> None:
     names = np.unique(tr.subject)
     print(f"\nsimulator's water (2.2 m, its own camera and estimator), models' training set: known divers' "
           f"{len(known)} windows / {len(unknown)} strangers' windows, novelty in radii")
-    for label, rule in rules().items():
+    fitted = rules()
+    for label, rule in fitted.items():
         rule.fit(tr.adrs, np.searchsorted(names, tr.subject), len(names), tr.session)
         k, u = rule.score(known), rule.score(unknown)
         print(f"   {label:<52}: "
               f"known {k.min():.2f}-{k.max():.2f} ({np.mean(k > identify.reject_novelty):.0%} rejected), "
               f"strangers {u.min():.2f}-{u.max():.2f} ({np.mean(u > identify.reject_novelty):.0%} rejected, "
               f"{np.sum(u < k.max())} nearer than the farthest known)", flush=True)
+    # one session: the known divers' windows (per diver) and the strangers' (per stranger)
+    owner = np.array([f"diver_{i}" for i in range(1, 5) for _ in seeds] + [f"stranger_{j}" for j in range(len(unknown))])
+    scores = shift_removed_scores(tr, np.concatenate([known, unknown]), owner, next(iter(fitted.values())))
+    k, u = scores[:len(known)], scores[len(known):]
+    print(f"   {SHIFT_REMOVED:<52}: known {k.min():.2f}-{k.max():.2f} ({np.mean(k > identify.reject_novelty):.0%} "
+          f"rejected), strangers {u.min():.2f}-{u.max():.2f} ({np.mean(u > identify.reject_novelty):.0%} rejected, "
+          f"{np.sum(u < k.max())} nearer than the farthest known)", flush=True)
 
 
 def main() -> int:

@@ -20,12 +20,22 @@ shift is removed at a time:
    shipped six (``diverid synth --train-sessions``): fewer or more days of
    posture habits.
 
+5. the test session's common shift removed at test time, a candidate not in
+   the product: each person's windows are corrected by the shift the *other*
+   people of the same session show (the mean over their windows of the
+   window mean minus the mean of the person each is predicted to be; three
+   rounds of predicting and correcting), so nobody's own windows confirm
+   themselves; and the true common shift removed (the known people's mean
+   offset from their training means: a ceiling, not something a robot knows).
+
 It prints, per preset, the F = 50 window accuracy of the reference on the
 known people's test windows per seed and the median over seeds.
 
 Usage::
 
-    python benchmarks/bench_session_shift.py [--presets realistic,harsh] [--seeds 0,1,2,3,4]
+    python benchmarks/bench_session_shift.py [--presets realistic,harsh] [--seeds 0,1,2,3,4] [--shift-only]
+
+(``--shift-only``: item 5 and the reference as shipped, a few seconds a seed.)
 """
 
 from __future__ import annotations
@@ -62,8 +72,76 @@ def reference_accuracy(config, drop: tuple[str, ...] = ()) -> float:
     cols = [c for c, (i, j) in enumerate(ADR_PAIRS) if i not in dropped and j not in dropped]
     lda = LinearDiscriminantAnalysis().fit(np.log(tr.adrs[:, cols]), tr.subject)
     idx, owner = window_indices(te, np.arange(len(te)), FRAMES)
-    summed = lda.predict_log_proba(np.log(te.adrs[:, cols]))[idx].sum(axis=1)
-    return float(np.mean(lda.classes_[summed.argmax(axis=1)] == owner))
+    return float(np.mean(lda.classes_[summed_decision(lda, np.log(te.adrs[:, cols])[idx])] == owner))
+
+
+def shift_from_others(window_means: np.ndarray, owner: np.ndarray, predicted_means: np.ndarray,
+                      usable: np.ndarray | None = None) -> dict:
+    """``{person: (d,) shift}``: the mean, over the ``usable`` windows (default all) of
+    everyone else in the session, of a window's mean log-ADRs minus the mean of the
+    person it is predicted to be (zero when nobody else has a usable window). The
+    mean, not a per-ratio median: log-ADRs span 9 dimensions of 45 (differences of
+    10 log-distances), and a per-ratio median leaves that span, where the open
+    set's window covariance is nearly zero."""
+    residual = window_means - predicted_means
+    usable = np.ones(len(owner), dtype=bool) if usable is None else usable
+    return {person: residual[usable & (owner != person)].mean(axis=0)
+            if np.any(usable & (owner != person)) else np.zeros(window_means.shape[1])
+            for person in np.unique(owner)}
+
+
+def training_session_shifts(log_adrs: np.ndarray, subject: np.ndarray, session: np.ndarray) -> np.ndarray:
+    """``(N, d)``: each training row's session shift from the *other* people of its session
+    (their mean over the session minus their mean over all sessions, averaged)."""
+    overall = {p: log_adrs[subject == p].mean(axis=0) for p in np.unique(subject)}
+    out = np.zeros_like(log_adrs)
+    for day in np.unique(session):
+        people = np.unique(subject[session == day])
+        offsets = {p: log_adrs[(session == day) & (subject == p)].mean(axis=0) - overall[p] for p in people}
+        for p in people:
+            others = [offsets[q] for q in people if q != p]
+            if others:
+                out[(session == day) & (subject == p)] = np.mean(others, axis=0)
+    return out
+
+
+def summed_decision(lda, log_windows: np.ndarray) -> np.ndarray:
+    """``(W,)`` class indices of ``lda`` for log-ADR windows ``(W, F, d)``: per-frame
+    log-probabilities summed over each window."""
+    W, F, d = log_windows.shape
+    return lda.predict_log_proba(log_windows.reshape(-1, d)).reshape(W, F, -1).sum(axis=1).argmax(axis=1)
+
+
+def estimate_shifts(lda, class_means: np.ndarray, log_windows: np.ndarray, owner: np.ndarray,
+                    usable: np.ndarray | None = None, rounds: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """The session shift of every window, from the other owners' (:func:`shift_from_others`),
+    predicting and correcting ``rounds`` times: ``(shift (W, d), predicted (W,) class indices
+    of the corrected windows)``."""
+    window_means = log_windows.mean(axis=1)
+    shift = np.zeros_like(window_means)
+    predicted = summed_decision(lda, log_windows)
+    for _ in range(rounds):
+        by_owner = shift_from_others(window_means, owner, class_means[predicted], usable)
+        shift = np.stack([by_owner[o] for o in owner])
+        predicted = summed_decision(lda, log_windows - shift[:, None])
+    return shift, predicted
+
+
+def shift_removed_accuracies(config) -> tuple[float, float, float]:
+    """The reference as shipped, with the session's shift estimated from the other people
+    removed, and with the true shift removed: ``(plain, estimated, ceiling)``."""
+    train, test = generate(config)
+    tr, te = extract_features(train), extract_features(test)
+    te = te.select(np.isin(te.subject, np.unique(tr.subject)))
+    Xtr, Xte = np.log(tr.adrs), np.log(te.adrs)
+    lda = LinearDiscriminantAnalysis().fit(Xtr, tr.subject)
+    means = np.stack([Xtr[tr.subject == c].mean(axis=0) for c in lda.classes_])
+    idx, owner = window_indices(te, np.arange(len(te)), FRAMES)
+    windows = Xte[idx]
+    _, predicted = estimate_shifts(lda, means, windows, owner)
+    true_shift = (Xte - means[np.searchsorted(lda.classes_, te.subject)]).mean(axis=0)
+    return tuple(float(np.mean(lda.classes_[p] == owner)) for p in
+                 (summed_decision(lda, windows), predicted, summed_decision(lda, windows - true_shift)))
 
 
 def with_habits(config, scale: float):
@@ -73,10 +151,15 @@ def with_habits(config, scale: float):
                                swimmer_posture=scaled(config.swimmer_posture))
 
 
-def variants(preset: str, seed: int) -> dict[str, float]:
+def variants(preset: str, seed: int, shift_only: bool = False) -> dict[str, float]:
     base = preset_config(preset, seed=seed)
-    out = {f"habits x{scale:g}": reference_accuracy(with_habits(base, scale)) for scale in (0.0, 0.5)}
-    out["as shipped"] = reference_accuracy(base)
+    plain, estimated, ceiling = shift_removed_accuracies(base)
+    out = {"as shipped": plain, "shift from the other people removed": estimated,
+           "true session shift removed (ceiling)": ceiling}
+    if shift_only:
+        return out
+    for scale in (0.0, 0.5):
+        out[f"habits x{scale:g}"] = reference_accuracy(with_habits(base, scale))
     out["test session like training"] = reference_accuracy(dataclasses.replace(base, test=(TRAINING_LIKE_TEST,)))
     out["both: no habits, like training"] = reference_accuracy(
         dataclasses.replace(with_habits(base, 0.0), test=(TRAINING_LIKE_TEST,)))
@@ -91,6 +174,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--presets", default="realistic,harsh")
     parser.add_argument("--seeds", default="0,1,2,3,4")
+    parser.add_argument("--shift-only", action="store_true", help="only the reference and item 5")
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
     print(f"Plain reference (LDA on log-ADRs, summed log-likelihoods), F = {FRAMES} window accuracy on the "
@@ -98,12 +182,12 @@ def main(argv=None) -> int:
     for preset in args.presets.split(","):
         table: dict[str, list[float]] = {}
         for seed in seeds:
-            for name, value in variants(preset, seed).items():
+            for name, value in variants(preset, seed, args.shift_only).items():
                 table.setdefault(name, []).append(value)
         print(f"\n{preset}")
         for name, values in table.items():
             per_seed = " ".join(f"{100 * v:5.1f}" for v in values)
-            print(f"  {name:<32} median {100 * np.median(values):5.1f} %   seeds: {per_seed}")
+            print(f"  {name:<38} median {100 * np.median(values):5.1f} %   seeds: {per_seed}")
     return 0
 
 
