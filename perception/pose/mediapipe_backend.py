@@ -91,7 +91,12 @@ DUPLICATE_LANDMARK_DISTANCE = 0.08
 #: hidden: their pose boxes, this share of their size larger on each side.
 HIDE_MARGIN = 0.1
 #: ...and its new pose is taken when at least this share of its seen
-#: landmarks lie on pixels left in view.
+#: landmarks lie on pixels left in view, and its pose box lies inside the
+#: detector box by more than DUPLICATE_INSIDE: the detector saw someone in
+#: that box. (With OpenCV 4.x's resize, zidane.jpg's box around both men's
+#: heads, read again with both hidden, gave a pose half outside it on the back
+#: of the man bent forward, whose own pose had been read short of his hips:
+#: 93 % of its landmarks in view, half its box inside.)
 REREAD_IN_VIEW = 0.8
 #: Video: a followed person's new pose has drifted onto someone else when its
 #: box overlaps the person's last pose box less than this (IoU), or less than
@@ -521,7 +526,10 @@ class MediaPipePoseBackend:
         hidden (their pose boxes, :data:`HIDE_MARGIN` larger, blacked out as
         the crop's border is): the detector is sure someone is there, and
         what is left is that someone (zidane.jpg under a water cast: the box
-        around both men gives the right one twice, then the left one)."""
+        around both men gives the right one twice, then the left one). The
+        pose read again must lie in view and inside the box
+        (:data:`REREAD_IN_VIEW`): what the network draws around blacked-out
+        pixels, or on the uncovered rest of someone found, is no one new."""
         poses = self._poses_in_boxes(rgb, boxes)
         people = self._unique(list(known) + self._unique([p for p in poses if p[1] >= self.min_presence],
                                                          rgb.shape), rgb.shape, ordered=True)
@@ -530,7 +538,8 @@ class MediaPipePoseBackend:
                 continue
             hidden = self._hidden(rgb.shape, [self._pose_box(person[0], rgb.shape) for person in people])
             again = self._in_box(np.where(hidden[:, :, None], np.uint8(0), rgb), box)
-            if again[1] >= self.min_presence and self._in_view(again[0], hidden) >= REREAD_IN_VIEW:
+            if (again[1] >= self.min_presence and self._in_view(again[0], hidden) >= REREAD_IN_VIEW
+                    and box_inside([box[:4]], [self._pose_box(again[0], rgb.shape)])[0, 0] > DUPLICATE_INSIDE):
                 grown = self._unique(people + [again], rgb.shape, ordered=True)
                 if len(grown) > len(people):
                     people = grown

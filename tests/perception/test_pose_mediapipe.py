@@ -122,6 +122,32 @@ def test_missing_person_detector_says_how_to_build_it(tmp_path, monkeypatch):
         PersonDetector()
 
 
+def _pose_filling(x0, y0, x1, y1):
+    """33 seen landmarks spread over the box ``(x0, y0, x1, y1)``: ``(landmarks, presence, roi)``."""
+    t = np.linspace(0.0, 1.0, 33)
+    return np.stack([x0 + (x1 - x0) * t, y0 + (y1 - y0) * t[::-1], np.ones(33)], axis=1), 0.9, None
+
+
+@pytest.mark.parametrize("again, people", [((130, 30, 230, 180), 2), ((60, 30, 190, 180), 1)],
+                         ids=["inside the box: someone new", "half outside: no one new"])
+def test_a_box_read_again_gives_someone_new_only_inside_it(monkeypatch, again, people):
+    """A detector box whose pose is someone already found is read again with them hidden;
+    the pose then read is a new person only if it lies inside the box (more than
+    DUPLICATE_INSIDE of it): with OpenCV 4.x zidane.jpg's box around both heads gave a
+    pose half outside it, on the uncovered back of a man found already."""
+    from perception.pose import mediapipe_backend as mb
+
+    backend = object.__new__(mb.MediaPipePoseBackend)
+    backend.min_presence, backend.min_visibility, backend._pool = 0.2, 0.5, None
+    def in_box(rgb, box):  # both boxes give the same man; the re-read sees blacked-out pixels
+        return _pose_filling(*again) if (rgb == 0).any() else _pose_filling(260, 20, 380, 190)
+
+    monkeypatch.setattr(backend, "_in_box", in_box)
+    rgb = np.full((200, 400, 3), 100, np.uint8)
+    boxes = np.array([[250.0, 20, 390, 190], [120, 20, 300, 190]])
+    assert len(backend._people(rgb, boxes, [])) == people
+
+
 @needs_models
 def test_blank_frame_has_nobody(static_backend):
     assert static_backend.detect(frame_of(np.full((240, 320, 3), 90, np.uint8))) == []
