@@ -160,8 +160,8 @@ def evaluate(models: ModelSet, test: KeypointDataset, frame_counts=FRAME_COUNTS,
         raise InputError(f"unknown decision method {method!r} (expected {AUTO!r} or one of {METHODS})",
                          "--method")
     feats = extract_features(test, params)
-    known_all = set(models.labels)
-    unknown = sorted(set(feats.subject) - known_all)
+    known_all = set(map(str, models.labels))
+    unknown = sorted(set(feats.subject.tolist()) - known_all)
     if unknown:
         raise InputError(f"test subject(s) {unknown} are unknown to the models (trained on "
                          f"{sorted(known_all)}); evaluate on the people the models were trained on",

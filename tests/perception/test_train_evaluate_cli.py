@@ -135,7 +135,8 @@ def test_evaluate_unknown_subjects(workspace, tmp_path, capsys):
     strangers.subject = np.char.add("X", strangers.subject.astype(str))
     write_keypoint_csv(tmp_path / "strangers.csv", strangers)
     code, _, err = run_cli(capsys, "evaluate", "--models", workspace / "models", "--data", tmp_path / "strangers.csv")
-    assert code == 2 and "unknown to the models" in err and "XD0" in err
+    assert code == 2 and "test subject(s) ['XD0', 'XD1'] are unknown to the models" in err
+    assert "np.str_" not in err  # the names as the user wrote them, not numpy's repr
 
 
 def test_evaluate_corrupt_models_dir_exits_2_without_traceback(workspace, tmp_path):
