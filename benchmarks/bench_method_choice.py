@@ -49,7 +49,7 @@ from perception.params import PaperParams  # noqa: E402
 from perception.synth import generate, preset_config  # noqa: E402
 from perception.windows import random_windows  # noqa: E402
 
-REFERENCE = "gaussian"
+REFERENCE = training.ADVANTAGE_REFERENCE
 PARTS = [m for m in METHODS if m != COMBINED]
 
 
@@ -73,7 +73,7 @@ def held_out_scores(feats, params, models_wanted, seed):
             for method, values in logits.items():
                 entry["logits"][method].append(values)
             entry["truth"].append(np.searchsorted(model.classes_, owner[known]))
-            entry["unit"].append(np.char.add(f"{held.session[0]}:", owner[known].astype(str)))
+            entry["unit"].append(np.char.add(f"{k}:", owner[known].astype(str)))
     return out
 
 
@@ -101,11 +101,8 @@ def seed_figures(preset: str, seed: int, models_wanted: list[str]) -> dict:
         correct = {m: np.argmax(v, axis=1) == truth for m, v in pooled.items()}
         nll = {m: negative_log_likelihood(v, truth, TemperatureScaling().fit(v, truth).temperature_)
                for m, v in pooled.items()}
-        units = np.unique(unit)
-        advantage = {}
-        for method, right in correct.items():
-            diff = np.array([right[unit == u].mean() - correct[REFERENCE][unit == u].mean() for u in units])
-            advantage[method] = (float(diff.mean()), float(diff.std(ddof=1) / np.sqrt(len(diff))))
+        edges = training.method_advantages({m: [v] for m, v in pooled.items()}, [truth], [unit])
+        advantage = {m: (e["mean"], e["se"]) for m, e in edges.items()}
         model = models[name]
         rows = np.flatnonzero(np.isin(te.subject, model.classes_))
         idx, owner = window_indices(te, rows, frames)
@@ -117,7 +114,8 @@ def seed_figures(preset: str, seed: int, models_wanted: list[str]) -> dict:
         beating = [m for m, (gain, se) in advantage.items() if m != REFERENCE and gain > se]
         one_se = min(beating, key=lambda m: (-correct[m].mean(), nll[m])) if beating else REFERENCE
         figures[name] = {"held": {m: float(c.mean()) for m, c in correct.items()}, "advantage": advantage,
-                         "units": len(units), "test": test_acc, "as_trained": as_trained, "one_se": one_se}
+                         "units": edges[REFERENCE]["units"], "test": test_acc, "as_trained": as_trained,
+                         "one_se": one_se}
     return figures
 
 

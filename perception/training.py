@@ -209,7 +209,9 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
     then made from its parts' held-out logits at their fitted temperatures
     and gets a temperature of its own. A model's method is
     the one most often right on the held-out F-frame windows (ties: the lowest
-    negative log-likelihood). Sets ``temperatures``, ``temperature_lengths``,
+    negative log-likelihood); the report gives every method's edge over
+    :data:`ADVANTAGE_REFERENCE` with its standard error over the held-out
+    (session, person) units (:func:`method_advantages`). Sets ``temperatures``, ``temperature_lengths``,
     ``length_temperatures`` and ``method`` of every model in ``models``;
     returns the report stored in the models directory.
     """
@@ -222,6 +224,8 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
     rng, long_rng = np.random.default_rng(streams[1]), np.random.default_rng(streams[2])
     pooled: dict[str, dict[str, dict[int, list]]] = {name: {} for name in models}
     truths: dict[str, dict[int, list]] = {name: {n: [] for n in lengths} for name in models}
+    # the F-frame windows' independent units: a (held-out fold, person) pair shares that day's posture and camera
+    units: dict[str, list] = {name: [] for name in models}
     for k, (train_rows, held_rows) in enumerate(folds):
         train_rows = _subsample(feats, train_rows, ident.calibration_frames_per_subject, rng)
         fold = feats.select(train_rows)
@@ -236,6 +240,8 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
             # "combined" is made from its parts' calibrated logits below, once their temperatures are known
             logits = indexed_method_logits(model, held.adrs, [draws[n][0][known[n]] for n in scored],
                                            [m for m in METHODS if m != COMBINED])
+            if known[ident.frames].any():
+                units[name].append(np.char.add(f"{k}:", draws[ident.frames][1][known[ident.frames]].astype(str)))
             for n, by_method in zip(scored, logits):
                 truths[name][n].append(np.searchsorted(model.classes_, draws[n][1][known[n]]))
                 for method, values in by_method.items():
@@ -247,18 +253,23 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
     for name, model in models.items():
         if not truths[name][ident.frames]:
             continue
+        scores = dict(pooled[name])
         rows = {method: {n: _calibrated(by_length[n], truths[name][n]) for n in lengths}
-                for method, by_length in pooled[name].items()}
+                for method, by_length in scores.items()}
         if all(part in rows for part in COMBINED_OF):
-            rows[COMBINED] = {n: _calibrated(
-                [combine(model, {part: pooled[name][part][n][k] for part in COMBINED_OF}, n,
-                         {part: rows[part][n]["temperature"] for part in COMBINED_OF})
-                 for k in range(len(truths[name][n]))], truths[name][n]) for n in lengths}
+            scores[COMBINED] = {n: [combine(model, {part: pooled[name][part][n][k] for part in COMBINED_OF}, n,
+                                            {part: rows[part][n]["temperature"] for part in COMBINED_OF})
+                                    for k in range(len(truths[name][n]))] for n in lengths}
+            rows[COMBINED] = {n: _calibrated(scores[COMBINED][n], truths[name][n]) for n in lengths}
+        advantages = method_advantages({m: v[ident.frames] for m, v in scores.items()}, truths[name][ident.frames],
+                                 units[name])
         table = {}
         for method, row in rows.items():
             at_f = row[ident.frames]
             table[method] = {**{key: at_f[key] for key in ("accuracy", "temperature", "fold_temperatures",
                                                            "nll", "ece")},
+                             **({"advantage_over_" + ADVANTAGE_REFERENCE: advantages[method]}
+                                if method in advantages else {}),
                              "by_length": {str(n): {key: v[key] for key in ("accuracy", "temperature", "ece")}
                                            for n, v in row.items()}}
         chosen = min(table, key=lambda m: (-table[m]["accuracy"], table[m]["nll"]))
@@ -270,11 +281,46 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
         windows = int(sum(len(t) for t in truths[name][ident.frames]))
         report["models"][name] = {"method": chosen, "windows": windows, "methods": table}
         longest = table[chosen]["by_length"][str(lengths[-1])]
+        edge = advantages.get(chosen) if chosen != ADVANTAGE_REFERENCE else None
         say(f"{name}: decision method {chosen} ({100 * table[chosen]['accuracy']:.1f} % of "
             f"{windows} held-out windows, temperature {table[chosen]['temperature']:.2f}"
+            + (f"; {100 * edge['mean']:+.1f} ± {100 * edge['se']:.1f} points over {ADVANTAGE_REFERENCE} "
+               f"across {edge['units']} held-out (session, person) units" if edge else "")
             + (f"; {100 * longest['accuracy']:.1f} % at {lengths[-1]} frames, temperature "
                f"{longest['temperature']:.2f})" if len(lengths) > 1 else ")"))
     return report
+
+
+ADVANTAGE_REFERENCE = "gaussian"
+"""The method every other is compared with in the calibration report (the plain
+reference's own decision, the steadiest across sessions in the README's
+measurements): ``advantage_over_gaussian`` tells whether a choice beats it by
+more than chance (``benchmarks/bench_method_choice.py``)."""
+
+
+def method_advantages(logits: dict[str, list[np.ndarray]], fold_truths: list[np.ndarray],
+                fold_units: list[np.ndarray]) -> dict[str, dict]:
+    """Each method's held-out accuracy minus :data:`ADVANTAGE_REFERENCE`'s, ``{method:
+    {"mean", "se", "units"}}``: averaged over the independent units (``fold_units``,
+    one label per window), with its standard error over them (0 with one unit).
+    Empty when the reference was not scored."""
+    if ADVANTAGE_REFERENCE not in logits or not fold_truths:
+        return {}
+    truth, unit = np.concatenate(fold_truths), np.concatenate(fold_units)
+    names, inverse = np.unique(unit, return_inverse=True)
+    counts = np.bincount(inverse, minlength=len(names))
+
+    def per_unit(method):
+        right = np.argmax(np.concatenate(logits[method]), axis=1) == truth
+        return np.bincount(inverse, weights=right, minlength=len(names)) / counts
+
+    reference = per_unit(ADVANTAGE_REFERENCE)
+    out = {}
+    for method in logits:
+        diff = per_unit(method) - reference
+        se = float(diff.std(ddof=1) / np.sqrt(len(diff))) if len(diff) > 1 else 0.0
+        out[method] = {"mean": float(diff.mean()), "se": se, "units": int(len(diff))}
+    return out
 
 
 def _calibrated(parts: list[np.ndarray], fold_truths: list[np.ndarray]) -> dict:

@@ -293,6 +293,38 @@ def test_temperatures_per_window_length_are_calibrated_saved_and_carried_online(
     assert back.temperature_lengths == model.temperature_lengths
 
 
+def test_each_method_s_held_out_edge_over_gaussian_is_reported_with_its_standard_error(trained):
+    """The report says whether a chosen method beats the plain reference's by more than chance:
+    its accuracy minus gaussian's per held-out (fold, person) unit, averaged, with its standard error."""
+    models = trained[0]
+    report = models.info["calibration"]
+    for name, entry in report["models"].items():
+        methods = entry["methods"]
+        people = len(models[name].classes_)
+        for method, row in methods.items():
+            edge = row["advantage_over_gaussian"]
+            assert edge["units"] == report["folds"] * people
+            # every unit holds the same number of windows, so the mean over units is the accuracy gap
+            assert edge["mean"] == pytest.approx(row["accuracy"] - methods["gaussian"]["accuracy"], abs=1e-9)
+            assert edge["se"] >= 0
+        assert methods["gaussian"]["advantage_over_gaussian"] == {"mean": 0.0, "se": 0.0,
+                                                                   "units": report["folds"] * people}
+
+
+def test_the_advantage_is_averaged_over_units_with_the_standard_error_between_them():
+    from perception.training import method_advantages
+
+    truth = [np.zeros(8, dtype=int)]
+    units = [np.array(["a"] * 4 + ["b"] * 4)]
+    right, wrong = np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]])
+    reference = np.concatenate([right, right, wrong, wrong, right, right, wrong, wrong])  # half of each unit
+    better = np.concatenate([right] * 4 + [right, right, wrong, wrong])  # all of a, half of b
+    edge = method_advantages({"gaussian": [reference], "window": [better]}, truth, units)
+    assert edge["window"] == {"mean": pytest.approx(0.25), "se": pytest.approx(0.25), "units": 2}
+    assert edge["gaussian"] == {"mean": 0.0, "se": 0.0, "units": 2}
+    assert method_advantages({"window": [better]}, truth, units) == {}  # no reference scored, nothing to compare
+
+
 @pytest.mark.parametrize("change, message", [
     (lambda a: a.pop("temperature_lengths"), "only one of the arrays"),
     (lambda a: a.update(temperature_lengths=np.array([100, 50, 200])), "increasing window lengths"),
