@@ -42,7 +42,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from perception import training  # noqa: E402
-from perception.calibration import TemperatureScaling, negative_log_likelihood  # noqa: E402
 from perception.evaluation import window_indices  # noqa: E402
 from perception.identify import COMBINED, COMBINED_OF, METHODS, combine, indexed_method_logits  # noqa: E402
 from perception.params import PaperParams  # noqa: E402
@@ -95,12 +94,12 @@ def seed_figures(preset: str, seed: int, models_wanted: list[str]) -> dict:
         entry = held[name]
         truth, unit = np.concatenate(entry["truth"]), np.concatenate(entry["unit"])
         pooled = {m: np.concatenate(v) for m, v in entry["logits"].items()}
-        temps = {m: TemperatureScaling().fit(pooled[m], truth).temperature_ for m in COMBINED_OF}
+        # the held-out figures as diverid train computes them (temperature, accuracy, NLL)
+        calibrated = {m: training._calibrated([v], [truth]) for m, v in pooled.items()}
+        temps = {m: calibrated[m]["temperature"] for m in COMBINED_OF}
         pooled = with_combined(pooled, temps, models[name], frames)
-        temps[COMBINED] = TemperatureScaling().fit(pooled[COMBINED], truth).temperature_
+        calibrated[COMBINED] = training._calibrated([pooled[COMBINED]], [truth])
         correct = {m: np.argmax(v, axis=1) == truth for m, v in pooled.items()}
-        nll = {m: negative_log_likelihood(v, truth, TemperatureScaling().fit(v, truth).temperature_)
-               for m, v in pooled.items()}
         edges = training.method_advantages({m: [v] for m, v in pooled.items()}, [truth], [unit])
         advantage = {m: (e["mean"], e["se"]) for m, e in edges.items()}
         model = models[name]
@@ -110,9 +109,9 @@ def seed_figures(preset: str, seed: int, models_wanted: list[str]) -> dict:
         test_logits = with_combined(test_logits, temps, model, frames)
         test_truth = np.searchsorted(model.classes_, owner)
         test_acc = {m: float(np.mean(np.argmax(v, axis=1) == test_truth)) for m, v in test_logits.items()}
-        as_trained = min(correct, key=lambda m: (-correct[m].mean(), nll[m]))
-        beating = [m for m, (gain, se) in advantage.items() if m != REFERENCE and gain > se]
-        one_se = min(beating, key=lambda m: (-correct[m].mean(), nll[m])) if beating else REFERENCE
+        as_trained = training.most_accurate_method(calibrated)
+        beating = {m: calibrated[m] for m, (gain, se) in advantage.items() if m != REFERENCE and gain > se}
+        one_se = training.most_accurate_method(beating) if beating else REFERENCE
         figures[name] = {"held": {m: float(c.mean()) for m, c in correct.items()}, "advantage": advantage,
                          "units": edges[REFERENCE]["units"], "test": test_acc, "as_trained": as_trained,
                          "one_se": one_se}

@@ -261,8 +261,8 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
                                             {part: rows[part][n]["temperature"] for part in COMBINED_OF})
                                     for k in range(len(truths[name][n]))] for n in lengths}
             rows[COMBINED] = {n: _calibrated(scores[COMBINED][n], truths[name][n]) for n in lengths}
-        advantages = method_advantages({m: v[ident.frames] for m, v in scores.items()}, truths[name][ident.frames],
-                                 units[name])
+        advantages = method_advantages({m: v[ident.frames] for m, v in scores.items()},
+                                       truths[name][ident.frames], units[name])
         table = {}
         for method, row in rows.items():
             at_f = row[ident.frames]
@@ -272,7 +272,7 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
                                 if method in advantages else {}),
                              "by_length": {str(n): {key: v[key] for key in ("accuracy", "temperature", "ece")}
                                            for n, v in row.items()}}
-        chosen = min(table, key=lambda m: (-table[m]["accuracy"], table[m]["nll"]))
+        chosen = most_accurate_method(table)
         model.temperatures = {m: v["temperature"] for m, v in table.items()}
         model.temperature_lengths = tuple(lengths)
         model.length_temperatures = {m: tuple(v["by_length"][str(n)]["temperature"] for n in lengths)
@@ -291,6 +291,12 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
     return report
 
 
+def most_accurate_method(figures: dict[str, dict]) -> str:
+    """The method ``auto`` takes from held-out ``{method: {"accuracy", "nll", ...}}``:
+    the most often right, ties broken by the lowest negative log-likelihood."""
+    return min(figures, key=lambda m: (-figures[m]["accuracy"], figures[m]["nll"]))
+
+
 ADVANTAGE_REFERENCE = "gaussian"
 """The method every other is compared with in the calibration report (the plain
 reference's own decision, the steadiest across sessions in the README's
@@ -299,7 +305,7 @@ more than chance (``benchmarks/bench_method_choice.py``)."""
 
 
 def method_advantages(logits: dict[str, list[np.ndarray]], fold_truths: list[np.ndarray],
-                fold_units: list[np.ndarray]) -> dict[str, dict]:
+                      fold_units: list[np.ndarray]) -> dict[str, dict]:
     """Each method's held-out accuracy minus :data:`ADVANTAGE_REFERENCE`'s, ``{method:
     {"mean", "se", "units"}}``: averaged over the independent units (``fold_units``,
     one label per window), with its standard error over them (0 with one unit).

@@ -139,6 +139,7 @@ def test_a_box_read_again_gives_someone_new_only_inside_it(monkeypatch, again, p
 
     backend = object.__new__(mb.MediaPipePoseBackend)
     backend.min_presence, backend.min_visibility, backend._pool = 0.2, 0.5, None
+
     def in_box(rgb, box):  # both boxes give the same man; the re-read sees blacked-out pixels
         return _pose_filling(*again) if (rgb == 0).any() else _pose_filling(260, 20, 380, 190)
 
