@@ -14,10 +14,12 @@ seed its choice can differ from one training run's) and asks two things:
    pairs: windows of one person on one day share that day's posture and
    camera;
 2. what each method, and two choice rules, give on the robot's test session
-   (consecutive F-frame windows of the known people): the choice as
-   ``diverid train`` makes it (most accurate held out, ties: lowest negative
-   log-likelihood), and a one-standard-error rule (keep ``gaussian`` unless
-   another method is more accurate held out by more than one standard error).
+   (consecutive F-frame windows of the known people): the most accurate
+   method held out (ties: lowest negative log-likelihood; what
+   ``identify.method_choice_margin = 0`` nearly gives), and the rule ``diverid train`` now applies
+   (:func:`perception.training.choose_method`: keep ``gaussian`` unless
+   another method is more accurate held out by more than
+   ``identify.method_choice_margin`` standard errors, one by default).
 
 It prints, per preset and seed, each All/Diver NN_SVM model's figures, then
 the medians over seeds of the test accuracy each rule gives.
@@ -109,12 +111,11 @@ def seed_figures(preset: str, seed: int, models_wanted: list[str]) -> dict:
         test_logits = with_combined(test_logits, temps, model, frames)
         test_truth = np.searchsorted(model.classes_, owner)
         test_acc = {m: float(np.mean(np.argmax(v, axis=1) == test_truth)) for m, v in test_logits.items()}
-        as_trained = training.most_accurate_method(calibrated)
-        beating = {m: calibrated[m] for m, (gain, se) in advantage.items() if m != REFERENCE and gain > se}
-        one_se = training.most_accurate_method(beating) if beating else REFERENCE
+        most_accurate = training.most_accurate_method(calibrated)
+        chosen = training.choose_method(calibrated, edges, params.identify.method_choice_margin)
         figures[name] = {"held": {m: float(c.mean()) for m, c in correct.items()}, "advantage": advantage,
-                         "units": edges[REFERENCE]["units"], "test": test_acc, "as_trained": as_trained,
-                         "one_se": one_se}
+                         "units": edges[REFERENCE]["units"], "test": test_acc, "most_accurate": most_accurate,
+                         "chosen": chosen}
     return figures
 
 
@@ -133,21 +134,21 @@ def main(argv=None) -> int:
         rules: dict[str, dict[str, list[float]]] = {}
         for seed in seeds:
             for name, fig in seed_figures(preset, seed, wanted).items():
-                print(f"\n{preset} seed {seed} {name} ({fig['units']} held-out units): as trained -> "
-                      f"{fig['as_trained']}, one-SE rule -> {fig['one_se']}")
+                print(f"\n{preset} seed {seed} {name} ({fig['units']} held-out units): most accurate -> "
+                      f"{fig['most_accurate']}, margin rule -> {fig['chosen']}")
                 for method in fig["held"]:
                     gain, se = fig["advantage"][method]
                     print(f"  {method:<11} held out {100 * fig['held'][method]:5.1f} %  advantage "
                           f"{100 * gain:+6.1f} +- {100 * se:4.1f}   test {100 * fig['test'][method]:5.1f} %")
-                by_rule = rules.setdefault(name, {"as trained": [], "one-SE rule": [], REFERENCE: []})
-                by_rule["as trained"].append(fig["test"][fig["as_trained"]])
-                by_rule["one-SE rule"].append(fig["test"][fig["one_se"]])
+                by_rule = rules.setdefault(name, {"most accurate": [], "margin rule": [], REFERENCE: []})
+                by_rule["most accurate"].append(fig["test"][fig["most_accurate"]])
+                by_rule["margin rule"].append(fig["test"][fig["chosen"]])
                 by_rule[REFERENCE].append(fig["test"][REFERENCE])
         print(f"\n{preset}: test accuracy at F = 50, median over seeds {seeds} (per seed)")
         for name, by_rule in rules.items():
             for rule, values in by_rule.items():
                 per_seed = " ".join(f"{100 * v:5.1f}" for v in values)
-                print(f"  {name:<13} {rule:<12} {100 * np.median(values):5.1f} %   ({per_seed})")
+                print(f"  {name:<13} {rule:<13} {100 * np.median(values):5.1f} %   ({per_seed})")
     return 0
 
 

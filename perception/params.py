@@ -439,6 +439,15 @@ class IdentifyParams:
     ``"likelihood"`` and ``"gaussian"`` multiplied); ``"auto"`` takes each model's
     method chosen by cross-session accuracy at training (recorded in the
     models directory)."""
+    method_choice_margin: float = 1.0
+    """``"auto"``'s choice at training: another method replaces the reference
+    (``"gaussian"``, :data:`perception.training.ADVANTAGE_REFERENCE`) only if
+    its held-out accuracy beats the reference's by more than this many
+    standard errors over the held-out (session, person) units; 0 takes the
+    most accurate method. Not in the paper: with a few held-out days the
+    standard error of a method's edge is several points, so the most
+    accurate method on them is mostly chance (``benchmarks/bench_method_choice.py``;
+    README, "How reliable is the method choice")."""
     window_samples: int = 100
     """Random F-frame windows drawn per person and session to train the
     window heads and to calibrate the open-set radius."""
@@ -460,6 +469,7 @@ class IdentifyParams:
             "novelty_quantile": _Number(0, 1, low_open=True), "method": _Choice(_identify_methods),
             "novelty_camera_dims": _Number(0, 44, integer=True), "novelty_twin_out": _Bool(),
             "max_frames": _Number(1, MAX_FRAMES, integer=True), "decisive_margin": _Number(0, 1),
+            "method_choice_margin": _Number(0, None),
             "window_samples": _Number(1, MAX_FRAMES, integer=True),
             "calibration_folds": _Number(1, 1000, integer=True),
             "calibration_frames_per_subject": _Number(1, _COUNT, integer=True),

@@ -208,10 +208,11 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
     (:class:`~perception.calibration.TemperatureScaling`); ``"combined"`` is
     then made from its parts' held-out logits at their fitted temperatures
     and gets a temperature of its own. A model's method is
-    the one most often right on the held-out F-frame windows (ties: the lowest
-    negative log-likelihood); the report gives every method's edge over
-    :data:`ADVANTAGE_REFERENCE` with its standard error over the held-out
-    (session, person) units (:func:`method_advantages`). Sets ``temperatures``, ``temperature_lengths``,
+    :data:`ADVANTAGE_REFERENCE` unless others beat it on the held-out F-frame
+    windows by more than ``identify.method_choice_margin`` standard errors
+    over the held-out (session, person) units (:func:`method_advantages`);
+    then the most often right of those (:func:`choose_method`). The report
+    gives every method's edge over the reference with its standard error. Sets ``temperatures``, ``temperature_lengths``,
     ``length_temperatures`` and ``method`` of every model in ``models``;
     returns the report stored in the models directory.
     """
@@ -272,7 +273,7 @@ def calibrate_decisions(feats: FeatureSet, models: dict[str, ADRClassifier], par
                                 if method in advantages else {}),
                              "by_length": {str(n): {key: v[key] for key in ("accuracy", "temperature", "ece")}
                                            for n, v in row.items()}}
-        chosen = most_accurate_method(table)
+        chosen = choose_method(table, advantages, ident.method_choice_margin)
         model.temperatures = {m: v["temperature"] for m, v in table.items()}
         model.temperature_lengths = tuple(lengths)
         model.length_temperatures = {m: tuple(v["by_length"][str(n)]["temperature"] for n in lengths)
@@ -298,10 +299,23 @@ def most_accurate_method(figures: dict[str, dict]) -> str:
 
 
 ADVANTAGE_REFERENCE = "gaussian"
-"""The method every other is compared with in the calibration report (the plain
-reference's own decision, the steadiest across sessions in the README's
-measurements): ``advantage_over_gaussian`` tells whether a choice beats it by
-more than chance (``benchmarks/bench_method_choice.py``)."""
+"""The method every other must beat to be chosen, and is compared with in the
+calibration report (the plain reference's own decision, the steadiest across
+sessions in the README's measurements): ``advantage_over_gaussian`` tells
+whether a method beats it by more than chance (``benchmarks/bench_method_choice.py``)."""
+
+
+def choose_method(figures: dict[str, dict], advantages: dict[str, dict], margin: float) -> str:
+    """The method ``auto`` takes: :data:`ADVANTAGE_REFERENCE` unless some methods
+    beat it by more than ``margin`` standard errors (``advantages``, from
+    :func:`method_advantages`); then the most accurate of those
+    (:func:`most_accurate_method`). Without the reference's figures, the most
+    accurate method."""
+    if ADVANTAGE_REFERENCE not in figures or ADVANTAGE_REFERENCE not in advantages:
+        return most_accurate_method(figures)
+    beating = {m: figures[m] for m, edge in advantages.items()
+               if m != ADVANTAGE_REFERENCE and m in figures and edge["mean"] > margin * edge["se"]}
+    return most_accurate_method(beating) if beating else ADVANTAGE_REFERENCE
 
 
 def method_advantages(logits: dict[str, list[np.ndarray]], fold_truths: list[np.ndarray],

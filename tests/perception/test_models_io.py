@@ -309,6 +309,11 @@ def test_each_method_s_held_out_edge_over_gaussian_is_reported_with_its_standard
             assert edge["se"] >= 0
         assert methods["gaussian"]["advantage_over_gaussian"] == {"mean": 0.0, "se": 0.0,
                                                                    "units": report["folds"] * people}
+        # the chosen method is gaussian unless it beats gaussian by more than the margin's standard errors
+        margin = models.params.identify.method_choice_margin
+        beating = {m for m, row in methods.items() if m != "gaussian"
+                   and row["advantage_over_gaussian"]["mean"] > margin * row["advantage_over_gaussian"]["se"]}
+        assert entry["method"] == "gaussian" if not beating else entry["method"] in beating
 
 
 def test_the_advantage_is_averaged_over_units_with_the_standard_error_between_them():
@@ -323,6 +328,21 @@ def test_the_advantage_is_averaged_over_units_with_the_standard_error_between_th
     assert edge["window"] == {"mean": pytest.approx(0.25), "se": pytest.approx(0.25), "units": 2}
     assert edge["gaussian"] == {"mean": 0.0, "se": 0.0, "units": 2}
     assert method_advantages({"window": [better]}, truth, units) == {}  # no reference scored, nothing to compare
+
+
+def test_another_method_replaces_gaussian_only_beyond_the_margin_of_standard_errors():
+    from perception.training import choose_method
+
+    figures = {"gaussian": {"accuracy": 0.90, "nll": 0.3}, "window": {"accuracy": 0.93, "nll": 0.4},
+               "likelihood": {"accuracy": 0.95, "nll": 0.2}}
+    edges = {"gaussian": {"mean": 0.0, "se": 0.0}, "window": {"mean": 0.03, "se": 0.01},
+             "likelihood": {"mean": 0.05, "se": 0.06}}
+    assert choose_method(figures, edges, 1.0) == "window"  # likelihood's larger edge is within its noise
+    assert choose_method(figures, edges, 3.0) == "gaussian"  # window's edge is exactly 3 SE: not more
+    assert choose_method(figures, edges, 0.0) == "likelihood"  # margin 0: the most accurate
+    assert choose_method(figures, {}, 1.0) == "likelihood"  # nothing to compare with: the most accurate
+    del figures["gaussian"]
+    assert choose_method(figures, edges, 1.0) == "likelihood"
 
 
 @pytest.mark.parametrize("change, message", [
