@@ -21,7 +21,9 @@ Prints, on the default synthetic dataset (``diverid synth`` defaults, or
 6. every difficulty preset of ``diverid synth`` over several seeds (each seed
    other people, other data): synth, train (with the cross-session
    calibration), evaluate — per-frame and F = 50 accuracy of All_NN_SVM with
-   its chosen method, known divers' windows rejected, unknown swimmers
+   its chosen method (and what the method most accurate on the held-out
+   days, ``diverid train``'s rule before ``identify.method_choice_margin``,
+   and ``gaussian`` alone decide), known divers' windows rejected, unknown swimmers
    rejected by the Diver models, the calibration error; beside the plain
    scikit-learn references on the same features in the same run: LDA on
    log-ADRs with summed per-frame log-likelihoods (its confidence also
@@ -366,7 +368,7 @@ def bench_presets(args) -> int:
 
     from perception.evaluation import evaluate
     from perception.synth import generate, preset_config, training_sessions
-    from perception.training import extract_features, train_all
+    from perception.training import ADVANTAGE_REFERENCE, extract_features, most_accurate_method, train_all
 
     presets = [p for p in args.presets.split(",") if p]
     seeds = [int(s) for s in args.seeds.split(",") if s]
@@ -384,11 +386,16 @@ def bench_presets(args) -> int:
             f = str(result["identify_frames"])
             e = result["models"]["All_NN_SVM"]
             diver_models = [m for m in result["models"].values() if "open_set" in m]
+            # the other choice rule, beside the product's: the most accurate method on the held-out days
+            most_accurate = most_accurate_method(models.info["calibration"]["models"]["All_NN_SVM"]["methods"])
             run = {"preset": preset, "seed": seed, "train_s": t_train,
                    "frame": e["frame_accuracy"], "decision": e["decision_accuracy"][f], "method": e["method"],
                    "known_rejected": e["known_rejection_rate"], "ece": e["calibration"][e["method"]]["ece"],
                    "wrong_accepted": e["accepted_wrong_rate"],
                    "windows": e["windows"][f],
+                   "most_accurate_method": most_accurate,
+                   "most_accurate_decision": e["method_accuracy"][most_accurate][f],
+                   "gaussian_decision": e["method_accuracy"][ADVANTAGE_REFERENCE][f],
                    "unknown_rejected_min": min(m["open_set"]["rejection_rate"] for m in diver_models),
                    "unknown_rejected_median": float(np.median([m["open_set"]["rejection_rate"]
                                                                for m in diver_models])),
@@ -414,6 +421,9 @@ def bench_presets(args) -> int:
                   f"across sessions: known rejected {100 * run['lda_known_rejected']:.1f} %, wrong accepted "
                   f"{100 * run['lda_wrong_accepted']:.1f} %, ECE {100 * run['lda_ece']:.1f} %), window SVC "
                   f"{100 * run['svc_window_median']:.1f} %; trained in {t_train:.0f} s", flush=True)
+            print(f"   {'':<10}         method rules: most accurate held out ({most_accurate}) "
+                  f"{100 * run['most_accurate_decision']:.1f} %, {ADVANTAGE_REFERENCE} alone "
+                  f"{100 * run['gaussian_decision']:.1f} %", flush=True)
             print(f"   {'':<10}         open-set reference (divers' Mahalanobis, held-out sessions' 95th "
                   f"percentile): known rejected {100 * run['ref_open_known_rejected']:.1f} %, swimmers rejected "
                   f"{100 * run['ref_open_unknown_rejected']:.1f} %, AUC {run['ref_open_auc']:.3f}", flush=True)
@@ -421,7 +431,7 @@ def bench_presets(args) -> int:
                   f"{100 * run['seq_decision']:.1f} %, known rejected {100 * run['seq_known_rejected']:.1f} %, "
                   f"wrong accepted {100 * run['seq_wrong_accepted']:.1f} %, {run['seq_frames']:.0f} frames; "
                   f"Diver models reject >= {100 * run['seq_unknown_rejected_min']:.0f} % of swimmers", flush=True)
-    keys = ("frame", "decision", "known_rejected", "wrong_accepted", "ece", "unknown_rejected_min", "diver_known_rejected_max",
+    keys = ("frame", "decision", "most_accurate_decision", "gaussian_decision", "known_rejected", "wrong_accepted", "ece", "unknown_rejected_min", "diver_known_rejected_max",
             "auc_min", "mean_decision_all_models", "lda_frame", "lda_summed", "lda_known_rejected",
             "lda_wrong_accepted", "lda_ece", "svc_window_median",
             "ref_open_known_rejected", "ref_open_unknown_rejected", "ref_open_auc", "seq_decision", "seq_known_rejected", "seq_wrong_accepted", "seq_unknown_rejected_min", "train_s")

@@ -30,8 +30,20 @@ with who stands before the robot. Against equal priors it was worth 1.4 and
 on seed 0), and cost it 5 points on the harsh preset (88.3 against 93.5 %,
 seeds 0–2; ``benchmarks/bench_perception.py`` prints both).
 
-Stored as plain arrays (``coef``, ``intercept``, ``classes``): inference is
-numpy, and a model file loads without executing code.
+Stored as plain arrays (``coef``, ``intercept``, ``classes`` and the shared
+``precision`` Σ⁻¹): inference is numpy, and a model file loads without
+executing code.
+
+On-line (:func:`perception.training.train_online_models`) the divers in the
+water get their means from the frames of their one visit, and keep the
+pre-trained precision (:meth:`LinearGaussian.with_means`), as the open set
+keeps its covariance: a few seconds of one visit show neither the spread
+between visits (another heading, another posture) nor enough frames for a
+45 × 45 covariance, and the pre-trained temperatures were calibrated with the
+pre-trained one. Fitted on the visit alone, the covariance was too narrow and
+the summed evidence overconfident: in ``diverid trials --framework online
+--preset pool`` (seed 2) two missions of sixteen took another diver for the
+target with confidence 1.
 """
 
 from __future__ import annotations
@@ -43,8 +55,9 @@ from .calibration import softmax
 from .embedding import check_features, check_labels
 from .features import NUM_ADRS, log_adrs
 
-ARRAY_KINDS = {"coef": "f", "intercept": "f", "classes": "U"}
-"""The arrays :meth:`LinearGaussian.to_arrays` writes, with their numpy dtype kinds."""
+ARRAY_KINDS = {"coef": "f", "intercept": "f", "classes": "U", "precision": "f"}
+"""The arrays :meth:`LinearGaussian.to_arrays` writes, with their numpy dtype kinds
+(``precision`` is absent from model files of format version 3 and older)."""
 
 
 class LinearGaussian(ClassifierMixin, BaseEstimator):
@@ -56,6 +69,8 @@ class LinearGaussian(ClassifierMixin, BaseEstimator):
         classes_: the known people, sorted.
         coef_: ``(C, 45)`` ``Σ⁻¹ μ_c``.
         intercept_: ``(C,)`` ``-½ μ_cᵀ Σ⁻¹ μ_c``.
+        precision_: ``(45, 45)`` ``Σ⁻¹``, or None (loaded from a file that
+            lacks it: :meth:`with_means` is then unavailable).
     """
 
     def fit(self, X, y) -> "LinearGaussian":
@@ -72,8 +87,28 @@ class LinearGaussian(ClassifierMixin, BaseEstimator):
         means = lda.means_
         self.coef_ = np.linalg.lstsq(lda.covariance_, means.T, rcond=None)[0].T
         self.intercept_ = -0.5 * np.sum(means * self.coef_, axis=1)
+        precision = np.linalg.inv(lda.covariance_)
+        self.precision_ = 0.5 * (precision + precision.T)
         self.n_features_in_ = X.shape[1]
         return self
+
+    def with_means(self, X, y) -> "LinearGaussian":
+        """A copy knowing the people of ``(X, y)``: their means from these ADRs,
+        this model's shared precision (for the on-line models: see the module)."""
+        if getattr(self, "precision_", None) is None:
+            raise ValueError("this linear-Gaussian likelihood has no stored precision (models of format "
+                             "version 3 or older): retrain with 'diverid train'")
+        X = check_features(X, NUM_ADRS, "ADRs")
+        classes, yi = check_labels(y, len(X))
+        members = np.eye(len(classes))[yi]  # every class has rows: the classes are y's own labels
+        means = members.T @ log_adrs(X) / members.sum(axis=0)[:, None]
+        other = LinearGaussian()
+        other.classes_ = classes
+        other.precision_ = self.precision_
+        other.coef_ = means @ self.precision_
+        other.intercept_ = -0.5 * np.sum(means * other.coef_, axis=1)
+        other.n_features_in_ = NUM_ADRS
+        return other
 
     def frame_log_likelihood(self, X) -> np.ndarray:
         """``(N, C)`` class log-likelihoods of each frame, up to a constant the classes share."""
@@ -94,12 +129,17 @@ class LinearGaussian(ClassifierMixin, BaseEstimator):
         return self.classes_[np.argmax(self.frame_log_likelihood(X), axis=1)]
 
     def to_arrays(self) -> dict[str, np.ndarray]:
-        return {"coef": self.coef_, "intercept": self.intercept_, "classes": self.classes_.astype(str)}
+        arrays = {"coef": self.coef_, "intercept": self.intercept_, "classes": self.classes_.astype(str)}
+        if getattr(self, "precision_", None) is not None:
+            arrays["precision"] = self.precision_
+        return arrays
 
     @classmethod
-    def from_arrays(cls, arrays: dict) -> "LinearGaussian":
+    def from_arrays(cls, arrays: dict, need_precision: bool = True) -> "LinearGaussian":
+        """The model :meth:`to_arrays` wrote; ``need_precision`` False accepts one without
+        ``precision`` (files of format version 3 and older). ValueError names a bad array."""
         for key in ARRAY_KINDS:
-            if key not in arrays:
+            if key not in arrays and (key != "precision" or need_precision):
                 raise ValueError(f"missing array {key!r}")
         classes = np.asarray(arrays["classes"]).astype(str)
         coef, intercept = np.asarray(arrays["coef"]), np.asarray(arrays["intercept"])
@@ -110,10 +150,16 @@ class LinearGaussian(ClassifierMixin, BaseEstimator):
             raise ValueError(f"array 'coef' has shape {coef.shape} (expected ({c}, {NUM_ADRS}))")
         if intercept.shape != (c,):
             raise ValueError(f"array 'intercept' has shape {intercept.shape} (expected ({c},))")
-        for key, values in (("coef", coef), ("intercept", intercept)):
-            if values.dtype.kind != "f" or not np.isfinite(values).all():
+        precision = np.asarray(arrays["precision"]) if "precision" in arrays else None
+        if precision is not None and precision.shape != (NUM_ADRS, NUM_ADRS):
+            raise ValueError(f"array 'precision' has shape {precision.shape} (expected ({NUM_ADRS}, {NUM_ADRS}))")
+        for key, values in (("coef", coef), ("intercept", intercept), ("precision", precision)):
+            if values is not None and (values.dtype.kind != "f" or not np.isfinite(values).all()):
                 raise ValueError(f"array {key!r} must hold finite floats")
+        if precision is not None and not np.allclose(precision, precision.T, rtol=1e-9, atol=0):
+            raise ValueError("array 'precision' is not symmetric (expected the inverse of a covariance)")
         model = cls()
+        model.precision_ = None if precision is None else precision.astype(np.float64)
         model.classes_ = classes
         model.coef_ = coef.astype(np.float64)
         model.intercept_ = intercept.astype(np.float64)

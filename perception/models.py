@@ -17,8 +17,10 @@ cannot execute code::
                              ``window_*`` or ``novelty_*`` a model loads without the
                              ``window`` method or without rejection by distance. The
                              linear-Gaussian likelihood of the log-ADRs is stored as
-                             ``gaussian_*`` (:mod:`perception.gaussian`); without it the
-                             model loads without the ``gaussian`` method.
+                             ``gaussian_*`` (:mod:`perception.gaussian`: per-person
+                             coefficients and the shared precision the on-line models
+                             keep); without it the model loads without the ``gaussian``
+                             method.
 
 Arrays are read with numpy's ``.npy`` reader and ``allow_pickle=False``. Every
 name, type, shape and value is checked on load; a missing, corrupt or
@@ -79,11 +81,13 @@ from .params import (MAX_FRAMES, ClassifierParams, EmbeddingParams, FilterParams
 
 MANIFEST = "manifest.json"
 FORMAT = "diverid-models"
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 """2: window heads, temperatures, chosen methods and the log-ADR open-set calibration;
 3: the linear-Gaussian likelihood (``gaussian_*``) and the temperatures of the ``gaussian`` and
-``combined`` methods."""
-STORED_METHODS = {2: METHODS[:5], 3: METHODS}
+``combined`` methods; 4: the linear-Gaussian likelihood's shared precision
+(``gaussian_precision``), which the on-line models keep (:meth:`LinearGaussian.with_means`).
+On-line models made from version-3 files fit the covariance on the dive's frames instead."""
+STORED_METHODS = {2: METHODS[:5], 3: METHODS, 4: METHODS}
 """The decision methods whose temperatures a model file of each readable version stores, in order."""
 WINDOW_PREFIX = "window_"
 GAUSSIAN_PREFIX = "gaussian_"
@@ -312,7 +316,7 @@ class ModelSet:
             window_head = _window_head(arrays, kind, head, 2 * expected_dim, name, path)
             model = ADRClassifier(head, embeddings.get(emb_name), name, novelty, window_head,
                                   params.identify.frames, params.identify.window_samples,
-                                  gaussian=_gaussian(arrays, head, name, path))
+                                  gaussian=_gaussian(arrays, head, name, path, need_precision=version >= 4))
             model.temperatures = _temperatures(arrays, stored_methods, name, path)
             model.temperature_lengths, model.length_temperatures = _length_temperatures(
                 arrays, stored_methods, name, path)
@@ -356,13 +360,13 @@ def _same_people(part, head, what: str, path: Path) -> None:
                          str(path))
 
 
-def _gaussian(arrays: dict, head, name: str, path: Path) -> LinearGaussian | None:
+def _gaussian(arrays: dict, head, name: str, path: Path, need_precision: bool) -> LinearGaussian | None:
     """The linear-Gaussian likelihood stored under ``gaussian_*`` (None when absent), checked."""
     parts = {k[len(GAUSSIAN_PREFIX):]: v for k, v in arrays.items() if k.startswith(GAUSSIAN_PREFIX)}
     if not parts:
         return None
     try:
-        gaussian = LinearGaussian.from_arrays(parts)
+        gaussian = LinearGaussian.from_arrays(parts, need_precision)
     except ValueError as exc:
         raise InputError(f"{exc} (linear-Gaussian likelihood of {name})", str(path)) from None
     _same_people(gaussian, head, f"the linear-Gaussian likelihood of {name!r}", path)

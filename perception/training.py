@@ -418,9 +418,11 @@ def train_online_models(adrs, labels, pretrained: ModelSet, params: PaperParams 
 
     Every model gets its window head too. One session of a few dozen frames
     per diver cannot calibrate anything, so each model takes from the
-    pre-trained model of the same name its decision method, its temperatures (per window length)
-    and its open-set covariance and radius (:meth:`WindowNovelty.with_centroids`),
-    with centroids from the divers in the water.
+    pre-trained model of the same name its decision method, its temperatures (per window length),
+    its open-set covariance and radius (:meth:`WindowNovelty.with_centroids`) and the
+    shared precision of its linear-Gaussian likelihood
+    (:meth:`~perception.gaussian.LinearGaussian.with_means`), with centroids and means
+    from the divers in the water.
 
     Args:
         adrs: ``(M, 45)`` filtered ADRs of the divers present (e.g. 3 × F rows).
@@ -454,6 +456,8 @@ def train_online_models(adrs, labels, pretrained: ModelSet, params: PaperParams 
         if prior is not None:
             _, yi = encode_labels(y)
             model.novelty = prior.with_centroids(X, yi, len(model.classes_))
+        if source is not None and getattr(source.gaussian, "precision_", None) is not None:
+            model.gaussian = source.gaussian.with_means(X, y)
         if source is not None:
             model.temperatures = dict(source.temperatures)
             model.temperature_lengths = tuple(source.temperature_lengths)

@@ -194,6 +194,70 @@ def test_head_kind_or_embedding_mismatch(copy):
         ModelSet.load(copy)
 
 
+def test_online_gaussian_keeps_the_pretrained_precision_with_the_divers_own_means(trained):
+    """One short visit per diver cannot estimate a 45 x 45 covariance nor show the spread between
+    visits: the on-line linear-Gaussian likelihood keeps the pre-trained one (its temperatures were
+    calibrated with it) and takes the divers' means from the water."""
+    from perception.features import log_adrs
+
+    models, _, test = trained
+    divers = np.isin(test.subject, ["D0", "D1", "D2"])
+    X, y = test.adrs[divers], test.subject[divers]
+    online = train_online_models(X, y, models)
+    for name in online.names:
+        gaussian, pretrained = online[name].gaussian, models[name].gaussian
+        np.testing.assert_array_equal(gaussian.precision_, pretrained.precision_)
+        means = np.stack([log_adrs(X[y == d]).mean(axis=0) for d in ["D0", "D1", "D2"]])
+        np.testing.assert_allclose(gaussian.coef_, means @ pretrained.precision_)
+        np.testing.assert_allclose(gaussian.intercept_, -0.5 * np.einsum("cd,de,ce->c", means,
+                                                                           pretrained.precision_, means))
+    # with the frames it was fitted on, a model's own precision gives the model back
+    fitted = type(models["All_SVM"].gaussian)().fit(X, y)
+    again = fitted.with_means(X, y)
+    np.testing.assert_allclose(again.coef_, fitted.coef_, rtol=1e-6)
+    np.testing.assert_allclose(again.intercept_, fitted.intercept_, rtol=1e-6)
+
+
+def test_a_version_3_directory_loads_without_the_gaussian_precision(trained, copy):
+    models, _, test = trained
+    for name in MODEL_NAMES:
+        with np.load(copy / f"{name}.npz") as npz:
+            arrays = {k: npz[k] for k in npz.files if k != GAUSSIAN_PREFIX + "precision"}
+        np.savez(copy / f"{name}.npz", **arrays)
+    edit_manifest(copy, lambda m: [entry.pop("sha256", None) for entry in m["models"].values()])
+    with pytest.raises(InputError, match="missing array 'precision'") as err:
+        ModelSet.load(copy)  # version 4 needs it
+    assert "All_KNN" in str(err.value)
+    edit_manifest(copy, lambda m: m.update(version=3))
+    write_hashes(copy)
+    old = ModelSet.load(copy)
+    assert old["All_NN_SVM"].gaussian.precision_ is None
+    windows = test.adrs[:40].reshape(4, 10, -1)
+    np.testing.assert_array_equal(old["All_NN_SVM"].gaussian_window_logits(windows),
+                                  models["All_NN_SVM"].gaussian_window_logits(windows))
+    # its on-line models fit the covariance on the dive's frames, as version-3 models did
+    divers = np.isin(test.subject, ["D0", "D1", "D2"])
+    online = train_online_models(test.adrs[divers], test.subject[divers], old)
+    assert online["All_NN_SVM"].gaussian.precision_ is not None
+    assert not np.allclose(online["All_NN_SVM"].gaussian.precision_, models["All_NN_SVM"].gaussian.precision_)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda p: p[:44], r"has shape \(44, 45\)"),
+    (lambda p: np.triu(p), "not symmetric"),
+    (lambda p: np.where(np.eye(45, dtype=bool), np.nan, p), "gaussian_precision. contains NaN"),
+])
+def test_a_bad_gaussian_precision_is_named(copy, change, message):
+    with np.load(copy / "Diver_SVM.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    arrays[GAUSSIAN_PREFIX + "precision"] = change(arrays[GAUSSIAN_PREFIX + "precision"])
+    np.savez(copy / "Diver_SVM.npz", **arrays)
+    edit_manifest(copy, lambda m: m["models"]["Diver_SVM"].pop("sha256", None))
+    with pytest.raises(InputError, match=message) as err:
+        ModelSet.load(copy)
+    assert "Diver_SVM" in str(err.value)
+
+
 def test_file_name_outside_directory_refused(copy):
     edit_manifest(copy, lambda m: m["models"]["All_KNN"].update(file="../All_KNN.npz"))
     with pytest.raises(InputError, match="inside the directory"):
