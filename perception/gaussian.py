@@ -40,10 +40,12 @@ pre-trained precision (:meth:`LinearGaussian.with_means`), as the open set
 keeps its covariance: a few seconds of one visit show neither the spread
 between visits (another heading, another posture) nor enough frames for a
 45 × 45 covariance, and the pre-trained temperatures were calibrated with the
-pre-trained one. Fitted on the visit alone, the covariance was too narrow and
-the summed evidence overconfident: in ``diverid trials --framework online
---preset pool`` (seed 2) two missions of sixteen took another diver for the
-target with confidence 1.
+pre-trained one. Fitted on the visit alone, the covariance is too narrow and
+the summed evidence overconfident: in ``diverid trials --framework online``
+(seeds 0–2, 144 missions) it took a diver for the target in four missions
+where the ``window`` head had not, in the one logged with confidence 0.99
+and 1.0; with the pre-trained covariance in three, there with 0.76 and
+0.9997 (README, "What the trials give").
 """
 
 from __future__ import annotations
