@@ -437,8 +437,8 @@ class IdentifyParams:
     linear-Gaussian likelihood of the log-ADRs summed over the window, not
     using the model's head) or ``"combined"`` (the calibrated posteriors of
     ``"likelihood"`` and ``"gaussian"`` multiplied); ``"auto"`` takes each model's
-    method chosen by cross-session accuracy at training (recorded in the
-    models directory)."""
+    method chosen on held-out sessions at training (``method_choice_margin``;
+    recorded in the models directory)."""
     method_choice_margin: float = 1.0
     """``"auto"``'s choice at training: another method replaces the reference
     (``"gaussian"``, :data:`perception.training.ADVANTAGE_REFERENCE`) only if
