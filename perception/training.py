@@ -450,14 +450,18 @@ def train_online_models(adrs, labels, pretrained: ModelSet, params: PaperParams 
     for name in ONLINE_MODEL_NAMES:
         spec = MODEL_SPECS[name]
         emb = pretrained.embeddings[spec.training_set] if spec.embedded else None
-        model = make_model(name, params, emb, seed).fit(X, y)
         source = pretrained.models.get(name)
+        model = make_model(name, params, emb, seed)
+        keeps_precision = source is not None and getattr(source.gaussian, "precision_", None) is not None
+        if keeps_precision:
+            model.gaussian = None  # not fitted on the dive: its precision is the pre-trained one, below
+        model.fit(X, y)
+        if keeps_precision:
+            model.gaussian = source.gaussian.with_means(X, y)
         prior = calibration_of(source) if source is not None else None
         if prior is not None:
             _, yi = encode_labels(y)
             model.novelty = prior.with_centroids(X, yi, len(model.classes_))
-        if source is not None and getattr(source.gaussian, "precision_", None) is not None:
-            model.gaussian = source.gaussian.with_means(X, y)
         if source is not None:
             model.temperatures = dict(source.temperatures)
             model.temperature_lengths = tuple(source.temperature_lengths)
