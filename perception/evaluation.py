@@ -37,8 +37,7 @@ from .identify import AUTO, METHODS, Identifier, available_methods, method_logit
 from .models import ModelSet
 from .novelty import calibration_of
 from .training import FeatureSet, extract_features
-
-FRAME_COUNTS: tuple[int, ...] = (1, 10, 25, 50, 100)
+from .windows import FRAME_COUNTS
 
 
 def window_indices(features: FeatureSet, rows: np.ndarray, frames: int) -> tuple[np.ndarray, np.ndarray]:

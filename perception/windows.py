@@ -13,6 +13,12 @@ from __future__ import annotations
 
 import numpy as np
 
+FRAME_COUNTS: tuple[int, ...] = (1, 10, 25, 50, 100)
+"""Frames per decision ``diverid evaluate`` tabulates by default (the paper's
+accuracy-against-F figure; ``--frames`` changes them). Here, not in
+:mod:`perception.evaluation`, so that building the command line does not
+import scikit-learn."""
+
 MAD_TO_SD = 1.4826
 """The median absolute deviation times this estimates a normal SD."""
 

@@ -38,8 +38,8 @@ def _check_windows(result: dict, frame_counts) -> list[str]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from perception.evaluation import FRAME_COUNTS
     from perception.identify import AUTO, METHODS
+    from perception.windows import FRAME_COUNTS
 
     parser.add_argument("--models", required=True, type=Path, metavar="MODELS_DIR",
                         help="a directory written by 'diverid train'")

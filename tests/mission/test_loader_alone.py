@@ -81,6 +81,31 @@ def test_loading_a_mission_imports_neither_scikit_learn_nor_torch():
     assert "mission.states.search" in imported[files[0]]  # it did load
 
 
+CLI_PROBE = """
+import json, sys
+from mission.cli import main
+try:
+    main(["graph", sys.argv[1], "--out", sys.argv[2]])
+except SystemExit as stop:
+    assert not stop.code, stop.code
+print(json.dumps(sorted(sys.modules)))
+"""
+
+
+def test_the_graph_command_imports_neither_scikit_learn_nor_torch(tmp_path):
+    """Building the command line (every command's arguments, ``evaluate``'s default
+    frame counts included) and drawing a mission needs no learning library."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = tmp_path / "graph.md"
+    done = subprocess.run([sys.executable, "-c", CLI_PROBE, str(MISSIONS / "offline.yaml"), str(out)],
+                          env=env, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    modules = json.loads(done.stdout.splitlines()[-1])
+    heavy = {m for m in modules if m.split(".")[0] in ("sklearn", "torch", "scipy")}
+    assert not heavy, sorted(heavy)[:5]
+    assert "INIT" in out.read_text()  # it did draw
+
+
 def test_a_bad_mode_is_one_error_at_validate_and_run_before_anything_is_built(tmp_path, capsys):
     """The mode check left the loader for the vehicle driver: validate, run and graph
     still give it as one located error (exit 2); run builds and writes nothing, graph
