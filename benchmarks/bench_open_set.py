@@ -18,6 +18,11 @@ and of unknown swimmers' windows it rejects, for:
   (everyone else's windows that the rule as shipped takes for a known diver,
   swimmers' included, each against the diver a plain LDA predicts it to be:
   ``bench_session_shift.shift_from_others``);
+- a diagnostic, not a rule: the distance as shipped, thresholded where the
+  test session's own known divers' windows would put it (their 95th
+  percentile: 5 % of them rejected), which no robot can know before its
+  dive; it shows how far the score itself separates the strangers, apart
+  from where the calibration puts the radius;
 - the plain reference in the same run: the squared Mahalanobis distance of the
   window's mean to the nearest diver under scikit-learn's Ledoit–Wolf
   covariance of frames, thresholded at the 95th percentile of held-out
@@ -52,7 +57,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_perception import open_set_reference  # noqa: E402
+from bench_perception import open_set_reference, reference_lda  # noqa: E402
 from bench_session_shift import estimate_shifts, training_session_shifts  # noqa: E402
 from perception.evaluation import window_indices  # noqa: E402
 from perception.novelty import WindowNovelty  # noqa: E402
@@ -89,6 +94,9 @@ def rules(seed: int = 0) -> dict[str, WindowNovelty]:
 
 
 SHIFT_REMOVED = "session shift from the other people removed (candidate)"
+ORACLE_KEPT = 0.95
+"""Share of the known divers' test windows the oracle threshold keeps (at most 5 % rejected)."""
+ORACLE = "oracle: as shipped, threshold at the known divers' 95th percentile on the test windows"
 
 
 def shift_removed_scores(divers, windows: np.ndarray, owner: np.ndarray, shipped: WindowNovelty,
@@ -97,14 +105,12 @@ def shift_removed_scores(divers, windows: np.ndarray, owner: np.ndarray, shipped
     divers' training rows with their session's shift removed, each window corrected by
     the shift the other owners' windows show (those ``shipped``, the rule as shipped
     fitted on the divers, accepts; each against the diver LDA predicts)."""
-    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
-
     names = np.unique(divers.subject)
     L = np.log(divers.adrs)
     rule = next(iter(rules(seed).values()))  # as shipped
     rule.fit(np.exp(L - training_session_shifts(L, divers.subject, divers.session)),
              np.searchsorted(names, divers.subject), len(names), divers.session)
-    lda = LinearDiscriminantAnalysis().fit(L, divers.subject)
+    lda = reference_lda(L, divers.subject)
     means = np.stack([L[divers.subject == c].mean(axis=0) for c in lda.classes_])
     W = np.log(windows)
     # only windows the plain rule takes for a known diver tell the session's shift
@@ -130,6 +136,10 @@ def rejection_rates(preset: str, seed: int, test_session, train_sessions: int) -
         rejected = rule.score(te.adrs[idx]) > identify.reject_novelty
         out[label] = (float(rejected[known].mean()), float(rejected[~known].mean()))
     shipped = next(iter(fitted.values()))
+    # not a rule: the threshold the test windows themselves would choose (5 % of the known divers out)
+    scores = shipped.score(te.adrs[idx])
+    threshold = float(np.quantile(scores[known], ORACLE_KEPT))
+    out[ORACLE] = (float(np.mean(scores[known] > threshold)), float(np.mean(scores[~known] > threshold)))
     rejected = shift_removed_scores(divers, te.adrs[idx], owner, shipped, seed) > identify.reject_novelty
     out[SHIFT_REMOVED] = (float(rejected[known].mean()), float(rejected[~known].mean()))
     ref = open_set_reference(tr, te, frames)

@@ -26,19 +26,23 @@ Prints, on the default synthetic dataset (``diverid synth`` defaults, or
    and ``gaussian`` alone decide), known divers' windows rejected, unknown swimmers
    rejected by the Diver models, the calibration error; beside the plain
    scikit-learn references on the same features in the same run: LDA on
-   log-ADRs with summed per-frame log-likelihoods (its confidence also
+   log-ADRs with summed per-frame log-likelihoods (equal priors; also with
+   scikit-learn's default priors, the class frequencies; its confidence also
    calibrated across sessions as ``diverid train`` calibrates the models',
    :func:`calibrated_lda_reference`), an RBF SVC on the
    median log-ADRs of random training windows, and for the open set the
    divers' Mahalanobis distance thresholded across held-out sessions
    (:func:`open_set_reference`). Medians over the seeds. ``--train-sessions
-   N`` spreads the same training frames over N days.
+   N`` spreads the same training frames over N days; ``--references-only``
+   runs the references alone (no training; the same figures, since each
+   seed's data is the same).
 
 Usage::
 
     python benchmarks/bench_perception.py [--data DIR] [--models DIR] [--paper-epochs N]
     python benchmarks/bench_perception.py --presets-only [--presets clean,realistic,harsh] [--seeds 0,1,2]
                                                 [--train-sessions 3]
+    python benchmarks/bench_perception.py --references-only [--presets ...] [--seeds ...]
 
 ``--models`` reuses a trained directory (skips section 4's full training);
 ``--paper-epochs`` caps the paper schedule (its full 1,000 epochs take about
@@ -158,10 +162,14 @@ def main() -> int:
     parser.add_argument("--train-sessions", type=int, default=TRAIN_DAYS, metavar="N",
                         help=f"section 6's training sessions (days; diverid synth --train-sessions, default {TRAIN_DAYS})")
     parser.add_argument("--presets-only", action="store_true", help="run section 6 alone")
+    parser.add_argument("--references-only", action="store_true",
+                        help="section 6's scikit-learn references alone (no training: seconds a seed)")
     parser.add_argument("--skip-presets", action="store_true", help="skip section 6")
     parser.add_argument("--json", help="write section 6's per-seed figures to this JSON file")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
+    if args.references_only:
+        return bench_references(args)
     if args.presets_only:
         return bench_presets(args)
 
@@ -264,9 +272,22 @@ def main() -> int:
     return 0
 
 
+def reference_lda(X: np.ndarray, subject: np.ndarray, equal_priors: bool = True):
+    """The plain reference: scikit-learn's LDA fitted on log-ADRs ``X`` with equal class
+    priors, so that its per-frame log-probabilities summed over a window are the summed
+    log-likelihoods (plus a constant per frame), which is what the reference stands for. With
+    scikit-learn's default priors (``equal_priors=False``: the class frequencies) a
+    window's sum adds F times the log-prior and favours whoever kept most frames
+    through the pose filter; section 6 reports that variant too."""
+    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+
+    classes = np.unique(subject)
+    priors = np.full(len(classes), 1.0 / len(classes)) if equal_priors else None
+    return LinearDiscriminantAnalysis(priors=priors).fit(X, subject)
+
+
 def sklearn_references(train_feats, test_feats, frames: int, seed: int) -> dict:
     """Plain scikit-learn baselines on the same filtered frames and the same test windows."""
-    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
     from sklearn.svm import SVC
 
     from perception.evaluation import window_indices
@@ -274,13 +295,17 @@ def sklearn_references(train_feats, test_feats, frames: int, seed: int) -> dict:
 
     Xtr, Xte = np.log(train_feats.adrs), np.log(test_feats.adrs)
     idx, owner = window_indices(test_feats, np.arange(len(test_feats)), frames)
-    lda = LinearDiscriminantAnalysis().fit(Xtr, train_feats.subject)
+    lda = reference_lda(Xtr, train_feats.subject)
     summed = lda.predict_log_proba(Xte)[idx].sum(axis=1)
+    frequency_priors = reference_lda(Xtr, train_feats.subject, equal_priors=False)
+    summed_with_priors = frequency_priors.predict_log_proba(Xte)[idx].sum(axis=1)
     rng = np.random.default_rng(seed)
     widx, _ = random_windows(group_keys(train_feats.subject, train_feats.session), frames, 100, rng)
     svc = SVC().fit(window_location(Xtr[widx]), train_feats.subject[widx[:, 0]])
     return {"lda_frame": float(lda.score(Xte, test_feats.subject)),
             "lda_summed": float(np.mean(lda.classes_[summed.argmax(axis=1)] == owner)),
+            "lda_summed_frequency_priors": float(np.mean(frequency_priors.classes_[summed_with_priors.argmax(axis=1)]
+                                                         == owner)),
             "svc_window_median": float(svc.score(window_location(Xte[idx]), owner)),
             **calibrated_lda_reference(train_feats, summed, lda.classes_, owner, frames, seed),
             **open_set_reference(train_feats, test_feats, frames)}
@@ -294,8 +319,6 @@ def calibrated_lda_reference(train_feats, summed, classes, owner, frames: int, s
     ``summed`` ``(W, C)``, columns in ``classes`` order. Reports the known people's windows rejected at
     ``identify.reject_threshold``, the wrong names accepted and the calibration error,
     to set beside the product's (the LDA knows no strangers: no open set)."""
-    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
-
     from perception.calibration import TemperatureScaling, expected_calibration_error, softmax
     from perception.params import PaperParams
     from perception.training import calibration_folds
@@ -306,7 +329,7 @@ def calibrated_lda_reference(train_feats, summed, classes, owner, frames: int, s
     rng = np.random.default_rng(seed)
     logits, truths = [], []
     for fit_rows, held_rows in calibration_folds(train_feats, params)[1]:
-        lda = LinearDiscriminantAnalysis().fit(X[fit_rows], train_feats.subject[fit_rows])
+        lda = reference_lda(X[fit_rows], train_feats.subject[fit_rows])
         idx, held_owner = random_windows(train_feats.subject[held_rows], frames,
                                          params.identify.calibration_windows_per_subject, rng)
         logits.append(lda.predict_log_proba(X[held_rows])[idx].sum(axis=1))
@@ -360,6 +383,46 @@ def open_set_reference(train_feats, test_feats, frames: int) -> dict:
     return {"ref_open_known_rejected": float(np.mean(scores[known] > threshold)),
             "ref_open_unknown_rejected": float(np.mean(scores[~known] > threshold)),
             "ref_open_auc": float(roc_auc_score(~known, scores))}
+
+
+REFERENCE_KEYS = ("lda_frame", "lda_summed", "lda_summed_frequency_priors", "lda_known_rejected",
+                  "lda_wrong_accepted", "lda_ece", "svc_window_median", "ref_open_known_rejected",
+                  "ref_open_unknown_rejected", "ref_open_auc")
+"""The figures :func:`sklearn_references` returns, as section 6 tabulates them."""
+
+
+def bench_references(args) -> int:
+    """Section 6's plain references alone, on the same data (each seed's data is
+    deterministic, so they equal those of a full section-6 run of the same seeds)."""
+    import json
+
+    from perception.params import PaperParams
+    from perception.synth import generate, preset_config, training_sessions
+    from perception.training import extract_features
+
+    presets = [p for p in args.presets.split(",") if p]
+    seeds = [int(s) for s in args.seeds.split(",") if s]
+    frames = PaperParams().identify.frames
+    print(f"\n6. Plain references on the difficulty presets, seeds {seeds}, {args.train_sessions} training "
+          f"sessions, F = {frames} (no training of the product)")
+    runs = []
+    for preset in presets:
+        for seed in seeds:
+            train, test = generate(preset_config(preset, seed=seed, train=training_sessions(args.train_sessions)))
+            run = {"preset": preset, "seed": seed,
+                   **sklearn_references(extract_features(train), extract_features(test), frames, seed)}
+            runs.append(run)
+            print(f"   {preset:<10} seed {seed}: " + ", ".join(f"{k} {100 * run[k]:.1f}" for k in REFERENCE_KEYS),
+                  flush=True)
+    print(f"\n   medians over seeds {seeds} (range)")
+    for preset in presets:
+        mine = [r for r in runs if r["preset"] == preset]
+        print(f"   {preset:<10} " + ", ".join(
+            f"{k} {100 * np.median([r[k] for r in mine]):.1f} ({100 * min(r[k] for r in mine):.0f}-"
+            f"{100 * max(r[k] for r in mine):.0f})" for k in REFERENCE_KEYS))
+    if args.json:
+        Path(args.json).write_text(json.dumps(runs, indent=2) + "\n")
+    return 0
 
 
 def bench_presets(args) -> int:
@@ -417,7 +480,8 @@ def bench_presets(args) -> int:
                   f"({run['method']}) {100 * run['decision']:.1f} % of {run['windows']} windows, known rejected "
                   f"{100 * run['known_rejected']:.1f} %, wrong accepted {100 * run['wrong_accepted']:.1f} %, ECE {100 * run['ece']:.1f} %; Diver models reject "
                   f"{100 * run['unknown_rejected_min']:.0f}-{100 * max(1e-9, run['unknown_rejected_median']):.0f} % "
-                  f"(min-median) of swimmers; sklearn LDA summed {100 * run['lda_summed']:.1f} % (calibrated "
+                  f"(min-median) of swimmers; sklearn LDA summed {100 * run['lda_summed']:.1f} % "
+                  f"({100 * run['lda_summed_frequency_priors']:.1f} % with frequency priors; calibrated "
                   f"across sessions: known rejected {100 * run['lda_known_rejected']:.1f} %, wrong accepted "
                   f"{100 * run['lda_wrong_accepted']:.1f} %, ECE {100 * run['lda_ece']:.1f} %), window SVC "
                   f"{100 * run['svc_window_median']:.1f} %; trained in {t_train:.0f} s", flush=True)
@@ -432,9 +496,7 @@ def bench_presets(args) -> int:
                   f"wrong accepted {100 * run['seq_wrong_accepted']:.1f} %, {run['seq_frames']:.0f} frames; "
                   f"Diver models reject >= {100 * run['seq_unknown_rejected_min']:.0f} % of swimmers", flush=True)
     keys = ("frame", "decision", "most_accurate_decision", "gaussian_decision", "known_rejected", "wrong_accepted", "ece", "unknown_rejected_min", "diver_known_rejected_max",
-            "auc_min", "mean_decision_all_models", "lda_frame", "lda_summed", "lda_known_rejected",
-            "lda_wrong_accepted", "lda_ece", "svc_window_median",
-            "ref_open_known_rejected", "ref_open_unknown_rejected", "ref_open_auc", "seq_decision", "seq_known_rejected", "seq_wrong_accepted", "seq_unknown_rejected_min", "train_s")
+            "auc_min", "mean_decision_all_models", *REFERENCE_KEYS, "seq_decision", "seq_known_rejected", "seq_wrong_accepted", "seq_unknown_rejected_min", "train_s")
     print(f"\n   medians over seeds {seeds}")
     width = {k: max(14, len(k) + 2) for k in keys}
     print(f"   {'preset':<10}" + "".join(f"{k:>{width[k]}}" for k in keys[:-1]) + f"{'train s':>10}")

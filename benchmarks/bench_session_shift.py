@@ -28,6 +28,15 @@ shift is removed at a time:
    themselves; and the true common shift removed (the known people's mean
    offset from their training means: a ceiling, not something a robot knows).
 
+6. two other window decisions on the same frames, candidates not in the
+   product: every frame's log-likelihood weighted by the pose estimator's
+   confidence in it (the geometric mean of its ten identity keypoints'
+   scores, to the power :data:`SCORE_POWER`: the scores fall with a
+   keypoint's error); and the window's mean log-ADRs scored under a
+   two-covariance model — the within-day frame covariance over F plus the
+   covariance of the training days' person offsets (each person's mean on a
+   day minus their mean over all days), the day-to-day habits made explicit.
+
 It prints, per preset, the F = 50 window accuracy of the reference on the
 known people's test windows per seed and the median over seeds.
 
@@ -35,7 +44,7 @@ Usage::
 
     python benchmarks/bench_session_shift.py [--presets realistic,harsh] [--seeds 0,1,2,3,4] [--shift-only]
 
-(``--shift-only``: item 5 and the reference as shipped, a few seconds a seed.)
+(``--shift-only``: items 5 and 6 and the reference as shipped, a few seconds a seed.)
 """
 
 from __future__ import annotations
@@ -49,14 +58,20 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sklearn.discriminant_analysis import LinearDiscriminantAnalysis  # noqa: E402
+from sklearn.covariance import LedoitWolf  # noqa: E402
+from bench_perception import reference_lda  # noqa: E402
 
 from perception.evaluation import window_indices  # noqa: E402
 from perception.features import AD_INDEX, ADR_PAIRS  # noqa: E402
+from perception.keypoints import ID_INDICES  # noqa: E402
 from perception.synth import TEST_SESSION, generate, preset_config, training_sessions  # noqa: E402
 from perception.training import extract_features  # noqa: E402
 
 FRAMES = 50
+SCORE_POWER = 4
+"""Frame weight = (geometric mean of the identity keypoints' scores) ** this (item 6; in a
+one-off comparison on seeds 0-14 the powers 1, 2, 4 and 8 gave medians within 0.7 points of
+each other on ``realistic`` and within 1.3 on ``harsh``)."""
 HABITS = ("habit_arm_abduction_sd", "habit_elbow_flexion_sd", "habit_stance_sd", "habit_torso_lean_sd")
 TRAINING_LIKE_TEST = dataclasses.replace(TEST_SESSION, camera="720p", distance=(1.5, 3.5), camera_height=(0.6, 1.6))
 DROPPED = {"forearms": ("left_forearm", "right_forearm"), "thighs": ("left_thigh", "right_thigh"),
@@ -70,7 +85,7 @@ def reference_accuracy(config, drop: tuple[str, ...] = ()) -> float:
     te = te.select(np.isin(te.subject, np.unique(tr.subject)))
     dropped = {AD_INDEX[name] for name in drop}
     cols = [c for c, (i, j) in enumerate(ADR_PAIRS) if i not in dropped and j not in dropped]
-    lda = LinearDiscriminantAnalysis().fit(np.log(tr.adrs[:, cols]), tr.subject)
+    lda = reference_lda(np.log(tr.adrs[:, cols]), tr.subject)
     idx, owner = window_indices(te, np.arange(len(te)), FRAMES)
     return float(np.mean(lda.classes_[summed_decision(lda, np.log(te.adrs[:, cols])[idx])] == owner))
 
@@ -127,21 +142,55 @@ def estimate_shifts(lda, class_means: np.ndarray, log_windows: np.ndarray, owner
     return shift, predicted
 
 
-def shift_removed_accuracies(config) -> tuple[float, float, float]:
+def frame_scores(data, features) -> np.ndarray:
+    """``(M,)`` per kept frame of ``features`` (extracted from ``data``): the geometric mean
+    of its identity keypoints' scores."""
+    scores = data.keypoints[features.report.mask][:, ID_INDICES, 2]
+    return np.exp(np.log(np.clip(scores, 1e-3, 1.0)).mean(axis=1))
+
+
+def two_covariance_decision(log_adrs: np.ndarray, subject: np.ndarray, session: np.ndarray,
+                            classes: np.ndarray, log_windows: np.ndarray) -> np.ndarray:
+    """``(W,)`` indices into ``classes``: the nearest person mean to each window's mean
+    log-ADRs under the within-day frame covariance over F plus the covariance of the
+    training days' person offsets (both Ledoit-Wolf)."""
+    day = np.unique(np.char.add(np.char.add(subject.astype(str), "|"), session.astype(str)), return_inverse=True)[1]
+    day_means = np.stack([log_adrs[day == k].mean(axis=0) for k in range(day.max() + 1)])
+    day_person = np.array([subject[day == k][0] for k in range(day.max() + 1)])
+    means = np.stack([log_adrs[subject == c].mean(axis=0) for c in classes])
+    within = LedoitWolf().fit(log_adrs - day_means[day]).covariance_
+    habits = LedoitWolf(assume_centered=True).fit(day_means - means[np.searchsorted(classes, day_person)]).covariance_
+    precision = np.linalg.inv(within / log_windows.shape[1] + habits)
+    d = log_windows.mean(axis=1)[:, None, :] - means[None]
+    return np.einsum("wkd,de,wke->wk", d, precision, d).argmin(axis=1)
+
+
+def shift_removed_accuracies(config) -> dict[str, float]:
     """The reference as shipped, with the session's shift estimated from the other people
-    removed, and with the true shift removed: ``(plain, estimated, ceiling)``."""
+    removed, with the true shift removed, and the two decisions of item 6."""
     train, test = generate(config)
     tr, te = extract_features(train), extract_features(test)
-    te = te.select(np.isin(te.subject, np.unique(tr.subject)))
+    known = np.isin(te.subject, np.unique(tr.subject))
+    scores = frame_scores(test, te)[known]
+    te = te.select(known)
     Xtr, Xte = np.log(tr.adrs), np.log(te.adrs)
-    lda = LinearDiscriminantAnalysis().fit(Xtr, tr.subject)
+    lda = reference_lda(Xtr, tr.subject)
     means = np.stack([Xtr[tr.subject == c].mean(axis=0) for c in lda.classes_])
     idx, owner = window_indices(te, np.arange(len(te)), FRAMES)
     windows = Xte[idx]
     _, predicted = estimate_shifts(lda, means, windows, owner)
     true_shift = (Xte - means[np.searchsorted(lda.classes_, te.subject)]).mean(axis=0)
-    return tuple(float(np.mean(lda.classes_[p] == owner)) for p in
-                 (summed_decision(lda, windows), predicted, summed_decision(lda, windows - true_shift)))
+    weights = scores[idx] ** SCORE_POWER
+    W, F, d = windows.shape
+    weighted = (lda.predict_log_proba(windows.reshape(-1, d)).reshape(W, F, -1)
+                * weights[..., None]).sum(axis=1).argmax(axis=1)
+    decisions = {"as shipped": summed_decision(lda, windows),
+                 "shift from the other people removed": predicted,
+                 "true session shift removed (ceiling)": summed_decision(lda, windows - true_shift),
+                 "frames weighted by keypoint scores": weighted,
+                 "two-covariance window mean": two_covariance_decision(Xtr, tr.subject, tr.session,
+                                                                       lda.classes_, windows)}
+    return {name: float(np.mean(lda.classes_[p] == owner)) for name, p in decisions.items()}
 
 
 def with_habits(config, scale: float):
@@ -153,9 +202,7 @@ def with_habits(config, scale: float):
 
 def variants(preset: str, seed: int, shift_only: bool = False) -> dict[str, float]:
     base = preset_config(preset, seed=seed)
-    plain, estimated, ceiling = shift_removed_accuracies(base)
-    out = {"as shipped": plain, "shift from the other people removed": estimated,
-           "true session shift removed (ceiling)": ceiling}
+    out = shift_removed_accuracies(base)
     if shift_only:
         return out
     for scale in (0.0, 0.5):
@@ -174,7 +221,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--presets", default="realistic,harsh")
     parser.add_argument("--seeds", default="0,1,2,3,4")
-    parser.add_argument("--shift-only", action="store_true", help="only the reference and item 5")
+    parser.add_argument("--shift-only", action="store_true", help="only the reference and items 5 and 6")
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
     print(f"Plain reference (LDA on log-ADRs, summed log-likelihoods), F = {FRAMES} window accuracy on the "

@@ -395,8 +395,10 @@ class IdentifyParams:
     86.5 % of the swimmers' windows instead of 71.1 %, known divers kept),
     but in the simulator's water it puts the known divers at up to 0.79
     radii, the edge of the sequential decision's clear band, where whole
-    missions miss their target more often (``benchmarks/bench_open_set.py``;
-    README, "Open set across camera set-ups")."""
+    missions miss their target more often: a radius 13 % smaller found 11
+    targets of 16 instead of 13 in the offline ``calm`` trials
+    (``benchmarks/bench_open_set.py``; README, "Open set across camera
+    set-ups" and "Where the radius would have to be")."""
     novelty_camera_dims: int = 0
     """Directions of the training sessions' common shift (the camera's
     perspective, alike for everyone filmed in a session) the distance
