@@ -18,6 +18,11 @@ and of unknown swimmers' windows it rejects, for:
   (everyone else's windows that the rule as shipped takes for a known diver,
   swimmers' included, each against the diver a plain LDA predicts it to be:
   ``bench_session_shift.shift_from_others``);
+- the rule as shipped without its background population
+  (``identify.novelty_population``: the distance made a likelihood ratio
+  against the 120 ANSUR II people of :mod:`perception.population`, rendered
+  as ``diverid synth`` renders; a seed's own people may be among them, one
+  in 120 of the population's weight);
 - a diagnostic, not a rule: the distance as shipped, thresholded where the
   test session's own known divers' windows would put it (their 95th
   percentile: 5 % of them rejected), which no robot can know before its
@@ -79,7 +84,8 @@ TEST_SESSIONS = {
 def rules(seed: int = 0) -> dict[str, WindowNovelty]:
     """The distance rule as shipped and its alternatives, unfitted, by label."""
     identify = IdentifyParams()
-    shipped = dict(quantile=identify.novelty_quantile, camera_dims=identify.novelty_camera_dims)
+    shipped = dict(quantile=identify.novelty_quantile, camera_dims=identify.novelty_camera_dims,
+                   population=identify.novelty_population)
     variants = {"as shipped": shipped}
     for quantile in (0.99, 0.95):
         if quantile != identify.novelty_quantile:
@@ -87,6 +93,9 @@ def rules(seed: int = 0) -> dict[str, WindowNovelty]:
     if identify.novelty_camera_dims != 2:
         variants["2 camera directions ignored"] = {**shipped, "camera_dims": 2}
     variants["plain leave-one-session-out"] = {**shipped, "twin_out": False}
+    variants["without the background population" if identify.novelty_population
+             else "likelihood ratio against a background population"] = {
+        **shipped, "population": not identify.novelty_population}
     return {f"distance rule, {label} (quantile {v['quantile']}, camera_dims {v['camera_dims']}"
             + (", twin kept)" if not v.get("twin_out", True) else ")"):
             WindowNovelty(frames=identify.frames, windows_per_group=identify.window_samples, seed=seed,

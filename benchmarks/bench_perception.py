@@ -166,6 +166,8 @@ def main() -> int:
                         help="section 6's scikit-learn references alone (no training: seconds a seed)")
     parser.add_argument("--skip-presets", action="store_true", help="skip section 6")
     parser.add_argument("--json", help="write section 6's per-seed figures to this JSON file")
+    parser.add_argument("--param", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                        help="section 6: train with this parameter changed (repeatable), as diverid train --param")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     if args.references_only:
@@ -430,20 +432,21 @@ def bench_presets(args) -> int:
     import json
 
     from perception.evaluation import evaluate
+    from perception.params import PaperParams, override
     from perception.synth import generate, preset_config, training_sessions
     from perception.training import ADVANTAGE_REFERENCE, extract_features, most_accurate_method, train_all
 
     presets = [p for p in args.presets.split(",") if p]
     seeds = [int(s) for s in args.seeds.split(",") if s]
     print(f"\n6. Difficulty presets, seeds {seeds}, {args.train_sessions} training sessions (median over seeds; "
-          "each seed: other people, other data)")
+          "each seed: other people, other data)" + (f"; trained with {', '.join(args.param)}" if args.param else ""))
     runs = []
     for preset in presets:
         for seed in seeds:
             train, test = generate(preset_config(preset, seed=seed,
                                                  train=training_sessions(args.train_sessions)))
             start = time.perf_counter()
-            models = train_all(train, seed=seed, progress=False)
+            models = train_all(train, params=override(PaperParams(), args.param), seed=seed, progress=False)
             t_train = time.perf_counter() - start
             result = evaluate(models, test)
             f = str(result["identify_frames"])

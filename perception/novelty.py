@@ -55,6 +55,24 @@ then lay farther, and strangers nearer than them, so the default
 (:attr:`perception.params.IdentifyParams.novelty_camera_dims`) is 0;
 ``benchmarks/bench_open_set.py`` measures both on other camera set-ups.
 
+A window can lie near a known diver and near most other people too: a
+body of common proportions is weak evidence of any one person. With
+``population`` (:attr:`perception.params.IdentifyParams.novelty_population`,
+on by default) the squared distance to the nearest known centroid loses the
+window's squared distance to the mean of a background population
+(:mod:`perception.population`: ANSUR II people rendered as ``diverid
+synth`` renders, one Gaussian of their window means): a likelihood ratio,
+as speaker verification scores a voice against a background model. The
+radius is calibrated on the ratio exactly as on the distance. On the
+synthetic test sessions it rejected 73.8 % of the `realistic` swimmers'
+windows instead of 65.3 % (43.9 against 35.7 % on `harsh`), no known
+diver's window more, and in the simulator's water it brought the known
+divers nearer (at most 0.54 radii instead of 0.72) while the nearest
+stranger stayed beyond 0.8 (``benchmarks/bench_open_set.py``). The
+on-line radius keeps the ratio; its in-water floor
+(:meth:`WindowNovelty.in_water_radius`) stays a plain distance, the
+looser of the two.
+
 The calibration holds for windows of ``frames`` frames, and for the longer
 windows a sequential decision gathers when F frames leave it undecided
 (:attr:`perception.params.IdentifyParams.max_frames`): the radius is
@@ -75,7 +93,7 @@ from .windows import group_keys, random_windows
 
 ARRAY_KINDS = {"novelty_centroids": "f", "novelty_precision": "f", "novelty_radius": "f", "novelty_frames": "i",
                "novelty_cross_session": "b", "novelty_lengths": "i", "novelty_radii": "f",
-               "novelty_camera_basis": "f"}
+               "novelty_camera_basis": "f", "novelty_population_mean": "f", "novelty_population_precision": "f"}
 """The arrays :meth:`WindowNovelty.to_arrays` writes (stored beside a model's head), with
 their numpy dtype kinds."""
 ARRAY_KEYS = tuple(ARRAY_KINDS)
@@ -129,10 +147,16 @@ class WindowNovelty:
         twin_out: leave each held-out session's twin out of its fit too
             (four or more sessions; see the module's docstring); False: plain
             leave one session out.
+        population: make the distance a likelihood ratio against the
+            background population of :mod:`perception.population` (the
+            squared distance to the nearest known centroid minus the squared
+            distance to the population's mean, under their own precisions;
+            see the module's docstring); False: the nearest distance alone.
     """
 
     def __init__(self, frames: int = 50, quantile: float = 0.99, windows_per_group: int = 100, seed: int = 0,
-                 max_frames: int | None = None, camera_dims: int = 0, twin_out: bool = True):
+                 max_frames: int | None = None, camera_dims: int = 0, twin_out: bool = True,
+                 population: bool = False):
         self.frames = int(frames)
         self.quantile = float(quantile)
         self.windows_per_group = int(windows_per_group)
@@ -140,6 +164,7 @@ class WindowNovelty:
         self.max_frames = max_frames
         self.camera_dims = int(camera_dims)
         self.twin_out = bool(twin_out)
+        self.population = bool(population)
 
     # -- fitting ------------------------------------------------------------------------------
     def _windows(self, log_adrs, labels, sessions, rng, frames: int | None = None):
@@ -225,6 +250,12 @@ class WindowNovelty:
         labels = np.asarray(labels, dtype=np.int64)
         sessions = np.zeros(len(L), dtype=int) if sessions is None else np.asarray(sessions).astype(str)
         self.camera_basis_ = self._camera_basis(L, labels, sessions, np.random.default_rng([self.seed, 1]))
+        if self.population:
+            from .population import background_population
+
+            self.population_mean_, self.population_precision_ = background_population(self.frames)
+        else:
+            self.population_mean_ = self.population_precision_ = None
         rng = np.random.default_rng(self.seed)
         lengths = self._lengths()
         means, owners = self._windows(L, labels, sessions, rng)
@@ -298,8 +329,9 @@ class WindowNovelty:
         labels = np.asarray(labels, dtype=np.int64)
         means, owners = self._windows(L, labels, np.zeros(len(L), dtype=int), np.random.default_rng(self.seed))
         other = WindowNovelty(self.frames, self.quantile, self.windows_per_group, self.seed, self.max_frames,
-                              self.camera_dims, self.twin_out)
+                              self.camera_dims, self.twin_out, self.population)
         other.camera_basis_ = self.camera_basis_
+        other.population_mean_, other.population_precision_ = self._population_model()
         other.centroids_, other.known_ = self._centroids(means, owners, n_classes)
         other.precision_ = self.precision_
         other.lengths_ = self.lengths_
@@ -344,12 +376,21 @@ class WindowNovelty:
         return float(np.sqrt(np.mean(scaled) * chi2.ppf(self.quantile, dims) / dims))
 
     # -- scoring ------------------------------------------------------------------------------
-    @staticmethod
-    def _distance(means, centroids, known, precision) -> np.ndarray:
-        """Root-mean-square Mahalanobis distance per dimension to the nearest known centroid ``(W,)``."""
+    def _population_model(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """``(mean, precision)`` of the background population in use, or ``(None, None)``."""
+        return getattr(self, "population_mean_", None), getattr(self, "population_precision_", None)
+
+    def _distance(self, means, centroids, known, precision) -> np.ndarray:
+        """Root-mean-square Mahalanobis distance per dimension to the nearest known centroid ``(W,)``;
+        with a background population, of the likelihood ratio (0 where the population
+        explains a window worse than a known person does)."""
         diff = means[:, None, :] - centroids[known][None]
-        d2 = np.einsum("wcd,de,wce->wc", diff, precision, diff, optimize=True)
-        return np.sqrt(np.maximum(d2.min(axis=1), 0.0) / means.shape[1])
+        d2 = np.einsum("wcd,de,wce->wc", diff, precision, diff, optimize=True).min(axis=1)
+        mean, population_precision = self._population_model()
+        if mean is not None:
+            off = means - self._project(mean[None])[0]  # in the same subspace as the means
+            d2 = d2 - np.einsum("wd,de,we->w", off, population_precision, off, optimize=True)
+        return np.sqrt(np.maximum(d2, 0.0) / means.shape[1])
 
     def radius_at(self, frames: int) -> float:
         """The calibration radius for windows of ``frames`` frames (log–log
@@ -379,7 +420,15 @@ class WindowNovelty:
                 "novelty_cross_session": np.array(self.cross_session_),
                 "novelty_lengths": np.asarray(self.lengths_, dtype=np.int64),
                 "novelty_radii": np.asarray(self.radii_, dtype=np.float64),
-                "novelty_camera_basis": np.asarray(self.camera_basis_, dtype=np.float64)}
+                "novelty_camera_basis": np.asarray(self.camera_basis_, dtype=np.float64),
+                **self._population_arrays()}
+
+    def _population_arrays(self) -> dict[str, np.ndarray]:
+        mean, precision = self._population_model()
+        if mean is None:
+            return {}
+        return {"novelty_population_mean": np.asarray(mean, dtype=np.float64),
+                "novelty_population_precision": np.asarray(precision, dtype=np.float64)}
 
     @classmethod
     def from_arrays(cls, arrays: dict, n_features: int, n_classes: int) -> "WindowNovelty":
@@ -418,6 +467,8 @@ class WindowNovelty:
         model.frames_ = int(arrays["novelty_frames"])
         model.camera_basis_ = cls._camera_basis_from_arrays(arrays, n_features)
         model.camera_dims = len(model.camera_basis_)
+        model.population_mean_, model.population_precision_ = cls._population_from_arrays(arrays, n_features)
+        model.population = model.population_mean_ is not None
         return model
 
     @staticmethod
@@ -431,6 +482,25 @@ class WindowNovelty:
         if not np.isfinite(basis).all() or not np.allclose(basis @ basis.T, np.eye(len(basis)), atol=1e-6):
             raise ValueError("array 'novelty_camera_basis' must be finite orthonormal rows")
         return basis
+
+    @staticmethod
+    def _population_from_arrays(arrays: dict, n_features: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        keys = ("novelty_population_mean", "novelty_population_precision")
+        present = [k for k in keys if k in arrays]
+        if not present:
+            return None, None
+        if len(present) == 1:
+            raise ValueError(f"missing array {(set(keys) - set(present)).pop()!r} (it comes with the other of the pair)")
+        mean = np.asarray(arrays[keys[0]], dtype=np.float64)
+        precision = np.asarray(arrays[keys[1]], dtype=np.float64)
+        if mean.shape != (n_features,) or precision.shape != (n_features, n_features):
+            raise ValueError(f"arrays {keys[0]!r} {mean.shape} and {keys[1]!r} {precision.shape} must have shapes "
+                             f"({n_features},) and ({n_features}, {n_features})")
+        if not (np.isfinite(mean).all() and np.isfinite(precision).all()):
+            raise ValueError(f"arrays {keys[0]!r} and {keys[1]!r} contain NaN or infinite values")
+        if not np.allclose(precision, precision.T, rtol=1e-9, atol=1e-9 * np.abs(precision).max()):
+            raise ValueError(f"array {keys[1]!r} is not symmetric")
+        return mean, precision
 
     @staticmethod
     def _lengths_from_arrays(arrays: dict) -> tuple[np.ndarray, np.ndarray]:

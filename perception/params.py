@@ -416,6 +416,17 @@ class IdentifyParams:
     out of the fit too, so the radius covers a camera set-up the fit has not
     seen, not only a new day (:mod:`perception.novelty`); False: plain leave
     one session out, a tighter radius."""
+    novelty_population: bool = True
+    """Make the open-set distance a likelihood ratio against a background
+    population of ANSUR II people rendered as ``diverid synth`` renders
+    (:mod:`perception.population`): a window near a known diver but also
+    near most people is weaker evidence of that diver. With the radius
+    calibrated as before, on ``realistic`` the distance rule rejected 73.8 %
+    of the unknown swimmers' windows instead of 65.3 %, and on ``harsh``
+    43.9 % instead of 35.7 %, with no known diver's window rejected (medians
+    over seeds 0–14; ``benchmarks/bench_open_set.py``); in the offline
+    trials it found more targets in ``calm`` and took no stranger for one
+    (README, "A background population"). False: the nearest distance alone."""
     max_frames: int = 200
     """Sequential decision (not in the paper, whose decision always takes F
     frames): when the first F frames leave the decision undecided (see
@@ -470,6 +481,7 @@ class IdentifyParams:
             "reject_novelty": _Optional(_Number(0, None, low_open=True)),
             "novelty_quantile": _Number(0, 1, low_open=True), "method": _Choice(_identify_methods),
             "novelty_camera_dims": _Number(0, 44, integer=True), "novelty_twin_out": _Bool(),
+            "novelty_population": _Bool(),
             "max_frames": _Number(1, MAX_FRAMES, integer=True), "decisive_margin": _Number(0, 1),
             "method_choice_margin": _Number(0, None),
             "window_samples": _Number(1, MAX_FRAMES, integer=True),

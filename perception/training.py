@@ -95,7 +95,8 @@ def novelty_calibration(params: PaperParams, seed: int = 0) -> WindowNovelty:
     return WindowNovelty(frames=params.identify.frames, quantile=params.identify.novelty_quantile,
                          windows_per_group=params.identify.window_samples, seed=seed,
                          max_frames=params.identify.max_frames, camera_dims=params.identify.novelty_camera_dims,
-                         twin_out=params.identify.novelty_twin_out)
+                         twin_out=params.identify.novelty_twin_out,
+                         population=params.identify.novelty_population)
 
 
 def make_model(name: str, params: PaperParams, embedding: EmbeddingModel | None, seed: int = 0) -> ADRClassifier:

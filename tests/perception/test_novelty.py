@@ -14,6 +14,8 @@ from perception.training import train_online_models
 
 import learning_fakes as fakes
 
+POPULATION_ARRAYS = ("novelty_population_mean", "novelty_population_precision")
+
 
 def clusters(n_per, centres, spread, rng, shift=0.0):
     """Positive ADR-like rows: log-normal around each centre, a session ``shift`` added in log space."""
@@ -146,7 +148,7 @@ def test_arrays_round_trip_and_bad_arrays_are_named():
     X, y = clusters(30, rng.normal(0, 0.3, (2, 45)), 0.1, rng)
     nov = WindowNovelty(frames=10).fit(X, y, 2)
     arrays = nov.to_arrays()
-    assert set(arrays) == set(ARRAY_KEYS)
+    assert set(arrays) == set(ARRAY_KEYS) - set(POPULATION_ARRAYS)  # no background population asked for
     back = WindowNovelty.from_arrays(arrays, 45, 2)
     windows = X[:40].reshape(4, 10, 45)
     np.testing.assert_array_equal(back.score(windows), nov.score(windows))
@@ -358,3 +360,107 @@ def test_models_without_lengths_load_with_one_radius_and_bad_lengths_are_named()
         WindowNovelty.from_arrays({**arrays, "novelty_radii": -arrays["novelty_radii"]}, 45, 2)
     with pytest.raises(ValueError, match="same one-dimensional"):
         WindowNovelty.from_arrays({**arrays, "novelty_radii": arrays["novelty_radii"][:1]}, 45, 2)
+
+
+@pytest.fixture(scope="module")
+def synthetic_divers():
+    """Three divers and three swimmers of ``diverid synth``'s renderer over six days, and a test day."""
+    from perception.synth import SynthConfig, generate
+    from perception.training import extract_features
+
+    train, test = generate(SynthConfig(n_divers=3, n_swimmers=3, train_frames=360, test_frames=300, seed=4))
+    return extract_features(train), extract_features(test)
+
+
+def _windows_of(feats, frames=50):
+    from perception.evaluation import window_indices
+
+    idx, owner = window_indices(feats, np.arange(len(feats)), frames)
+    return feats.adrs[idx], owner
+
+
+def test_a_background_population_makes_the_distance_a_likelihood_ratio(synthetic_divers):
+    """With ``population`` the squared distance to the nearest known diver loses the squared
+    distance to the population's mean; the radius is calibrated on that, across sessions,
+    so the known divers of a new day stay inside."""
+    from perception.population import background_population
+
+    train, test = synthetic_divers
+    divers = train.select(train.role == "diver")
+    names, yi = np.unique(divers.subject, return_inverse=True)
+    plain = WindowNovelty(frames=50, max_frames=200).fit(divers.adrs, yi, 3, divers.session)
+    ratio = WindowNovelty(frames=50, max_frames=200, population=True).fit(divers.adrs, yi, 3, divers.session)
+    mean, precision = background_population(50)
+    np.testing.assert_array_equal(ratio.population_mean_, mean)
+    assert plain.population_mean_ is None and ratio.cross_session_
+    windows, owner = _windows_of(test)
+    L = np.log(windows).mean(axis=1)
+    diff = L[:, None, :] - ratio.centroids_[None]
+    nearest = np.einsum("wcd,de,wce->wc", diff, ratio.precision_, diff).min(axis=1)
+    typical = np.einsum("wd,de,we->w", L - mean, precision, L - mean)
+    expected = np.sqrt(np.maximum(nearest - typical, 0.0) / 45) / ratio.radius_
+    np.testing.assert_allclose(ratio.score(windows), expected, rtol=1e-9)
+    known = np.isin(owner, names)
+    assert np.mean(ratio.score(windows[known]) > 1.0) <= 0.1
+    # the population only ever lowers a window's distance; the radius is calibrated on the lowered ones
+    assert np.all(ratio.score(windows) * ratio.radius_ <= plain.score(windows) * plain.radius_ + 1e-12)
+
+
+def test_a_background_population_round_trips_and_bad_population_arrays_are_named(synthetic_divers):
+    train, test = synthetic_divers
+    divers = train.select(train.role == "diver")
+    _, yi = np.unique(divers.subject, return_inverse=True)
+    nov = WindowNovelty(frames=50, population=True).fit(divers.adrs, yi, 3, divers.session)
+    arrays = nov.to_arrays()
+    assert set(arrays) == set(ARRAY_KEYS)
+    back = WindowNovelty.from_arrays(arrays, 45, 3)
+    assert back.population
+    windows, _ = _windows_of(test)
+    np.testing.assert_array_equal(back.score(windows), nov.score(windows))
+    mean, precision = POPULATION_ARRAYS
+    with pytest.raises(ValueError, match="novelty_population_precision.*comes with"):
+        WindowNovelty.from_arrays({k: v for k, v in arrays.items() if k != precision}, 45, 3)
+    with pytest.raises(ValueError, match="shapes"):
+        WindowNovelty.from_arrays({**arrays, mean: arrays[mean][:44]}, 45, 3)
+    with pytest.raises(ValueError, match="NaN"):
+        WindowNovelty.from_arrays({**arrays, mean: np.full(45, np.nan)}, 45, 3)
+    lopsided = arrays[precision].copy()
+    lopsided[0, 1] += 1.0
+    with pytest.raises(ValueError, match="not symmetric"):
+        WindowNovelty.from_arrays({**arrays, precision: lopsided}, 45, 3)
+
+
+def test_online_centroids_keep_the_background_population(synthetic_divers):
+    train, test = synthetic_divers
+    divers = train.select(train.role == "diver")
+    _, yi = np.unique(divers.subject, return_inverse=True)
+    nov = WindowNovelty(frames=50, population=True).fit(divers.adrs, yi, 3, divers.session)
+    met = test.select(test.role == "diver")
+    _, met_y = np.unique(met.subject, return_inverse=True)
+    online = nov.with_centroids(met.adrs, met_y, 3)
+    np.testing.assert_array_equal(online.population_mean_, nov.population_mean_)
+    assert set(online.to_arrays()) == set(ARRAY_KEYS)
+
+
+def test_models_carry_their_background_population_and_a_bad_one_is_named(trained, tmp_path):
+    """``diverid train`` stores the population with each calibration (on by default); a
+    directory without it (written before) loads with the nearest distance alone."""
+    from perception.population import background_population
+
+    models, directory, test = trained
+    name = "Diver_SVM"
+    assert models.params.identify.novelty_population
+    loaded = ModelSet.load(directory)
+    mean, precision = background_population(models[name].novelty.frames_)
+    np.testing.assert_array_equal(loaded[name].novelty.population_mean_, mean)
+    edited = tmp_path / "edited"
+    shutil.copytree(directory, edited)
+    with np.load(edited / f"{name}.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    np.savez(edited / f"{name}.npz", **{k: v for k, v in arrays.items() if k not in POPULATION_ARRAYS})
+    write_hashes(edited)
+    assert not ModelSet.load(edited)[name].novelty.population
+    np.savez(edited / f"{name}.npz", **{**arrays, "novelty_population_mean": mean[:3]})
+    with pytest.raises(InputError, match=f"open-set calibration of {name}") as err:
+        ModelSet.load(edited)
+    assert f"{name}.npz" in str(err.value)
