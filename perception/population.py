@@ -42,9 +42,8 @@ def background_population(frames: int) -> tuple[np.ndarray, np.ndarray]:
     means of log-ADRs (Ledoit-Wolf), read-only; the same on every call."""
     from sklearn.covariance import LedoitWolf
 
-    from .features import log_adrs
+    from .features import adr, log_adrs
     from .filtering import PoseFilter
-    from .features import adr
     from .synth import SynthConfig, generate
     from .windows import group_keys, random_windows
 
