@@ -120,11 +120,14 @@ def training_session_shifts(log_adrs: np.ndarray, subject: np.ndarray, session: 
     return out
 
 
-def summed_decision(lda, log_windows: np.ndarray) -> np.ndarray:
+def summed_decision(lda, log_windows: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
     """``(W,)`` class indices of ``lda`` for log-ADR windows ``(W, F, d)``: per-frame
-    log-probabilities summed over each window."""
+    log-probabilities summed over each window (weighted by ``weights`` ``(W, F)`` if given)."""
     W, F, d = log_windows.shape
-    return lda.predict_log_proba(log_windows.reshape(-1, d)).reshape(W, F, -1).sum(axis=1).argmax(axis=1)
+    per_frame = lda.predict_log_proba(log_windows.reshape(-1, d)).reshape(W, F, -1)
+    if weights is not None:
+        per_frame = per_frame * weights[..., None]
+    return per_frame.sum(axis=1).argmax(axis=1)
 
 
 def estimate_shifts(lda, class_means: np.ndarray, log_windows: np.ndarray, owner: np.ndarray,
@@ -180,14 +183,10 @@ def shift_removed_accuracies(config) -> dict[str, float]:
     windows = Xte[idx]
     _, predicted = estimate_shifts(lda, means, windows, owner)
     true_shift = (Xte - means[np.searchsorted(lda.classes_, te.subject)]).mean(axis=0)
-    weights = scores[idx] ** SCORE_POWER
-    W, F, d = windows.shape
-    weighted = (lda.predict_log_proba(windows.reshape(-1, d)).reshape(W, F, -1)
-                * weights[..., None]).sum(axis=1).argmax(axis=1)
     decisions = {"as shipped": summed_decision(lda, windows),
                  "shift from the other people removed": predicted,
                  "true session shift removed (ceiling)": summed_decision(lda, windows - true_shift),
-                 "frames weighted by keypoint scores": weighted,
+                 "frames weighted by keypoint scores": summed_decision(lda, windows, scores[idx] ** SCORE_POWER),
                  "two-covariance window mean": two_covariance_decision(Xtr, tr.subject, tr.session,
                                                                        lda.classes_, windows)}
     return {name: float(np.mean(lda.classes_[p] == owner)) for name, p in decisions.items()}
